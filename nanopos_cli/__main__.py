@@ -1,0 +1,3 @@
+from nanopos_cli.cli.app import main
+
+main()

@@ -1,0 +1,1 @@
+"""Stage backends: one interface (base.Stage), the simulator (sim), later serial."""

@@ -1,0 +1,172 @@
+"""The one Stage interface: what a stage controller executes on the device.
+
+Subclass contract (scipy OdeSolver style): public methods validate arguments against the
+stage's limits and record; the subclass implements the ``_impl`` methods and nothing else.
+Every operation returns an ``OpResult`` whose samples are plain numpy arrays with unit-suffixed
+names.  Times are the stage's own clock (virtual in the simulator: it never sleeps).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nanopos_cli.errors import LimitError
+
+SAMPLE_COLUMNS = ("time_s", "position_m", "position_true_m", "force_N", "current_A",
+                  "voltage_V")
+
+
+@dataclass(frozen=True)
+class Limits:
+    travel_min_m: float
+    travel_max_m: float
+    max_force_N: float
+    max_voltage_V: float
+    min_width_s: float = 1e-3
+    max_width_s: float = 2.0
+
+    def check_position(self, x_m: float, what: str = "target") -> None:
+        if not (self.travel_min_m <= x_m <= self.travel_max_m) or not math.isfinite(x_m):
+            raise LimitError(f"{what} {x_m * 1e3:.6g} mm is outside the travel "
+                             f"[{self.travel_min_m * 1e3:g}, {self.travel_max_m * 1e3:g}] mm")
+
+    def check_force(self, f_N: float, what: str = "force") -> None:
+        if not math.isfinite(f_N) or abs(f_N) > self.max_force_N:
+            raise LimitError(f"{what} {f_N:.6g} N is beyond the force limit "
+                             f"+-{self.max_force_N:g} N")
+
+    def check_voltage(self, v: float) -> None:
+        if not math.isfinite(v) or abs(v) > self.max_voltage_V:
+            raise LimitError(f"voltage {v:.6g} V is beyond the limit +-{self.max_voltage_V:g} V")
+
+    def check_width(self, w: float) -> None:
+        if not math.isfinite(w) or not (self.min_width_s <= w <= self.max_width_s):
+            raise LimitError(f"pulse width {w * 1e3:.6g} ms is outside "
+                             f"[{self.min_width_s * 1e3:g}, {self.max_width_s * 1e3:g}] ms")
+
+
+@dataclass(frozen=True)
+class Settle:
+    """Rest detection on the device: the mean position over ``window_s`` moves at most tol_m
+    (means of ``block`` samples compared), or give up after timeout_s."""
+    window_s: float = 1.0
+    tol_m: float = 5e-9
+    timeout_s: float = 30.0
+
+
+@dataclass
+class OpResult:
+    samples: dict[str, np.ndarray]
+    rested: bool = True
+    start_position_m: float = float("nan")
+    end_position_m: float = float("nan")
+    info: dict = field(default_factory=dict)
+
+    @property
+    def displacement_m(self) -> float:
+        return self.end_position_m - self.start_position_m
+
+
+class Stage(ABC):
+    """A friction-limited positioning stage (simulated or real)."""
+
+    limits: Limits
+    resolution_m: float
+
+    @property
+    @abstractmethod
+    def identity(self) -> dict: ...
+
+    @abstractmethod
+    def now(self) -> float:
+        """The stage clock, s."""
+
+    @property
+    def is_simulated(self) -> bool:
+        return False
+
+    # ---- reads ------------------------------------------------------------------
+    def read_position(self, n_avg: int = 1) -> float:
+        """Measured position, the mean of n_avg consecutive sensor samples, m."""
+        return self._read_position_impl(max(1, int(n_avg)))
+
+    def read_current(self) -> float:
+        return self._read_electrical_impl()[0]
+
+    def read_voltage(self) -> float:
+        return self._read_electrical_impl()[1]
+
+    def true_position(self) -> float | None:
+        """The simulator's true position; None on a real stage."""
+        return None
+
+    # ---- operations ------------------------------------------------------------
+    def pulse(self, force_N: float, width_s: float, settle: Settle | None = Settle()) -> OpResult:
+        """A force pulse of amplitude F and width t from rest, then wait for rest."""
+        self.limits.check_force(force_N, "pulse amplitude")
+        self.limits.check_width(width_s)
+        return self._pulse_impl(force_N, width_s, settle)
+
+    def p_move(self, target_m: float, gain_N_per_m: float, max_force_N: float,
+               settle: Settle = Settle(window_s=0.5, tol_m=10e-9), timeout_s: float = 60.0,
+               rate_Hz: float = 200.0) -> OpResult:
+        """P control towards target on the device until the stage rests (or timeout)."""
+        self.limits.check_position(target_m)
+        self.limits.check_force(max_force_N, "P-control force limit")
+        if gain_N_per_m <= 0:
+            raise LimitError("P gain must be positive")
+        return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz)
+
+    def hold_force(self, force_N: float, duration_s: float, record_dt_s: float = 0.05) -> OpResult:
+        """Hold a constant force for a duration (force mode)."""
+        self.limits.check_force(force_N)
+        return self._hold_impl(force_N, None, duration_s, record_dt_s)
+
+    def hold_voltage(self, voltage_V: float, duration_s: float,
+                     record_dt_s: float = 0.05) -> OpResult:
+        """Hold a constant motor voltage for a duration (voltage mode)."""
+        self.limits.check_voltage(voltage_V)
+        return self._hold_impl(None, voltage_V, duration_s, record_dt_s)
+
+    def settle(self, settle: Settle = Settle()) -> OpResult:
+        """No drive; wait until the stage rests."""
+        return self._settle_impl(settle)
+
+    def stop(self) -> None:
+        """Remove the drive at once."""
+        self._stop_impl()
+
+    # ---- subclass contract -------------------------------------------------------
+    @abstractmethod
+    def _read_position_impl(self, n_avg: int) -> float: ...
+
+    @abstractmethod
+    def _read_electrical_impl(self) -> tuple[float, float]: ...
+
+    @abstractmethod
+    def _pulse_impl(self, force_N, width_s, settle) -> OpResult: ...
+
+    @abstractmethod
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult: ...
+
+    @abstractmethod
+    def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult: ...
+
+    @abstractmethod
+    def _settle_impl(self, settle) -> OpResult: ...
+
+    @abstractmethod
+    def _stop_impl(self) -> None: ...
+
+    def close(self) -> None:
+        self.stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,196 @@
+"""The simulator backend: the plant of physics/plant.py behind the Stage interface.
+
+Virtual clock (the plant's own time), never sleeps; deterministic for a seed.  The sensor is
+sampled at its rate between plant steps (positions interpolated within a step, which is exact
+to far below the resolution at these speeds).  Samples are recorded in blocks of ``tick``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nanopos_cli import __version__
+from nanopos_cli.backends.base import Limits, OpResult, Settle, Stage
+from nanopos_cli.errors import LimitError
+from nanopos_cli.physics.motor import DriveParams, Motor
+from nanopos_cli.physics.plant import Plant, PlantParams
+from nanopos_cli.physics.sensor import Interferometer, SensorParams
+
+
+class _Recorder:
+    def __init__(self):
+        self.cols = {k: [] for k in ("time_s", "position_m", "position_true_m", "force_N",
+                                     "current_A", "voltage_V")}
+
+    def add(self, t, xm, xt, f, i, v):
+        c = self.cols
+        c["time_s"].append(t)
+        c["position_m"].append(xm)
+        c["position_true_m"].append(xt)
+        c["force_N"].append(f)
+        c["current_A"].append(i)
+        c["voltage_V"].append(v)
+
+    def arrays(self):
+        return {k: np.asarray(v, dtype=float) for k, v in self.cols.items()}
+
+
+class SimStage(Stage):
+    def __init__(self, plant_params: PlantParams, drive: DriveParams, sensor: SensorParams,
+                 limits: Limits, seed: int = 0, start_m: float = 0.0, name: str = "sim"):
+        self.plant = Plant(plant_params, seed=seed, x0_m=start_m)
+        self.motor = Motor(drive)
+        drift = plant_params.effects.thermal_drift
+        self.sensor = Interferometer(sensor, np.random.default_rng([seed, 0x5E45]),
+                                     drift.offset if drift else None)
+        self.limits = limits
+        self.resolution_m = sensor.resolution_m
+        self.seed = seed
+        self.name = name
+        self._force = 0.0
+
+    @property
+    def identity(self) -> dict:
+        return {"backend": "sim", "stage": self.name, "seed": self.seed,
+                "simulator": f"nanopos {__version__}"}
+
+    @property
+    def is_simulated(self) -> bool:
+        return True
+
+    def now(self) -> float:
+        return self.plant.t
+
+    def true_position(self) -> float:
+        return self.plant.xs
+
+    # ---- sensor ---------------------------------------------------------------------
+    def _samples(self, n: int) -> np.ndarray:
+        """n consecutive sensor samples taken now (stage at rest or slow: one position)."""
+        dt = 1.0 / self.sensor.p.sample_rate_Hz
+        t = self.plant.t + dt * np.arange(n)
+        return self.sensor.measure(np.full(n, self.plant.xs), t)
+
+    def _read_position_impl(self, n_avg: int) -> float:
+        return float(np.mean(self._samples(n_avg)))
+
+    def _read_electrical_impl(self):
+        return self.motor.current_A, self.motor.voltage_V
+
+    # ---- the inner loop -------------------------------------------------------------
+    def _advance(self, duration_s: float, force_N: float | None, voltage_V: float | None,
+                 rec: _Recorder | None, tick_s: float, settle: Settle | None = None,
+                 block: int = 20) -> tuple[bool, float]:
+        """Advance with constant force or voltage, recording each tick; with ``settle``, stop
+        early once at rest.  Returns (rested, mean measured position of the last block)."""
+        plant, motor = self.plant, self.motor
+        t_end = plant.t + duration_s
+        means: list[tuple[float, float]] = []
+        rested = False
+        last_mean = float("nan")
+        while t_end - plant.t > 1e-12:
+            t_tick = min(t_end, plant.t + tick_s)
+            while t_tick - plant.t > 1e-12:
+                dt = t_tick - plant.t
+                if voltage_V is not None:
+                    dt = min(dt, 1e-3)
+                    f = motor.voltage_mode(voltage_V, plant.v, dt)
+                else:
+                    f = motor.force_mode(force_N, plant.v)
+                taken = plant.step(f, dt)
+                self._force = f
+                self._check_travel()
+            xs = self._samples(block)
+            last_mean = float(xs.mean())
+            if rec is not None:
+                rec.add(plant.t, float(xs[-1]), plant.xs, self._force, motor.current_A,
+                        motor.voltage_V)
+            if settle is not None:
+                means.append((plant.t, last_mean))
+                t0 = plant.t - settle.window_s
+                while len(means) > 1 and means[1][0] <= t0 + 1e-9:
+                    means.pop(0)
+                if means[0][0] <= t0 + 1e-9 and plant.mode == "stick":
+                    vals = [m for _, m in means]
+                    if max(vals) - min(vals) <= settle.tol_m:
+                        rested = True
+                        break
+        return rested, last_mean
+
+    def _check_travel(self) -> None:
+        x = self.plant.xs
+        lim = self.limits
+        if x < lim.travel_min_m or x > lim.travel_max_m:
+            self._stop_impl()
+            raise LimitError(f"stage reached the travel limit at {x * 1e3:.6g} mm; drive stopped")
+
+    # ---- operations -----------------------------------------------------------------
+    def _pulse_impl(self, force_N, width_s, settle) -> OpResult:
+        rec = _Recorder()
+        x0 = self._read_position_impl(20)
+        self._advance(width_s, force_N, None, rec, tick_s=min(5e-3, width_s))
+        self._force = 0.0
+        self.motor.force_mode(0.0, self.plant.v)
+        rested = True
+        if settle is not None:
+            rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.05,
+                                      settle=settle)
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), rested, x0, x1, {"force_N": force_N, "width_s": width_s})
+
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult:
+        rec = _Recorder()
+        plant, motor = self.plant, self.motor
+        x0 = self._read_position_impl(20)
+        dt = 1.0 / rate_Hz
+        t_end = plant.t + timeout_s
+        window: list[tuple[float, float]] = []
+        rested = False
+        record_every = max(1, int(round(0.01 / dt)))
+        k = 0
+        while plant.t < t_end:
+            xm = float(self._samples(1)[0])
+            f = max(-max_force, min(max_force, gain * (target_m - xm)))
+            motor.force_mode(f, plant.v)
+            self._force = f
+            plant.advance(f, dt)
+            self._check_travel()
+            k += 1
+            if k % record_every == 0:
+                rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
+            window.append((plant.t, xm))
+            t0 = plant.t - settle.window_s
+            while len(window) > 1 and window[1][0] <= t0 + 1e-9:
+                window.pop(0)
+            if plant.mode == "stick" and window[0][0] <= t0 + 1e-9:
+                vals = [m for _, m in window]
+                # single samples carry noise: compare the means of the window's two halves
+                h = len(vals) // 2
+                if abs(sum(vals[h:]) / (len(vals) - h) - sum(vals[:h]) / max(h, 1)) <= \
+                        settle.tol_m and max(vals) - min(vals) <= settle.tol_m + \
+                        8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m:
+                    rested = True
+                    break
+        self._stop_impl()
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), rested, x0, x1, {"target_m": target_m})
+
+    def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
+        rec = _Recorder()
+        x0 = self._read_position_impl(20)
+        self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), True, x0, x1)
+
+    def _settle_impl(self, settle) -> OpResult:
+        rec = _Recorder()
+        x0 = self._read_position_impl(20)
+        rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.05, settle=settle)
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), rested, x0, x1)
+
+    def _stop_impl(self) -> None:
+        self._force = 0.0
+        self.motor.force_mode(0.0, self.plant.v)

@@ -1,0 +1,1 @@
+"""Controllers: pure decision logic.  They see errors and displacements, never a backend."""

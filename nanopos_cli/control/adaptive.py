@@ -1,0 +1,138 @@
+"""Adaptive pulse-width control (Yang and Tomizuka 1988, reconstructed; physics.md 4).
+
+The stage is at rest before each pulse k, with error e_k.  The single-pulse model is the
+paper's law generalised to  d = b t^p  (the paper: p = 2, X = b t^2).  Width:
+    t_k = clip( (|e_k| / b_k)^(1/p_k), t_min, t_max ),  force sign = sign(e_k)
+
+Parameter adaptation algorithm (PAA): recursive least squares with exponential forgetting in
+the log domain, theta = [ln b', p] with b' = b t_ref^p (the displacement of a t_ref pulse),
+regressor phi = [1, ln(t / t_ref)], measurement ln d:
+    eps   = ln d - phi . theta
+    K     = P phi / (lambda + phi' P phi)
+    theta <- theta + K eps,   P <- (P - K phi' P) / lambda
+Why this one:
+* the model is linear in theta, so RLS is the optimal recursive estimator, and in the log
+  domain every pulse weighs by its relative error, not by t^4 as RLS on b t^2 would;
+* forgetting (lambda = 0.5 by default) lets b follow friction that varies with position and
+  time (the paper's +-15 %);
+* p starts at the paper's 2 with a prior standard deviation of 0.7: in the pre-sliding range
+  the slide springs back after a short pulse (only slipped elements and the plastic part stay),
+  so the small-move law is steeper than t^2 (about t^4 below ~100 nm on the paper stage), and
+  a secant on b alone oscillates there; with two pulses of different widths p is measured.
+Robustness: b above a floor, p kept in [1.5, 6]; a pulse that moved (almost) nothing or went
+backwards, because the contact only deformed and sprang back, counts as a quarter of the
+predicted move, so the width grows instead of repeating a useless pulse; moves within the dead
+zone are not used otherwise; P is bounded.  With per_direction, a direction's first pulse
+starts from the other direction's estimate.  With a frozen estimate, e_{k+1} = (1 - d/d_hat) e_k:
+the loop converges for 0 < d/d_hat < 2.  ``adapt=False`` is the fixed-b baseline (p = 2, b = b0)
+on the same code path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PulseCommand:
+    direction: float      # +1 or -1
+    width_s: float
+    force_N: float        # signed amplitude
+
+
+@dataclass
+class AdaptivePulseWidth:
+    b0: float                         # preset b of X = b t^2, m/s^2
+    amplitude_N: float
+    min_width_s: float = 2e-3
+    max_width_s: float = 0.2
+    b_floor: float = 0.0
+    forgetting: float = 0.5
+    dead_zone_m: float = 0.0
+    per_direction: bool = True
+    adapt: bool = True
+    exponent_prior_sd: float = 0.7
+    t_ref_s: float = 0.02
+    theta_: dict = field(default_factory=dict)
+    P_: dict = field(default_factory=dict)
+    history_: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        keys = (1.0, -1.0) if self.per_direction else (0.0,)
+        for k in keys:
+            self.theta_[k] = np.array([math.log(self.b0 * self.t_ref_s ** 2), 2.0])
+            self.P_[k] = self._P0()
+        self._used: set = set()
+
+    def _P0(self) -> np.ndarray:
+        # ln b' prior sd 3 (a factor 20: a preset is a guess), p prior sd exponent_prior_sd
+        return np.diag([9.0, self.exponent_prior_sd ** 2])
+
+    def _key(self, direction: float) -> float:
+        return direction if self.per_direction else 0.0
+
+    @property
+    def b_(self) -> dict:
+        """Quadratic-equivalent b at t_ref for each direction key, m/s^2 (for reports)."""
+        return {k: self.b_estimate(k if k else 1.0) for k in self.theta_}
+
+    def b_estimate(self, direction: float, width_s: float | None = None) -> float:
+        """b of X = b t^2 that the model implies at ``width_s`` (default t_ref), m/s^2."""
+        lnb, p = self.theta_[self._key(direction)]
+        t = width_s or self.t_ref_s
+        return math.exp(lnb + p * math.log(t / self.t_ref_s)) / t ** 2
+
+    def exponent(self, direction: float) -> float:
+        return float(self.theta_[self._key(direction)][1])
+
+    def predict(self, direction: float, width_s: float) -> float:
+        lnb, p = self.theta_[self._key(direction)]
+        return math.exp(lnb + p * math.log(width_s / self.t_ref_s))
+
+    def command(self, error_m: float) -> PulseCommand:
+        d = 1.0 if error_m >= 0 else -1.0
+        k = self._key(d)
+        if self.per_direction and k not in self._used and self._used:
+            other = self._key(-d)
+            self.theta_[k] = self.theta_[other].copy()
+            self.P_[k] = self.P_[other].copy()
+        self._used.add(k)
+        lnb, p = self.theta_[k]
+        w = self.t_ref_s * math.exp((math.log(abs(error_m)) - lnb) / p)
+        w = min(max(w, self.min_width_s), self.max_width_s)
+        return PulseCommand(d, w, d * self.amplitude_N)
+
+    def update(self, cmd: PulseCommand, displacement_m: float) -> bool:
+        """Feed the measured displacement of the pulse; True when the model was adapted."""
+        k = self._key(cmd.direction)
+        moved = displacement_m * cmd.direction
+        expected = self.predict(cmd.direction, cmd.width_s)
+        rec = {"width_s": cmd.width_s, "moved_m": moved, "expected_m": expected,
+               "b_before": self.b_estimate(cmd.direction, cmd.width_s),
+               "p_before": self.exponent(cmd.direction)}
+        adapted = False
+        sprang_back = moved < 0.25 * expected
+        if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
+            y = math.log(max(moved, 0.25 * expected))
+            phi = np.array([1.0, math.log(cmd.width_s / self.t_ref_s)])
+            th, P, lam = self.theta_[k], self.P_[k], self.forgetting
+            eps = y - phi @ th
+            Pphi = P @ phi
+            gain = Pphi / (lam + phi @ Pphi)
+            th = th + gain * eps
+            P = (P - np.outer(gain, Pphi)) / lam
+            # bound P (no wind-up), keep p physical and b above its floor
+            P = np.minimum(P, self._P0() * 4) if np.all(np.diag(P) > self._P0().diagonal() * 4) \
+                else P
+            th[1] = min(max(th[1], 1.5), 6.0)
+            floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
+            th[0] = max(th[0], floor)
+            self.theta_[k], self.P_[k] = th, P
+            adapted = True
+        rec["b_after"] = self.b_estimate(cmd.direction, cmd.width_s)
+        rec["p_after"] = self.exponent(cmd.direction)
+        self.history_.append(rec)
+        return adapted

@@ -1,0 +1,61 @@
+"""Every exception nanopos raises on purpose, in one tree.
+
+    NanoposError                 base: the CLI prints str(exc) on one line, exits 2
+    ├── UnitError                a quantity string that cannot be read ("10 furlongs")
+    ├── SpecError                a spec or profile file that is malformed or invalid;
+    │                            carries file, line and field
+    ├── LimitError               a target beyond travel or a force beyond limits,
+    │                            refused before anything moves
+    ├── DataError                a measured file that cannot be used (columns, NaN, units)
+    ├── BackendError             a stage backend failed (port, protocol, timeout)
+    │   └── ProtocolError        a reply that does not parse or reports an error
+    └── RunError                 a procedure could not complete (e.g. never came to rest)
+
+Foreign exceptions (yaml, pydantic, serial, OSError) are mapped at the boundary with
+``raise ... from exc``.
+"""
+
+from __future__ import annotations
+
+
+class NanoposError(Exception):
+    """Base of all nanopos errors."""
+
+
+class UnitError(NanoposError, ValueError):
+    pass
+
+
+class SpecError(NanoposError):
+    def __init__(self, message: str, *, file: str | None = None, line: int | None = None,
+                 field: str | None = None):
+        self.file, self.line, self.field, self.detail = file, line, field, message
+        where = ""
+        if file:
+            where = f"{file}"
+            if line is not None:
+                where += f":{line}"
+            where += ": "
+        if field:
+            where += f"{field}: "
+        super().__init__(where + message)
+
+
+class LimitError(NanoposError):
+    pass
+
+
+class DataError(NanoposError):
+    pass
+
+
+class BackendError(NanoposError):
+    pass
+
+
+class ProtocolError(BackendError):
+    pass
+
+
+class RunError(NanoposError):
+    pass

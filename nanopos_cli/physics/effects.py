@@ -1,0 +1,86 @@
+"""Effects a stage may have that identification models are not told about (physics.md 6).
+
+A stage profile switches them on under ``undeclared:``; ``diagnose`` must find them.
+Each is a small pure function of state; the plant asks them for forces, friction factors,
+slide offsets and sensor drift.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PositionPeriodic:
+    """Friction modulated with position: F_c, F_s times 1 + a cos(2 pi x / P + phi)."""
+    amplitude: float            # fraction of the friction level
+    period_m: float
+    phase_rad: float = 0.0
+
+    def friction_factor(self, x: float) -> float:
+        return 1.0 + self.amplitude * math.cos(2 * math.pi * x / self.period_m + self.phase_rad)
+
+
+@dataclass(frozen=True)
+class Cogging:
+    """A conservative, sign-independent force periodic in motor angle: -A sin(2 pi x / P + phi)."""
+    amplitude_N: float
+    period_m: float
+    phase_rad: float = 0.0
+
+    def force(self, x: float) -> float:
+        return -self.amplitude_N * math.sin(2 * math.pi * x / self.period_m + self.phase_rad)
+
+
+@dataclass(frozen=True)
+class PreloadSpring:
+    """The paper's backlash-compensating spring: F = -k (x - x0)."""
+    stiffness_N_per_m: float
+    rest_position_m: float = 0.0
+
+    def force(self, x: float) -> float:
+        return -self.stiffness_N_per_m * (x - self.rest_position_m)
+
+
+@dataclass(frozen=True)
+class Backlash:
+    """Lost motion between drive and slide: the slide moves only when the gap is taken up."""
+    gap_m: float
+
+
+@dataclass(frozen=True)
+class StribeckRise:
+    """Extra friction at low speed the declared model lacks: + dF exp(-(|v|/v_s)^2)."""
+    extra_N: float
+    velocity_m_per_s: float
+
+    def level(self, speed: float) -> float:
+        return self.extra_N * math.exp(-(abs(speed) / self.velocity_m_per_s) ** 2)
+
+
+@dataclass(frozen=True)
+class ThermalDrift:
+    """Drift of the reading (metrology loop): rate, optionally saturating with time constant."""
+    rate_m_per_s: float
+    time_constant_s: float | None = None
+
+    def offset(self, t):
+        import numpy as np
+        t = np.asarray(t, dtype=float)
+        if self.time_constant_s:
+            return self.rate_m_per_s * self.time_constant_s * -np.expm1(-t / self.time_constant_s)
+        return self.rate_m_per_s * t
+
+
+@dataclass(frozen=True)
+class Effects:
+    position_periodic: PositionPeriodic | None = None
+    cogging: Cogging | None = None
+    preload_spring: PreloadSpring | None = None
+    backlash: Backlash | None = None
+    stribeck_rise: StribeckRise | None = None
+    thermal_drift: ThermalDrift | None = None
+
+    def names(self) -> list[str]:
+        return [k for k, v in self.__dict__.items() if v is not None]

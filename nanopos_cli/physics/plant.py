@@ -1,0 +1,251 @@
+"""The integrated model of eq. (4): macro stick-slip of the drive plus pre-sliding of the slide.
+
+Rigid coupling (physics.md 3: with k large, X ~ x): one position x, velocity v, mass M, and
+two friction states.
+
+* slip:  M v' = F + F_ext(x) - sgn(v) F_a(v, x, t) - c v - Q
+* stick: M v' = -Q - c v                                    (eq. 4, second row)
+  The drive's static friction holds the applied force (|F + F_ext| <= F_s) but not the
+  slide's pre-sliding reaction Q, so the slide's elastic deformation springs back after a
+  pulse and only slipped elements and the plastic part remain.  The paper writes this row
+  without the viscous term; we keep c v there, otherwise the spring-back would oscillate
+  undamped for ever (an interpretation, stated in the README).
+* breakaway when |F + F_ext| > F_s; a sliding stage sticks when v reaches zero with
+  |F + F_ext| <= F_s (exact event, no chattering, no drift while stuck).
+
+Q = m_micro(x, t) sigma(x) + c_s v is the slide's pre-sliding force (presliding.py);
+F_a = m_macro(x, t) [F_c + Stribeck](1 + periodic) + undeclared Stribeck rise.
+
+Each step freezes the non-linear forces at the step start and integrates the remaining
+linear system  M x'' + c x' + K (x - x0) = A  exactly (K = tangent stiffness of the contact),
+so a pure macro pulse is integrated in closed form and agrees with eq. (3) to rounding.
+The plant knows nothing of clocks or sensors: ``step(F, dt)`` advances model time it owns.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass, field
+
+from nanopos_cli.physics.effects import Effects
+from nanopos_cli.physics.friction import MacroFriction
+from nanopos_cli.physics.presliding import PreSliding, PreslidingParams
+from nanopos_cli.physics.variability import Variability
+
+STICK, SLIP = "stick", "slip"
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    mass_kg: float
+    friction: MacroFriction
+    presliding: PreslidingParams | None = None
+    effects: Effects = field(default_factory=Effects)
+    macro_scatter: float = 0.0
+    micro_scatter: float = 0.0
+    max_slip_step_s: float = 5e-3       # slip steps with position-dependent forces
+    max_stick_step_s: float = 0.1       # spring-back steps (omega dt ~ 0.18, exact linear part)
+    max_slip_travel_m: float = 1e-6     # and at most this far per slip step
+
+    @property
+    def smooth(self) -> bool:
+        """No position- or time-dependent forces: slip segments can be integrated in one go."""
+        e = self.effects
+        return (self.presliding is None and self.macro_scatter == 0 and e.position_periodic is None
+                and e.cogging is None and e.preload_spring is None and e.stribeck_rise is None
+                and self.friction.stribeck_velocity_m_per_s is None)
+
+
+def _propagate(x0: float, v0: float, A: float, K: float, c: float, M: float, t: float):
+    """Exact solution of M x'' + c x' + K (x - x0) = A after time t from (x0, v0)."""
+    if K <= 1e-9 * (c * c / M + 1.0):
+        if c <= 0:
+            return x0 + v0 * t + 0.5 * A / M * t * t, v0 + A / M * t
+        tau = M / c
+        v_inf = A / c
+        e = math.exp(-t / tau)
+        return x0 + v_inf * t + (v0 - v_inf) * tau * (1 - e), v_inf + (v0 - v_inf) * e
+    y0 = -A / K                      # displacement from the equilibrium x0 + A/K
+    disc = c * c - 4 * M * K
+    if abs(disc) < 1e-12 * c * c:
+        disc = -1e-12 * c * c        # critically damped: nudge to the oscillatory branch
+    root = cmath.sqrt(disc)
+    l1, l2 = (-c + root) / (2 * M), (-c - root) / (2 * M)
+    a = (v0 - l2 * y0) / (l1 - l2)
+    b = y0 - a
+    e1, e2 = cmath.exp(l1 * t), cmath.exp(l2 * t)
+    y = (a * e1 + b * e2).real
+    v = (a * l1 * e1 + b * l2 * e2).real
+    return x0 + A / K + y, v
+
+
+class Plant:
+    def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
+        self.p = params
+        self.var = Variability(seed, params.macro_scatter, params.micro_scatter)
+        self.ps = PreSliding(params.presliding) if params.presliding else None
+        self.t = 0.0
+        self.x = x0_m          # drive position (equals the slide's without backlash)
+        self.xs = x0_m         # slide position: what the interferometer sees
+        self.v = 0.0
+        self.mode = STICK
+        self.direction = 0.0   # sign of motion while slipping
+        self.last_stop_t = 0.0
+        self.breakaways = 0
+        if self.ps is not None:
+            self.ps.set_position(0.0)
+        self._x_ref = x0_m     # the pre-sliding bank is fed x - x_ref
+        self._micro_key: tuple[float, float] | None = None
+        self._micro_val = 1.0
+
+    # ---- forces ------------------------------------------------------------------
+    def friction_factor(self, x: float, t: float) -> float:
+        f = self.var.macro(x, t)
+        pp = self.p.effects.position_periodic
+        if pp is not None:
+            f *= pp.friction_factor(x)
+        return f
+
+    def external_force(self, x: float) -> float:
+        e = self.p.effects
+        f = 0.0
+        if e.cogging is not None:
+            f += e.cogging.force(x)
+        if e.preload_spring is not None:
+            f += e.preload_spring.force(x)
+        return f
+
+    def static_friction(self) -> float:
+        f = self.p.friction.static_N * self.friction_factor(self.x, self.t)
+        if self.p.effects.stribeck_rise is not None:
+            f += self.p.effects.stribeck_rise.extra_N
+        return f
+
+    def contact_force(self) -> float:
+        """Q: the slide's pre-sliding reaction (elastic part; damping is added in the step)."""
+        if self.ps is None or not self._in_contact():
+            return 0.0
+        return self._micro() * self.ps.elastic_force()
+
+    def _micro(self) -> float:
+        key = (self.xs, self.t)
+        if key != self._micro_key:
+            self._micro_key, self._micro_val = key, self.var.micro(self.xs, self.t)
+        return self._micro_val
+
+    def _in_contact(self) -> bool:
+        bl = self.p.effects.backlash
+        return bl is None or abs(self.x - self.xs) >= 0.5 * bl.gap_m * (1 - 1e-9)
+
+    def _tangent(self, direction: float) -> float:
+        ps = self.ps
+        if ps is None or not self._in_contact():
+            return 0.0
+        import numpy as np
+        sticking = (np.abs(ps.z) < ps.d * (1 - 1e-9)) | (ps.z * direction < 0)
+        return self._micro() * float(ps.k[sticking].sum())
+
+    def is_quiet(self) -> bool:
+        """Stuck, not moving, no force in the contact: nothing changes until the force does."""
+        if self.mode != STICK:
+            return False
+        if self.ps is None:
+            return True
+        # 1e-4 N in a contact of about 2 N/um is 0.05 nm of unreleased deformation
+        return abs(self.v) < 1e-10 and abs(self.contact_force()) < 1e-4
+
+    # ---- integration ---------------------------------------------------------------
+    def step(self, force_N: float, dt_max: float) -> float:
+        """Advance at most dt_max with applied force F; returns the time actually advanced
+        (shorter when the stage stops or breaks away within the step)."""
+        p = self.p
+        M, c = p.mass_kg, p.friction.viscous_Ns_per_m
+        drive = force_N + self.external_force(self.x)
+        if self.mode == STICK:
+            if abs(drive) > self.static_friction():
+                self.mode, self.direction = SLIP, math.copysign(1.0, drive)
+                self.breakaways += 1
+            elif self.is_quiet():
+                self.v = 0.0
+                self.t += dt_max
+                return dt_max
+        cs = p.presliding.damping_Ns_per_m if (self.ps is not None and self._in_contact()) else 0.0
+        Q = self.contact_force()
+        if self.mode == STICK:
+            direction = -math.copysign(1.0, Q) if Q != 0 else (math.copysign(1.0, self.v)
+                                                                if self.v else 1.0)
+            K = self._tangent(direction)
+            A = -Q
+            dt = min(dt_max, p.max_stick_step_s)
+            x1, v1 = _propagate(self.x, self.v, A + K * 0.0, K, c + cs, M, dt)
+            self._commit(x1, v1, dt)
+            return dt
+        # SLIP
+        s = self.direction
+        level = p.friction.sliding_level(self.v) * self.friction_factor(self.x, self.t)
+        if p.effects.stribeck_rise is not None:
+            level += p.effects.stribeck_rise.level(self.v)
+        A = drive - s * level - Q
+        K = self._tangent(s)
+        dt = dt_max
+        if not p.smooth:
+            dt = min(dt, p.max_slip_step_s)
+            if abs(self.v) > 0:
+                dt = min(dt, max(p.max_slip_travel_m / abs(self.v), 2e-4))
+        x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
+        if v1 * s <= 0.0:
+            # the stage stops inside this step: find the instant v = 0
+            t0 = self._stop_time(A, K, c + cs, M, dt)
+            x1, _ = _propagate(self.x, self.v, A, K, c + cs, M, t0)
+            self._commit(x1, 0.0, t0)
+            self.v = 0.0
+            drive = force_N + self.external_force(self.x)
+            if abs(drive) <= self.static_friction():
+                self.mode, self.direction = STICK, 0.0
+                self.last_stop_t = self.t
+            else:
+                self.direction = math.copysign(1.0, drive)
+            return t0
+        self._commit(x1, v1, dt)
+        return dt
+
+    def _stop_time(self, A, K, c, M, dt) -> float:
+        if K <= 1e-9 * (c * c / M + 1.0) and c > 0:
+            v_inf = A / c
+            if v_inf * self.direction < 0:
+                t0 = (M / c) * math.log((self.v - v_inf) / (-v_inf))
+                return min(max(t0, 0.0), dt)
+        lo, hi = 0.0, dt
+        s = self.direction
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            _, vm = _propagate(self.x, self.v, A, K, c, M, mid)
+            if vm * s > 0:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
+    def _commit(self, x1: float, v1: float, dt: float) -> None:
+        self.x, self.v = x1, v1
+        self.t += dt
+        bl = self.p.effects.backlash
+        if bl is None:
+            self.xs = x1
+        else:
+            half = 0.5 * bl.gap_m
+            if self.x - self.xs > half:
+                self.xs = self.x - half
+            elif self.xs - self.x > half:
+                self.xs = self.x + half
+        if self.ps is not None:
+            self.ps.set_position(self.xs - self._x_ref)
+            if self.ps.creep(dt):
+                self.ps.set_position(self.xs - self._x_ref)
+
+    def advance(self, force_N: float, duration_s: float) -> None:
+        """Advance exactly ``duration_s`` at constant applied force."""
+        end = self.t + duration_s
+        while end - self.t > 1e-12:
+            self.step(force_N, end - self.t)

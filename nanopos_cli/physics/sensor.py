@@ -1,0 +1,43 @@
+"""Laser interferometer: resolution (quantisation step), white noise, optional drift."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    resolution_m: float = 10e-9
+    noise_rms_m: float = 3e-9
+    sample_rate_Hz: float = 1000.0
+
+
+class Interferometer:
+    def __init__(self, params: SensorParams, rng: np.random.Generator, drift_fn=None):
+        self.p = params
+        self.rng = rng
+        self.drift_fn = drift_fn
+        self._buf = np.empty(0)
+        self._i = 0
+
+    def _noise(self, n: int) -> np.ndarray:
+        if self.p.noise_rms_m <= 0:
+            return np.zeros(n)
+        if self._i + n > self._buf.size:
+            self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
+            self._i = 0
+        out = self._buf[self._i:self._i + n]
+        self._i += n
+        return out
+
+    def measure(self, true_m: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+        """Measured positions for true positions at times t (arrays of equal length)."""
+        x = np.asarray(true_m, dtype=float) + self._noise(np.size(true_m))
+        if self.drift_fn is not None:
+            x = x + self.drift_fn(np.asarray(t_s, dtype=float))
+        q = self.p.resolution_m
+        if q > 0:
+            x = np.round(x / q) * q
+        return x

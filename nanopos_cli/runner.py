@@ -1,0 +1,256 @@
+"""Procedures: build objects from a spec and couple controllers to a stage.
+
+Each procedure takes a Stage (or builds one), a sink for sample frames (the run journal) and an
+optional progress callback, and returns a plain-dict summary (SI values, unit-suffixed keys).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from nanopos_cli.backends.base import OpResult, Settle, Stage
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.control.adaptive import AdaptivePulseWidth
+from nanopos_cli.control.pcontrol import PControl
+from nanopos_cli.errors import LimitError
+from nanopos_cli.physics import pulse as closed
+from nanopos_cli.specs import PositionSpec, PulseSpec, StageProfile, force_value
+
+Sink = Callable[[dict], None]
+Progress = Callable[[dict], None]
+
+
+def _noop(*_a, **_k):
+    return None
+
+
+def frame_of(op: OpResult, **extra) -> dict:
+    """An operation's samples with constant extra columns (phase, pulse index, ...)."""
+    n = len(op.samples["time_s"])
+    out = dict(op.samples)
+    for k, v in extra.items():
+        out[k] = np.full(n, v, dtype=object if isinstance(v, str) else float)
+    return out
+
+
+# ---- pulse ---------------------------------------------------------------------------
+def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = _noop,
+              stage: Stage | None = None) -> dict:
+    amp = force_value(spec.amplitude, profile)
+    stage = stage or open_stage(profile, spec.backend, spec.seed)
+    stage.limits.check_force(amp, "pulse amplitude")
+    stage.limits.check_width(spec.width)
+    op = stage.pulse(amp, spec.width, Settle(window_s=1.0, tol_m=2e-9,
+                                             timeout_s=spec.settle_timeout))
+    sink(frame_of(op, phase="pulse"))
+    M, f = profile.mass, profile.friction
+    eq2 = closed.eq2_displacement(amp, spec.width, M, f.coulomb)
+    eq3 = closed.eq3_displacement(amp, spec.width, M, f.coulomb, f.viscous)
+    out = {
+        "width_s": spec.width, "amplitude_N": amp,
+        "displacement_m": op.displacement_m,
+        "eq2_m": eq2, "eq3_m": eq3,
+        "diff_from_eq3": op.displacement_m / eq3 - 1.0 if eq3 else None,
+        "rested": op.rested,
+        "settle_time_s": float(op.samples["time_s"][-1]) if len(op.samples["time_s"]) else 0.0,
+        "stage": profile.name,
+    }
+    tp = stage.true_position()
+    if tp is not None:
+        out["displacement_true_m"] = tp
+    return out
+
+
+# ---- position ------------------------------------------------------------------------
+@dataclass
+class PositionPlan:
+    target_m: float
+    start_m: float
+    controller: str
+    tolerance_m: float
+    p_threshold_m: float
+    max_pulses: int
+    max_time_s: float
+    average_samples: int
+    settle: Settle
+    p: PControl
+    adaptive: AdaptivePulseWidth | None
+
+
+def plan_position(spec: PositionSpec, profile: StageProfile,
+                  controller: str | None = None) -> PositionPlan:
+    """Everything a positioning run will do, checked against the stage's limits first."""
+    from nanopos_cli.backends.factory import limits_of
+    lim = limits_of(profile)
+    lim.check_position(spec.start, "start")
+    lim.check_position(spec.target, "target")
+    ctrl = controller or spec.controller
+    a = spec.adaptive
+    amp = force_value(a.amplitude, profile, "adaptive.amplitude")
+    lim.check_force(amp, "pulse amplitude")
+    lim.check_force(spec.p_control.max_force, "p_control.max_force")
+    lim.check_width(a.min_width)
+    lim.check_width(a.max_width)
+    if amp <= profile.friction.static:
+        raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
+                         f"{profile.friction.static:g} N: the stage would never break away")
+    b0 = a.b0 or closed.b_coefficient(amp, profile.mass, profile.friction.coulomb)
+    adaptive = AdaptivePulseWidth(
+        b0=b0, amplitude_N=amp, min_width_s=a.min_width, max_width_s=a.max_width,
+        b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,
+        dead_zone_m=a.dead_zone, per_direction=a.per_direction,
+        adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
+    pc = spec.p_control
+    return PositionPlan(spec.target, spec.start, ctrl, spec.tolerance, spec.p_threshold,
+                        spec.max_pulses, spec.max_time, spec.average_samples,
+                        Settle(spec.settle_window, spec.settle_tol, 30.0),
+                        PControl(pc.gain, pc.max_force, pc.rate, pc.timeout), adaptive)
+
+
+def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
+                 progress: Progress = _noop) -> dict:
+    t_start = stage.now()
+    target = plan.target_m
+    x = stage.read_position(plan.average_samples)
+    peak = x
+    stop_reason = None
+    p_phase = {"used": False}
+    pulses = 0
+
+    def overshoot_track(op: OpResult):
+        nonlocal peak
+        pos = op.samples["position_true_m"] if stage.is_simulated else op.samples["position_m"]
+        if len(pos):
+            direction = 1.0 if target >= plan.start_m else -1.0
+            peak = max(peak, float(np.max(pos))) if direction > 0 else min(peak, float(np.min(pos)))
+
+    if abs(target - x) > plan.p_threshold_m or plan.controller == "p":
+        progress({"phase": "p", "error_m": target - x, "pulses": 0})
+        op = stage.p_move(target, plan.p.gain_N_per_m, plan.p.max_force_N,
+                          Settle(window_s=0.5, tol_m=10e-9), plan.p.timeout_s, plan.p.rate_Hz)
+        sink(frame_of(op, phase="p", pulse_index=-1, width_s=float("nan"),
+                      b_estimate=float("nan")))
+        overshoot_track(op)
+        p_phase = {"used": True, "rested": op.rested,
+                   "time_s": float(stage.now() - t_start)}
+        if plan.controller != "p":
+            op = stage.settle(plan.settle)
+            sink(frame_of(op, phase="settle", pulse_index=-1, width_s=float("nan"),
+                          b_estimate=float("nan")))
+        x = stage.read_position(plan.average_samples)
+        p_phase["error_after_m"] = target - x
+    if plan.controller == "p":
+        stop_reason = "p_rest" if p_phase.get("rested") else "p_timeout"
+    else:
+        ctrl = plan.adaptive
+        while True:
+            e = target - x
+            progress({"phase": "pulses", "error_m": e, "pulses": pulses})
+            if abs(e) <= plan.tolerance_m:
+                stop_reason = "within_tolerance"
+                break
+            if pulses >= plan.max_pulses:
+                stop_reason = "max_pulses"
+                break
+            if stage.now() - t_start > plan.max_time_s:
+                stop_reason = "max_time"
+                break
+            cmd = ctrl.command(e)
+            b_used = ctrl.b_estimate(cmd.direction)
+            op = stage.pulse(cmd.force_N, cmd.width_s, plan.settle)
+            pulses += 1
+            x_new = stage.read_position(plan.average_samples)
+            ctrl.update(cmd, x_new - x)
+            sink(frame_of(op, phase="pulse", pulse_index=pulses, width_s=cmd.width_s,
+                          b_estimate=b_used))
+            overshoot_track(op)
+            x = x_new
+    final_meas = target - x
+    out = {
+        "controller": plan.controller,
+        "target_m": target, "start_m": plan.start_m,
+        "final_error_m": final_meas,
+        "pulses": pulses,
+        "settle_time_s": float(stage.now() - t_start),
+        "stop_reason": stop_reason,
+        "p_phase": p_phase,
+        "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
+    }
+    if stage.is_simulated:
+        out["final_error_true_m"] = target - stage.true_position()
+    if plan.adaptive is not None:
+        out["b_final"] = {("+" if k > 0 else "-" if k < 0 else "shared"): v
+                          for k, v in plan.adaptive.b_.items()}
+        out["b0"] = plan.adaptive.b0
+    return out
+
+
+def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
+                  controller: str | None = None, sink: Sink = _noop,
+                  progress: Progress = _noop) -> dict:
+    plan = plan_position(spec, profile, controller)
+    stage = open_stage(profile, spec.backend, seed, start_m=plan.start_m)
+    wall = time.perf_counter()
+    out = run_position(plan, stage, sink, progress)
+    out["seed"] = seed
+    out["wall_s"] = time.perf_counter() - wall
+    return out
+
+
+def _mc_worker(args):
+    spec, profile, seed, controller = args
+    return position_once(spec, profile, seed, controller)
+
+
+def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str],
+                runs: int, seed0: int, workers: int | None = None,
+                progress: Progress = _noop) -> list[dict]:
+    """Seeded runs of each controller on the same seeds, in parallel over the cores."""
+    import multiprocessing as mp
+    import os
+    for c in controllers:
+        plan_position(spec, profile, c)       # refuse bad plans before anything runs
+    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)]
+    workers = workers or min(len(jobs), os.cpu_count() or 1)
+    results = []
+    if workers <= 1:
+        for j in jobs:
+            results.append(_mc_worker(j))
+            progress({"done": len(results), "total": len(jobs)})
+    else:
+        ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
+        with ctx.Pool(workers) as pool:
+            for r in pool.imap_unordered(_mc_worker, jobs, chunksize=2):
+                results.append(r)
+                progress({"done": len(results), "total": len(jobs)})
+    results.sort(key=lambda r: (controllers.index(r["controller"]), r["seed"]))
+    return results
+
+
+def mc_statistics(results: list[dict]) -> dict:
+    out = {}
+    for c in dict.fromkeys(r["controller"] for r in results):
+        rs = [r for r in results if r["controller"] == c]
+        err = np.array([abs(r.get("final_error_true_m", r["final_error_m"])) for r in rs])
+        pulses = np.array([r["pulses"] for r in rs], dtype=float)
+        settle = np.array([r["settle_time_s"] for r in rs])
+        out[c] = {
+            "runs": len(rs),
+            "success_rate_10nm": float(np.mean(err <= 10e-9)),
+            "success_rate_20nm": float(np.mean(err <= 20e-9)),
+            "error_p50_m": float(np.percentile(err, 50)),
+            "error_p95_m": float(np.percentile(err, 95)),
+            "error_max_m": float(err.max()),
+            "pulses_median": float(np.median(pulses)),
+            "pulses_p95": float(np.percentile(pulses, 95)),
+            "settle_time_median_s": float(np.median(settle)),
+            "settle_time_p95_s": float(np.percentile(settle, 95)),
+            "stop_reasons": {k: int(sum(1 for r in rs if r["stop_reason"] == k))
+                             for k in sorted({r["stop_reason"] for r in rs})},
+        }
+    return out

@@ -45,6 +45,7 @@ def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = _noop,
     stage = stage or open_stage(profile, spec.backend, spec.seed)
     stage.limits.check_force(amp, "pulse amplitude")
     stage.limits.check_width(spec.width)
+    true0 = stage.true_position()
     op = stage.pulse(amp, spec.width, Settle(window_s=1.0, tol_m=2e-9,
                                              timeout_s=spec.settle_timeout))
     sink(frame_of(op, phase="pulse"))
@@ -62,7 +63,7 @@ def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = _noop,
     }
     tp = stage.true_position()
     if tp is not None:
-        out["displacement_true_m"] = tp
+        out["displacement_true_m"] = tp - true0
     return out
 
 
@@ -77,9 +78,22 @@ class PositionPlan:
     max_pulses: int
     max_time_s: float
     average_samples: int
+    guard_m: float
     settle: Settle
     p: PControl
     adaptive: AdaptivePulseWidth | None
+
+
+def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> float:
+    """Bound on the error of a mean of n_avg quantised noisy readings, m: twice the standard
+    error of the mean plus the dither bias of the quantiser (its first harmonic,
+    (q / pi) exp(-2 pi^2 s^2 / q^2), or q/2 without noise)."""
+    q, s = resolution_m, noise_rms_m
+    if q <= 0:
+        return 2 * s / math.sqrt(n_avg)
+    bias = q / 2 if s <= 0 else min(q / 2, q / math.pi * math.exp(-2 * math.pi ** 2 * s * s
+                                                                  / (q * q)))
+    return 2 * s / math.sqrt(n_avg) + bias
 
 
 def plan_position(spec: PositionSpec, profile: StageProfile,
@@ -106,8 +120,13 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
         dead_zone_m=a.dead_zone, per_direction=a.per_direction,
         adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
     pc = spec.p_control
+    guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
+                                spec.average_samples)
+    if guard >= spec.tolerance:
+        raise LimitError(f"tolerance {spec.tolerance * 1e9:g} nm is below what the averaged "
+                         f"reading resolves ({guard * 1e9:.2g} nm): average more samples")
     return PositionPlan(spec.target, spec.start, ctrl, spec.tolerance, spec.p_threshold,
-                        spec.max_pulses, spec.max_time, spec.average_samples,
+                        spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         Settle(spec.settle_window, spec.settle_tol, 30.0),
                         PControl(pc.gain, pc.max_force, pc.rate, pc.timeout), adaptive)
 
@@ -151,7 +170,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
         while True:
             e = target - x
             progress({"phase": "pulses", "error_m": e, "pulses": pulses})
-            if abs(e) <= plan.tolerance_m:
+            if abs(e) + plan.guard_m <= plan.tolerance_m:
                 stop_reason = "within_tolerance"
                 break
             if pulses >= plan.max_pulses:
@@ -178,6 +197,8 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
         "pulses": pulses,
         "settle_time_s": float(stage.now() - t_start),
         "stop_reason": stop_reason,
+        "tolerance_m": plan.tolerance_m,
+        "reading_uncertainty_m": plan.guard_m,
         "p_phase": p_phase,
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
     }

@@ -80,6 +80,9 @@ def parse(value: object, dimension: str) -> float:
                             f"{_example(dimension)})")
         number, unit = float(m.group(1)), m.group(2)
         table = _TABLE[dimension]
+        if unit == "":
+            # a bare number is SI (YAML reads 1e-3 without a dot as a string)
+            table = {"": 1.0}
         if unit not in table:
             other = [d for d, t in _TABLE.items() if unit in t and d != dimension]
             hint = f" ({unit!r} is a {other[0]})" if other else ""

@@ -1,7 +1,8 @@
 # The paper's stage reduced to the pure macro model of eqs. (1) and (3):
-# mass, static/Coulomb/viscous friction only.  No pre-sliding, no scatter, no sensor noise
-# (the interferometer still quantises to its 10 nm resolution).  A pulse on this stage must
-# agree with eq. (3); nanopos's tests check it.
+# mass, static/Coulomb/viscous friction only.  No pre-sliding, no scatter, no sensor noise,
+# and an ideal reading (resolution 0): this profile checks the model against the closed form,
+# not the sensor.  A 20 ms pulse moves 115 nm, which a 10 nm quantiser alone would misread by
+# up to 4 %.  A pulse on this stage must agree with eq. (3); nanopos's tests check it.
 name: paper-macro
 description: Pure macro model of the paper's stage (eqs. 1 and 3).
 mass: 0.723 Gg
@@ -22,7 +23,7 @@ drive:
   efficiency: 0.9
   max_voltage: 24 V
 sensor:
-  resolution: 10 nm
+  resolution: 0 nm       # ideal reading
   noise_rms: 0 nm
   sample_rate: 1 kHz
 limits:

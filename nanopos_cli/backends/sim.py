@@ -74,7 +74,7 @@ class SimStage(Stage):
         return self.sensor.measure(np.full(n, self.plant.xs), t)
 
     def _read_position_impl(self, n_avg: int) -> float:
-        return float(np.mean(self._samples(n_avg)))
+        return self.sensor.block(self.plant.xs, self.plant.t, n_avg)[0]
 
     def _read_electrical_impl(self):
         return self.motor.current_A, self.motor.voltage_V
@@ -102,10 +102,9 @@ class SimStage(Stage):
                 taken = plant.step(f, dt)
                 self._force = f
                 self._check_travel()
-            xs = self._samples(block)
-            last_mean = float(xs.mean())
+            last_mean, last = self.sensor.block(plant.xs, plant.t, block)
             if rec is not None:
-                rec.add(plant.t, float(xs[-1]), plant.xs, self._force, motor.current_A,
+                rec.add(plant.t, last, plant.xs, self._force, motor.current_A,
                         motor.voltage_V)
             if settle is not None:
                 means.append((plant.t, last_mean))
@@ -135,7 +134,7 @@ class SimStage(Stage):
         self.motor.force_mode(0.0, self.plant.v)
         rested = True
         if settle is not None:
-            rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.05,
+            rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.1,
                                       settle=settle)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1, {"force_N": force_N, "width_s": width_s})
@@ -146,12 +145,14 @@ class SimStage(Stage):
         x0 = self._read_position_impl(20)
         dt = 1.0 / rate_Hz
         t_end = plant.t + timeout_s
-        window: list[tuple[float, float]] = []
+        window: list[float] = []
+        n_window = max(2, int(round(settle.window_s / dt)))
+        check_every = max(1, int(round(0.05 / dt)))
         rested = False
         record_every = max(1, int(round(0.01 / dt)))
         k = 0
         while plant.t < t_end:
-            xm = float(self._samples(1)[0])
+            xm = self.sensor.scalar(plant.xs, plant.t)
             f = max(-max_force, min(max_force, gain * (target_m - xm)))
             motor.force_mode(f, plant.v)
             self._force = f
@@ -160,19 +161,19 @@ class SimStage(Stage):
             k += 1
             if k % record_every == 0:
                 rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
-            window.append((plant.t, xm))
-            t0 = plant.t - settle.window_s
-            while len(window) > 1 and window[1][0] <= t0 + 1e-9:
-                window.pop(0)
-            if plant.mode == "stick" and window[0][0] <= t0 + 1e-9:
-                vals = [m for _, m in window]
-                # single samples carry noise: compare the means of the window's two halves
-                h = len(vals) // 2
-                if abs(sum(vals[h:]) / (len(vals) - h) - sum(vals[:h]) / max(h, 1)) <= \
-                        settle.tol_m and max(vals) - min(vals) <= settle.tol_m + \
-                        8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m:
-                    rested = True
-                    break
+            window.append(xm)
+            if k % check_every or plant.mode != "stick" or len(window) < n_window:
+                if len(window) > n_window:
+                    del window[:len(window) - n_window]
+                continue
+            del window[:len(window) - n_window]
+            # single samples carry noise: compare the means of the window's two halves
+            h = n_window // 2
+            first, second = sum(window[:h]) / h, sum(window[h:]) / (n_window - h)
+            if abs(second - first) <= settle.tol_m and max(window) - min(window) <= \
+                    settle.tol_m + 8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m:
+                rested = True
+                break
         self._stop_impl()
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1, {"target_m": target_m})
@@ -187,7 +188,7 @@ class SimStage(Stage):
     def _settle_impl(self, settle) -> OpResult:
         rec = _Recorder()
         x0 = self._read_position_impl(20)
-        rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.05, settle=settle)
+        rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.1, settle=settle)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1)
 

@@ -19,7 +19,8 @@ Why this one:
   the slide springs back after a short pulse (only slipped elements and the plastic part stay),
   so the small-move law is steeper than t^2 (about t^4 below ~100 nm on the paper stage), and
   a secant on b alone oscillates there; with two pulses of different widths p is measured.
-Robustness: b above a floor, p kept in [1.5, 6]; a pulse that moved (almost) nothing or went
+Robustness: b above a floor, p kept in [1.5, 4.5] (what a clip removes from p goes into
+ln b, so the model still passes through the latest point); a pulse that moved (almost) nothing or went
 backwards, because the contact only deformed and sprang back, counts as a quarter of the
 predicted move, so the width grows instead of repeating a useless pulse; moves within the dead
 zone are not used otherwise; P is bounded.  With per_direction, a direction's first pulse
@@ -56,6 +57,7 @@ class AdaptivePulseWidth:
     adapt: bool = True
     exponent_prior_sd: float = 0.7
     t_ref_s: float = 0.02
+    exponent_bounds: tuple = (1.5, 4.5)
     theta_: dict = field(default_factory=dict)
     P_: dict = field(default_factory=dict)
     history_: list = field(default_factory=list)
@@ -127,7 +129,11 @@ class AdaptivePulseWidth:
             # bound P (no wind-up), keep p physical and b above its floor
             P = np.minimum(P, self._P0() * 4) if np.all(np.diag(P) > self._P0().diagonal() * 4) \
                 else P
-            th[1] = min(max(th[1], 1.5), 6.0)
+            p_free = th[1]
+            th[1] = min(max(th[1], self.exponent_bounds[0]), self.exponent_bounds[1])
+            # what the clip took from p goes back into ln b, so the model still passes
+            # through the latest measurement
+            th[0] += (p_free - th[1]) * phi[1]
             floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
             th[0] = max(th[0], floor)
             self.theta_[k], self.P_[k] = th, P

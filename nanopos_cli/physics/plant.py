@@ -46,7 +46,7 @@ class PlantParams:
     micro_scatter: float = 0.0
     max_slip_step_s: float = 5e-3       # slip steps with position-dependent forces
     max_stick_step_s: float = 0.1       # spring-back steps (omega dt ~ 0.18, exact linear part)
-    max_slip_travel_m: float = 1e-6     # and at most this far per slip step
+    max_slip_travel_m: float = 2e-6     # and at most this far per slip step
 
     @property
     def smooth(self) -> bool:
@@ -98,13 +98,23 @@ class Plant:
         self._x_ref = x0_m     # the pre-sliding bank is fed x - x_ref
         self._micro_key: tuple[float, float] | None = None
         self._micro_val = 1.0
+        self._ff_key: tuple[float, float] | None = None
+        self._ff_val = 1.0
+        # no friction state can hold less than this: a smaller force never breaks away
+        pp = params.effects.position_periodic
+        self._static_min = params.friction.static_N * (1 - params.macro_scatter) * (
+            1 - (pp.amplitude if pp else 0.0))
 
     # ---- forces ------------------------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:
+        key = (x, t)
+        if key == self._ff_key:
+            return self._ff_val
         f = self.var.macro(x, t)
         pp = self.p.effects.position_periodic
         if pp is not None:
             f *= pp.friction_factor(x)
+        self._ff_key, self._ff_val = key, f
         return f
 
     def external_force(self, x: float) -> float:
@@ -142,9 +152,7 @@ class Plant:
         ps = self.ps
         if ps is None or not self._in_contact():
             return 0.0
-        import numpy as np
-        sticking = (np.abs(ps.z) < ps.d * (1 - 1e-9)) | (ps.z * direction < 0)
-        return self._micro() * float(ps.k[sticking].sum())
+        return self._micro() * ps.tangent_for(direction)
 
     def is_quiet(self) -> bool:
         """Stuck, not moving, no force in the contact: nothing changes until the force does."""
@@ -163,7 +171,7 @@ class Plant:
         M, c = p.mass_kg, p.friction.viscous_Ns_per_m
         drive = force_N + self.external_force(self.x)
         if self.mode == STICK:
-            if abs(drive) > self.static_friction():
+            if abs(drive) > self._static_min and abs(drive) > self.static_friction():
                 self.mode, self.direction = SLIP, math.copysign(1.0, drive)
                 self.breakaways += 1
             elif self.is_quiet():

@@ -95,11 +95,28 @@ class PreSliding:
     def __post_init__(self) -> None:
         self.k, self.d = _elements(self.params)
         self.z = np.zeros_like(self.k)
+        self._d_in = self.d * (1 - 1e-9)
+        self._neg_d = -self.d
+        self._k_sum = float(self.k.sum())
+        self._force: float | None = 0.0
+        self._tangent: dict = {}
 
     # -- elastic bank -----------------------------------------------------------------
     def elastic_force(self) -> float:
         """sigma of the elastic bank, N."""
-        return float(self.k @ self.z)
+        if self._force is None:
+            self._force = float(self.k @ self.z)
+        return self._force
+
+    def tangent_for(self, direction: float) -> float:
+        """Stiffness of the elements that stick for a small move in ``direction``, N/m."""
+        t = self._tangent.get(direction)
+        if t is None:
+            z = self.z
+            # an element sticks unless it sits at its slip limit on the side it moves towards
+            at_limit = (z >= self._d_in) if direction > 0 else (z <= -self._d_in)
+            t = self._tangent[direction] = self._k_sum - float(self.k @ at_limit)
+        return t
 
     def force_if_moved(self, dxe: float) -> float:
         """Bank force after a further elastic displacement dxe, without changing state."""
@@ -120,8 +137,11 @@ class PreSliding:
         if dx != 0.0:
             z = self.z
             z += dx
-            np.clip(z, -self.d, self.d, out=z)
+            np.minimum(z, self.d, out=z)
+            np.maximum(z, self._neg_d, out=z)
             self.xe_last = xe
+            self._force = None
+            self._tangent = {}
 
     def creep(self, dt_s: float) -> bool:
         """Advance the plastic element by dt at the present sigma; True while it flows."""

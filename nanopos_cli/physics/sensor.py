@@ -32,6 +32,44 @@ class Interferometer:
         self._i += n
         return out
 
+    def _take(self, n: int) -> np.ndarray:
+        if self.p.noise_rms_m <= 0:
+            return None
+        if self._i + n > self._buf.size:
+            self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
+            self._i = 0
+        out = self._buf[self._i:self._i + n]
+        self._i += n
+        return out
+
+    def scalar(self, true_m: float, t_s: float) -> float:
+        """One reading of a true position at time t."""
+        x = true_m
+        if self.p.noise_rms_m > 0:
+            if self._i >= self._buf.size:
+                self._buf = self.rng.normal(0.0, self.p.noise_rms_m, 4096)
+                self._i = 0
+            x += float(self._buf[self._i])
+            self._i += 1
+        if self.drift_fn is not None:
+            x += float(self.drift_fn(t_s))
+        q = self.p.resolution_m
+        return round(x / q) * q if q > 0 else x
+
+    def block(self, true_m: float, t_s: float, n: int) -> tuple[float, float]:
+        """(mean, last) of n consecutive readings of a position that is still over the block."""
+        noise = self._take(n)
+        off = true_m + (float(self.drift_fn(t_s)) if self.drift_fn is not None else 0.0)
+        q = self.p.resolution_m
+        if noise is None:
+            v = round(off / q) * q if q > 0 else off
+            return v, v
+        if q > 0:
+            r = np.rint((noise + off) * (1.0 / q))
+            return float(r.mean()) * q, float(r[-1]) * q
+        x = noise + off
+        return float(x.mean()), float(x[-1])
+
     def measure(self, true_m: np.ndarray, t_s: np.ndarray) -> np.ndarray:
         """Measured positions for true positions at times t (arrays of equal length)."""
         x = np.asarray(true_m, dtype=float) + self._noise(np.size(true_m))

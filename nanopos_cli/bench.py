@@ -1,0 +1,59 @@
+"""Speed of the simulator: simulated seconds per wall second, and pulses per second.
+
+Workload per model (integrated = the paper stage with pre-sliding, scatter and noise; macro =
+paper-macro): a pulse train (widths 5 to 200 ms, alternating direction, each followed by rest
+detection), a 10 um positioning run (P phase then pulses), and a 10-minute hold below F_s.
+"""
+
+from __future__ import annotations
+
+import time
+
+from nanopos_cli.backends.base import Settle
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.runner import plan_position, run_position
+from nanopos_cli.specs import PositionSpec, load_profile
+
+WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+
+
+def _workload(profile_name: str, repeats: int, seed: int) -> dict:
+    profile = load_profile(profile_name).model
+    amp = 1.25 * profile.friction.static
+    stage = open_stage(profile, "sim", seed)
+    t0_sim, t0 = stage.now(), time.perf_counter()
+    n = 0
+    for r in range(repeats):
+        for i, w in enumerate(WIDTHS_S):
+            sign = 1.0 if (i + r) % 2 == 0 else -1.0
+            stage.pulse(sign * amp, w, Settle(window_s=1.0, tol_m=4e-9, timeout_s=30.0))
+            n += 1
+    pulse_wall = time.perf_counter() - t0
+    pulse_sim = stage.now() - t0_sim
+    spec = PositionSpec(target=stage.read_position(20) + 10e-6, start=0.0)
+    plan = plan_position(spec, profile)
+    t1, s1 = time.perf_counter(), stage.now()
+    run_position(plan, stage)
+    pos_wall, pos_sim = time.perf_counter() - t1, stage.now() - s1
+    t2, s2 = time.perf_counter(), stage.now()
+    stage.hold_force(0.5 * profile.friction.static, 600.0, record_dt_s=0.1)
+    hold_wall, hold_sim = time.perf_counter() - t2, stage.now() - s2
+    wall = pulse_wall + pos_wall + hold_wall
+    sim = pulse_sim + pos_sim + hold_sim
+    return {"simulated_s": sim, "wall_s": wall, "realtime_factor": sim / wall,
+            "pulses": n, "pulses_per_second": n / pulse_wall,
+            "realtime_factor_pulses": pulse_sim / pulse_wall,
+            "realtime_factor_position": pos_sim / pos_wall,
+            "realtime_factor_hold": hold_sim / hold_wall}
+
+
+def run_bench(repeats: int = 5, seed: int = 0) -> dict:
+    integ = _workload("paper", repeats, seed)
+    macro = _workload("paper-macro", repeats, seed)
+    return {
+        "realtime_factor_integrated": integ["realtime_factor"],
+        "realtime_factor_macro": macro["realtime_factor"],
+        "pulses_per_second_integrated": integ["pulses_per_second"],
+        "pulses_per_second_macro": macro["pulses_per_second"],
+        "integrated": integ, "macro": macro, "repeats": repeats,
+    }

@@ -1,0 +1,287 @@
+"""nanopos command line.  Each command: parse options, call the library, render, map errors."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from nanopos_cli import __version__
+from nanopos_cli.errors import NanoposError, SpecError, UnitError
+from nanopos_cli.units import parse
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode="markdown",
+                  help="nanopos: nanometre positioning of friction-limited stages.\n\n"
+                       "Example: `nanopos position --target 10um`")
+
+SPEC_HELP = "Experiment spec (YAML). Default: the shipped example for this command."
+STAGE_HELP = "Stage profile: a name under experiments/stages/ (paper, paper-macro) or a path."
+JSON_HELP = "Print the summary as JSON on stdout (human output goes to stderr)."
+OUT_HELP = "Directory under which the run directory is written (default: the spec's, data/runs)."
+
+
+def _version(value: bool):
+    if value:
+        typer.echo(f"nanopos {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
+    pass
+
+
+def _quantity(value: str | None, dimension: str, option: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        return parse(value, dimension)
+    except UnitError as exc:
+        raise SpecError(str(exc), field=option) from None
+
+
+def _common(spec, stage, seed, backend, out, plot=None):
+    upd = {}
+    if seed is not None:
+        upd["seed"] = seed
+    if backend is not None:
+        upd["backend"] = backend
+    if out is not None or plot is not None:
+        o = spec.output
+        upd["output"] = o.model_copy(update={k: v for k, v in
+                                             (("dir", out), ("plot", plot)) if v is not None})
+    return spec.model_copy(update=upd)
+
+
+def _resolved(spec, profile) -> dict:
+    return {"spec": spec.model_dump(mode="json", by_alias=True),
+            "stage_profile": profile.model_dump(mode="json", by_alias=True)}
+
+
+# ---- validate ---------------------------------------------------------------------------
+@app.command(help="Check a spec or stage profile; print it resolved in SI units, or the error.\n\n"
+                  "Example: `nanopos validate experiments/position.yaml`")
+def validate(path: Path = typer.Argument(..., help="Spec or stage-profile YAML file."),
+             json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.specs import StageProfile, stage_of, validate_file
+    loaded = validate_file(path)
+    model = loaded.model
+    out = {"file": str(path), "valid": True, "sha256": loaded.sha256,
+           "resolved": model.model_dump(mode="json", by_alias=True)}
+    if not isinstance(model, StageProfile):
+        profile, prov = stage_of(model)
+        out["stage_profile"] = profile.model_dump(mode="json", by_alias=True)
+        out["stage_provenance"] = prov
+    if json_out:
+        render.emit_json(out)
+    else:
+        import yaml
+        render.err.print(f"[green]valid[/]: {path} (sha256 {loaded.sha256[:12]})")
+        sys.stdout.write(yaml.safe_dump(out["resolved"], sort_keys=False))
+
+
+# ---- pulse ------------------------------------------------------------------------------
+@app.command(help="One force pulse from rest; the displacement beside eqs. (2) and (3).\n\n"
+                  "Example: `nanopos pulse --width 200ms --stage paper-macro`")
+def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200ms".'),
+          amplitude: Optional[str] = typer.Option(
+              None, help='Amplitude: a force ("342.5N") or a multiple of F_s ("1.25Fs").'),
+          spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+          stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+          seed: Optional[int] = typer.Option(None, help="Random seed of the simulator."),
+          backend: Optional[str] = typer.Option(None, help="sim (default)."),
+          out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+          plot: Optional[bool] = typer.Option(None, "--plot/--no-plot", help="Write pulse.png."),
+          json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.runner import run_pulse
+    from nanopos_cli.specs import force_value, load_spec, stage_of
+    loaded = load_spec(spec_path, "pulse")
+    spec = _common(loaded.model, stage, seed, backend, out, plot)
+    upd = {}
+    w = _quantity(width, "time", "--width")
+    if w is not None:
+        upd["width"] = w
+    if amplitude is not None:
+        upd["amplitude"] = amplitude
+    spec = spec.model_copy(update=upd)
+    profile, prov = stage_of(spec, stage)
+    amp = force_value(spec.amplitude, profile, "--amplitude")
+    st = open_stage(profile, spec.backend, spec.seed)
+    st.limits.check_force(amp, "pulse amplitude")
+    st.limits.check_width(spec.width)
+    with RunWriter(spec.output.dir, "pulse", spec_text=loaded.text if spec_path else None,
+                   resolved=_resolved(spec, profile) | {"provenance": prov},
+                   identity=st.identity, seed=spec.seed, formats=tuple(spec.output.formats)) as rw:
+        summary = run_pulse(spec, profile, rw.append, st)
+        summary["run_dir"] = str(rw.dir)
+        rw.finish(summary)
+    if spec.output.plot:
+        from nanopos_cli.plots import plot_pulse
+        summary["plots"] = [str(p) for p in plot_pulse(rw.dir)]
+    if json_out:
+        render.emit_json(summary)
+    else:
+        render.pulse_report(summary)
+        render.err.print(f"run: {rw.dir}")
+
+
+# ---- position ---------------------------------------------------------------------------
+@app.command(help="Closed-loop positioning: P control, then adaptive pulse width.\n\n"
+                  "Example: `nanopos position --target 10um` or, for statistics over seeds, "
+                  "`nanopos position --target 1mm --runs 200 --controller all`")
+def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um", "1mm".'),
+             from_: Optional[str] = typer.Option(None, "--from", help='Start position (sim).'),
+             controller: Optional[str] = typer.Option(
+                 None, help="adaptive (default), p, fixed-pulse, or all (with --runs)."),
+             runs: Optional[int] = typer.Option(None, help="Monte Carlo over N seeds."),
+             tolerance: Optional[str] = typer.Option(None, help='Stop tolerance, e.g. "10nm".'),
+             spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+             stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+             seed: Optional[int] = typer.Option(None, help="Seed (first seed with --runs)."),
+             backend: Optional[str] = typer.Option(None, help="sim (default)."),
+             workers: Optional[int] = typer.Option(None, help="Processes for --runs "
+                                                              "(default: all cores)."),
+             out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+             plot: Optional[bool] = typer.Option(None, "--plot/--no-plot",
+                                                 help="Write PNG plots of the run."),
+             json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.runner import mc_statistics, monte_carlo, plan_position, run_position
+    from nanopos_cli.specs import load_spec, stage_of
+    loaded = load_spec(spec_path, "position")
+    spec = _common(loaded.model, stage, seed, backend, out, plot)
+    upd = {}
+    for key, val, dim, opt in (("target", target, "length", "--target"),
+                               ("start", from_, "length", "--from"),
+                               ("tolerance", tolerance, "length", "--tolerance")):
+        q = _quantity(val, dim, opt)
+        if q is not None:
+            upd[key] = q
+    if runs is not None:
+        if runs < 1:
+            raise SpecError("must be at least 1", field="--runs")
+        upd["runs"] = runs
+    controllers = None
+    if controller is not None:
+        allowed = ("adaptive", "p", "fixed-pulse")
+        if controller == "all":
+            controllers = list(allowed)
+        elif controller in allowed:
+            upd["controller"] = controller
+        else:
+            raise SpecError(f"unknown controller {controller!r} (adaptive, p, fixed-pulse, all)",
+                            field="--controller")
+    spec = spec.model_copy(update=upd)
+    controllers = controllers or [spec.controller]
+    profile, prov = stage_of(spec, stage)
+    for c in controllers:
+        plan_position(spec, profile, c)          # refused here, before anything moves
+    text = loaded.text if spec_path else None
+    resolved = _resolved(spec, profile) | {"provenance": prov, "controllers": controllers}
+    if spec.runs > 1 or len(controllers) > 1:
+        identity = {"backend": spec.backend, "stage": profile.name,
+                    "seeds": [spec.seed, spec.seed + spec.runs - 1]}
+        with RunWriter(spec.output.dir, "position", spec_text=text, resolved=resolved,
+                       identity=identity, seed=spec.seed,
+                       formats=tuple(spec.output.formats)) as rw:
+            t0 = time.perf_counter()
+            with render.progress_bar("positioning runs", spec.runs * len(controllers),
+                                     enabled=True) as prog:
+                results = monte_carlo(spec, profile, controllers, spec.runs, spec.seed,
+                                      workers, prog)
+            stats = mc_statistics(results)
+            rw.table("runs", results)
+            summary = {"target_m": spec.target, "runs": spec.runs, "seed0": spec.seed,
+                       "controllers": stats, "wall_s": time.perf_counter() - t0,
+                       "run_dir": str(rw.dir)}
+            summary.update(stats)
+            rw.finish(summary)
+        if spec.output.plot:
+            from nanopos_cli.plots import plot_mc
+            summary["plots"] = [str(p) for p in plot_mc(rw.dir)]
+        if json_out:
+            render.emit_json(summary)
+        else:
+            render.mc_report(stats, spec.target)
+            render.err.print(f"run: {rw.dir}")
+        return
+    plan = plan_position(spec, profile, controllers[0])
+    st = open_stage(profile, spec.backend, spec.seed, start_m=plan.start_m)
+    with RunWriter(spec.output.dir, "position", spec_text=text, resolved=resolved,
+                   identity=st.identity, seed=spec.seed, formats=tuple(spec.output.formats)) as rw:
+        t0 = time.perf_counter()
+        with render.live_status(enabled=not json_out) as status:
+            summary = run_position(plan, st, rw.append, status)
+        summary["wall_s"] = time.perf_counter() - t0
+        summary["run_dir"] = str(rw.dir)
+        rw.finish(summary)
+    if spec.output.plot:
+        from nanopos_cli.plots import plot_position
+        summary["plots"] = [str(p) for p in plot_position(rw.dir)]
+    if json_out:
+        render.emit_json(summary)
+    else:
+        render.position_report(summary)
+        render.err.print(f"run: {rw.dir}" + (f"  plot: {summary['plots'][0]}"
+                                            if summary.get("plots") else ""))
+
+
+# ---- bench ------------------------------------------------------------------------------
+@app.command(help="Measure the simulator's speed (simulated s per wall s, pulses per s).\n\n"
+                  "Example: `nanopos bench --repeats 5`")
+def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
+          json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.bench import run_bench
+    r = run_bench(repeats)
+    if json_out:
+        render.emit_json(r)
+        return
+    rows = []
+    for name in ("integrated", "macro"):
+        w = r[name]
+        rows.append((name, f"{w['realtime_factor']:.0f}", f"{w['realtime_factor_pulses']:.0f}",
+                     f"{w['realtime_factor_position']:.0f}", f"{w['realtime_factor_hold']:.0f}",
+                     f"{w['pulses_per_second']:.1f}", f"{w['simulated_s']:.0f}",
+                     f"{w['wall_s']:.2f}"))
+    render.table("simulator speed (simulated seconds per wall second)", rows,
+                 ("model", "overall", "pulses", "positioning", "hold", "pulses/s", "sim s",
+                  "wall s"))
+
+
+# ---- plot -------------------------------------------------------------------------------
+@app.command(help="Write the PNG plots of a run directory.\n\n"
+                  "Example: `nanopos plot data/runs/<run>`")
+def plot(run_dir: Path = typer.Argument(..., help="A run directory."),
+         json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.plots import plot_run
+    paths = [str(p) for p in plot_run(run_dir)]
+    if json_out:
+        render.emit_json({"plots": paths})
+    else:
+        for p in paths:
+            render.err.print(f"wrote {p}")
+
+
+def main() -> None:
+    try:
+        app()
+    except NanoposError as exc:
+        from nanopos_cli.cli.render import error_line
+        error_line(str(exc))
+        sys.exit(2)
+    except KeyboardInterrupt:
+        sys.stderr.write("nanopos: interrupted; the run directory keeps what was measured\n")
+        sys.exit(130)

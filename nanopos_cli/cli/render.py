@@ -1,0 +1,96 @@
+"""Everything the CLI shows a person (rich, on stderr) or a script (JSON, on stdout)."""
+
+from __future__ import annotations
+
+import sys
+from contextlib import contextmanager
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from nanopos_cli.results import dumps
+from nanopos_cli.units import format_si
+
+err = Console(stderr=True, highlight=False)
+
+
+def emit_json(obj) -> None:
+    sys.stdout.write(dumps(obj) + "\n")
+    sys.stdout.flush()
+
+
+def error_line(message: str) -> None:
+    err.print(f"[bold red]nanopos: error:[/] {message}", markup=True, soft_wrap=True)
+
+
+def si(v, unit, digits=4) -> str:
+    return "-" if v is None else format_si(v, unit, digits)
+
+
+def table(title: str, rows: list[tuple], headers: tuple) -> None:
+    t = Table(title=title, title_justify="left")
+    for h in headers:
+        t.add_column(h, justify="right" if h != headers[0] else "left")
+    for r in rows:
+        t.add_row(*[str(x) for x in r])
+    err.print(t)
+
+
+def pulse_report(s: dict) -> None:
+    rows = [("measured", si(s["displacement_m"], "m"), ""),
+            ("eq. (2)  X = b t^2", si(s["eq2_m"], "m"),
+             f"{(s['displacement_m'] / s['eq2_m'] - 1) * 100:+.3f} %"),
+            ("eq. (3)  exact macro", si(s["eq3_m"], "m"),
+             f"{(s['displacement_m'] / s['eq3_m'] - 1) * 100:+.3f} %")]
+    table(f"pulse {s['amplitude_N']:g} N x {si(s['width_s'], 's')} on {s['stage']}", rows,
+          ("", "displacement", "measured vs"))
+
+
+def position_report(s: dict) -> None:
+    rows = [("controller", s["controller"]), ("target", si(s["target_m"], "m")),
+            ("final error (measured)", si(s["final_error_m"], "m"))]
+    if "final_error_true_m" in s:
+        rows.append(("final error (true, sim)", si(s["final_error_true_m"], "m")))
+    rows += [("pulses after P phase", s["pulses"]), ("time to settle", si(s["settle_time_s"], "s")),
+             ("overshoot", si(s["overshoot_m"], "m")), ("stopped because", s["stop_reason"])]
+    if s.get("p_phase", {}).get("used"):
+        rows.append(("error after P phase", si(s["p_phase"].get("error_after_m"), "m")))
+    table("position", rows, ("", "value"))
+
+
+def mc_report(stats: dict, target_m: float) -> None:
+    rows = []
+    for name, st in stats.items():
+        rows.append((name, st["runs"], f"{st['success_rate_10nm'] * 100:.1f} %",
+                     f"{st['success_rate_20nm'] * 100:.1f} %",
+                     f"{st['error_p50_m'] * 1e9:.1f}", f"{st['error_p95_m'] * 1e9:.1f}",
+                     f"{st['error_max_m'] * 1e9:.1f}", f"{st['pulses_median']:g}",
+                     f"{st['pulses_p95']:g}", f"{st['settle_time_median_s']:.1f}"))
+    table(f"Monte Carlo, target {si(target_m, 'm')} (true final error)", rows,
+          ("controller", "runs", "<=10 nm", "<=20 nm", "p50 nm", "p95 nm", "max nm",
+           "pulses p50", "pulses p95", "settle p50 s"))
+
+
+@contextmanager
+def progress_bar(description: str, total: int, enabled: bool = True):
+    if not enabled:
+        yield lambda info: None
+        return
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=err, transient=False) as prog:
+        task = prog.add_task(description, total=total)
+        yield lambda info: prog.update(task, completed=info["done"])
+
+
+@contextmanager
+def live_status(enabled: bool = True):
+    """A one-line live status for a single run: phase, error, pulses."""
+    if not enabled:
+        yield lambda info: None
+        return
+    with err.status("starting") as status:
+        def update(info):
+            status.update(f"phase {info['phase']}: error {si(info['error_m'], 'm')}, "
+                          f"pulses {info['pulses']}")
+        yield update

@@ -1,0 +1,116 @@
+"""PNG plots of run records (matplotlib, Agg backend; no screen needed)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from nanopos_cli.errors import DataError
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_position(run_dir: str | Path) -> list[Path]:
+    """Position vs time with the target band (the paper's Fig. 11), pulses marked."""
+    from nanopos_cli.results import read_samples
+    d = Path(run_dir)
+    summary = json.loads((d / "summary.json").read_text())
+    df = read_samples(d)
+    plt = _plt()
+    target = summary["target_m"]
+    tol = summary.get("tolerance_m", 10e-9)
+    fig, (ax, axz) = plt.subplots(2, 1, figsize=(8, 6.5), constrained_layout=True)
+    t = df["time_s"] - df["time_s"].iloc[0]
+    for a, zoom in ((ax, False), (axz, True)):
+        ref = target if zoom else 0.0
+        scale = 1e9 if zoom else 1e6
+        unit = "nm" if zoom else "um"
+        a.plot(t, (df["position_m"] - ref) * scale, lw=0.8, label="measured")
+        if "position_true_m" in df and df["position_true_m"].notna().any():
+            a.plot(t, (df["position_true_m"] - ref) * scale, lw=0.8, alpha=0.7, label="true (sim)")
+        a.axhspan((target - tol - ref) * scale, (target + tol - ref) * scale, color="g",
+                  alpha=0.2, label=f"target +-{tol * 1e9:g} nm")
+        a.axhspan((target - 2 * tol - ref) * scale, (target + 2 * tol - ref) * scale, color="g",
+                  alpha=0.08)
+        if "phase" in df:
+            for _, g in df[df["phase"] == "pulse"].groupby("pulse_index"):
+                a.axvline(t[g.index[0]], color="k", lw=0.4, alpha=0.4)
+        a.set_xlabel("time (s)")
+        a.set_ylabel(f"position - target ({unit})" if zoom else f"position ({unit})")
+        a.grid(alpha=0.3)
+    axz.set_ylim(-120, 120)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"{summary['controller']} to {target * 1e6:g} um: final error "
+                 f"{summary.get('final_error_true_m', summary['final_error_m']) * 1e9:.1f} nm, "
+                 f"{summary['pulses']} pulses, stop: {summary['stop_reason']}")
+    out = d / "position.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
+def plot_pulse(run_dir: str | Path) -> list[Path]:
+    from nanopos_cli.results import read_samples
+    d = Path(run_dir)
+    summary = json.loads((d / "summary.json").read_text())
+    df = read_samples(d)
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    ax.plot(df["time_s"], df["position_m"] * 1e6, lw=0.8, label="measured")
+    if "position_true_m" in df:
+        ax.plot(df["time_s"], df["position_true_m"] * 1e6, lw=0.8, alpha=0.7, label="true (sim)")
+    ax.axhline(summary["eq3_m"] * 1e6, color="r", ls="--", lw=0.8, label="eq. (3)")
+    ax.axhline(summary["eq2_m"] * 1e6, color="m", ls=":", lw=0.8, label="eq. (2)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position (um)")
+    ax.set_title(f"pulse {summary['amplitude_N']:g} N x {summary['width_s'] * 1e3:g} ms")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    out = d / "pulse.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
+def plot_mc(run_dir: str | Path) -> list[Path]:
+    import pandas as pd
+    d = Path(run_dir)
+    p = d / "runs.parquet" if (d / "runs.parquet").exists() else d / "runs.csv"
+    df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for name, g in df.groupby("controller", sort=False):
+        err = (g["final_error_true_m"] if "final_error_true_m" in g else g["final_error_m"]).abs()
+        a.hist(err * 1e9, bins=40, alpha=0.6, label=name, range=(0, max(50, err.max() * 1e9)))
+        b.hist(g["pulses"], bins=range(0, int(g["pulses"].max()) + 2), alpha=0.6, label=name)
+    a.axvline(10, color="k", lw=0.8)
+    a.axvline(20, color="k", lw=0.8, ls="--")
+    a.set_xlabel("|final error| (nm)")
+    a.set_ylabel("runs")
+    b.set_xlabel("pulses after the P phase")
+    a.legend()
+    b.legend()
+    out = d / "monte_carlo.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
+def plot_run(run_dir: str | Path) -> list[Path]:
+    d = Path(run_dir)
+    meta_p = d / "metadata.json"
+    if not meta_p.exists():
+        raise DataError(f"{d}: not a run directory (no metadata.json)")
+    meta = json.loads(meta_p.read_text())
+    cmd = meta.get("command")
+    if cmd == "position":
+        return plot_mc(d) if (d / "runs.csv").exists() or (d / "runs.parquet").exists() \
+            else plot_position(d)
+    if cmd == "pulse":
+        return plot_pulse(d)
+    raise DataError(f"{d}: no plot for runs of {cmd!r}")

@@ -1,0 +1,109 @@
+"""Every command: --help with an example, --json for scripts, records on disk."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+COMMANDS = ["validate", "pulse", "position", "bench", "plot"]
+
+
+def nanopos(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_help_has_example(cmd):
+    r = nanopos(cmd, "--help")
+    assert r.returncode == 0
+    assert "Example" in r.stdout and "nanopos " + cmd in r.stdout
+
+
+def test_version():
+    from nanopos_cli import __version__
+    r = nanopos("--version")
+    assert r.returncode == 0 and __version__ in r.stdout
+
+
+def test_pulse_json_paper_macro(tmp_path):
+    r = nanopos("pulse", "--width", "200ms", "--stage", "paper-macro", "--json",
+                "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    for key in ("displacement_m", "eq2_m", "eq3_m"):
+        assert key in s
+    assert s["displacement_m"] == pytest.approx(s["eq3_m"], rel=5e-3)
+    assert s["eq2_m"] == pytest.approx(11.874e-6, rel=1e-3)
+
+
+def test_position_json_and_record(tmp_path):
+    r = nanopos("position", "--target", "10um", "--json", "--out", str(tmp_path), "--plot")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    for key in ("final_error_m", "final_error_true_m", "pulses", "settle_time_s", "stop_reason"):
+        assert key in s
+    assert s["stop_reason"] == "within_tolerance"
+    assert abs(s["final_error_true_m"]) <= 20e-9
+    run = tmp_path / s["run_dir"].split("/")[-1]
+    names = {p.name for p in run.iterdir()}
+    assert {"spec.resolved.json", "metadata.json", "samples.csv", "samples.parquet",
+            "summary.json", "position.png"} <= names
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["status"] == "ok" and meta["seed"] == 0 and meta["backend"]["backend"] == "sim"
+    import pandas as pd
+    df = pd.read_parquet(run / "samples.parquet")
+    assert {"time_s", "position_m", "position_true_m", "force_N", "phase", "pulse_index",
+            "width_s", "b_estimate"} <= set(df.columns)
+    assert len(df) == meta["rows"] > 100
+
+
+def test_position_runs_json(tmp_path):
+    r = nanopos("position", "--target", "10um", "--runs", "3", "--controller", "all", "--json",
+                "--out", str(tmp_path), "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    for name in ("adaptive", "p", "fixed-pulse"):
+        for key in ("success_rate_10nm", "success_rate_20nm", "pulses_median",
+                    "settle_time_median_s"):
+            assert key in s[name]
+    assert s["p"]["success_rate_20nm"] < s["adaptive"]["success_rate_20nm"]
+
+
+def test_target_beyond_travel_refused_nothing_written(tmp_path):
+    r = nanopos("position", "--target", "6mm", "--out", str(tmp_path / "runs"))
+    assert r.returncode == 2 and "outside the travel" in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_force_beyond_limit_refused(tmp_path):
+    r = nanopos("pulse", "--amplitude", "2kN", "--out", str(tmp_path / "runs"))
+    assert r.returncode == 2 and "force limit" in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_bad_option_unit(tmp_path):
+    r = nanopos("position", "--target", "10 ms", "--out", str(tmp_path / "runs"))
+    assert r.returncode == 2 and "--target" in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_validate_json():
+    from nanopos_cli.specs import packaged_experiments
+    r = nanopos("validate", str(packaged_experiments() / "position.yaml"), "--json")
+    assert r.returncode == 0
+    s = json.loads(r.stdout)
+    assert s["valid"] and s["resolved"]["target"] == 1e-05
+    assert s["stage_profile"]["friction"]["static"] == 274.0
+
+
+def test_runs_from_any_directory(tmp_path):
+    r = nanopos("pulse", "--json", "--out", str(tmp_path), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+
+
+def test_bench_json_keys():
+    from nanopos_cli.bench import run_bench
+    r = run_bench(repeats=1)
+    assert r["realtime_factor_integrated"] > 0 and r["realtime_factor_macro"] > 0
+    assert r["pulses_per_second_integrated"] > 0

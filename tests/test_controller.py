@@ -1,0 +1,93 @@
+"""The controllers on the simulator: adaptive beats fixed b and P control."""
+import math
+
+import pytest
+
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.control.adaptive import AdaptivePulseWidth
+from nanopos_cli.errors import LimitError
+from nanopos_cli.physics import pulse as closed
+from nanopos_cli.runner import plan_position, position_once, run_position
+from nanopos_cli.specs import PositionSpec
+
+
+def _plant_eq3(b_true_scale=1.0):
+    """A plant that moves exactly eq. (3) with Coulomb friction scaled (a wrong preset)."""
+    def move(width, force):
+        return closed.eq3_displacement(force, width, 0.723e6, 152 * b_true_scale, 967167)
+    return move
+
+
+@pytest.mark.parametrize("scale", [0.7, 1.0, 1.4])
+def test_adaptive_converges_on_eq3_plant(scale):
+    move = _plant_eq3(scale)
+    ctrl = AdaptivePulseWidth(b0=closed.b_coefficient(342.5, 0.723e6, 152), amplitude_N=342.5)
+    x, target = 0.0, 2e-6
+    for k in range(12):
+        e = target - x
+        if abs(e) < 5e-9:
+            break
+        cmd = ctrl.command(e)
+        d = move(cmd.width_s, cmd.force_N)
+        ctrl.update(cmd, d)
+        x += d
+    assert abs(target - x) < 5e-9 and k <= 6
+
+
+def test_fixed_b_is_slower_with_a_wrong_preset():
+    move = _plant_eq3(1.4)     # b about 0.6 of the preset: under-shoots every time
+    def pulses(adapt):
+        ctrl = AdaptivePulseWidth(b0=closed.b_coefficient(342.5, 0.723e6, 152),
+                                  amplitude_N=342.5, adapt=adapt)
+        x = 0.0
+        for k in range(40):
+            e = 2e-6 - x
+            if abs(e) < 5e-9:
+                return k
+            cmd = ctrl.command(e)
+            d = move(cmd.width_s, cmd.force_N)
+            ctrl.update(cmd, d)
+            x += d
+        return 40
+    assert pulses(True) < pulses(False)
+
+
+def test_spring_back_pulse_grows_width():
+    ctrl = AdaptivePulseWidth(b0=3e-4, amplitude_N=342.5)
+    c1 = ctrl.command(50e-9)
+    ctrl.update(c1, 0.0)          # the contact only deformed and sprang back
+    c2 = ctrl.command(50e-9)
+    assert c2.width_s > c1.width_s
+
+
+@pytest.mark.parametrize("target", [10e-6, 1e-3])
+def test_adaptive_reaches_tolerance_on_paper_stage(paper, target):
+    r = position_once(PositionSpec(target=target), paper, seed=2)
+    assert r["stop_reason"] == "within_tolerance"
+    assert abs(r["final_error_true_m"]) <= 10e-9
+    assert r["p_phase"]["used"]
+
+
+def test_p_control_alone_stalls_with_steady_error(paper):
+    r = position_once(PositionSpec(target=10e-6), paper, seed=2, controller="p")
+    assert r["stop_reason"] == "p_rest"
+    assert abs(r["final_error_true_m"]) > 50e-9          # far outside the 20 nm band
+    assert abs(r["final_error_true_m"]) < 1.2 * paper.friction.static / 1e8 + 2e-6
+
+
+def test_target_beyond_travel_refused_before_anything_moves(paper):
+    with pytest.raises(LimitError, match="outside the travel"):
+        plan_position(PositionSpec(target=6e-3), paper)
+    stage = open_stage(paper, "sim")
+    with pytest.raises(LimitError):
+        stage.p_move(-7e-3, 1e8, 600)
+    assert stage.true_position() == 0.0 and stage.now() == 0.0
+    with pytest.raises(LimitError):
+        stage.pulse(5000.0, 0.01)
+    assert stage.now() == 0.0
+
+
+def test_amplitude_below_static_friction_refused(paper):
+    spec = PositionSpec(target=10e-6, adaptive={"amplitude": "0.9 Fs"})
+    with pytest.raises(LimitError, match="never break away"):
+        plan_position(spec, paper)

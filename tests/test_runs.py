@@ -1,0 +1,32 @@
+"""Run records keep provenance, and an interrupted run keeps what it measured."""
+import json
+
+import numpy as np
+import pytest
+
+from nanopos_cli.results import RunWriter, recover, read_samples
+
+
+def test_interrupted_run_keeps_journal(tmp_path):
+    with pytest.raises(RuntimeError):
+        with RunWriter(tmp_path, "test", spec_text="kind: x\n", resolved={"a": 1},
+                       identity={"backend": "sim"}, seed=1) as rw:
+            rw.append({"time_s": np.arange(5.0), "position_m": np.zeros(5)})
+            raise RuntimeError("cable pulled")
+    run = next(tmp_path.iterdir())
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["status"] == "error" and "cable pulled" in meta["error"] and meta["rows"] == 5
+    assert (run / "spec.yaml").read_text() == "kind: x\n"
+    assert len(read_samples(run / "samples.csv")) == 5
+    assert len(read_samples(recover(run))) == 5
+
+
+def test_finished_run_has_parquet_and_summary(tmp_path):
+    with RunWriter(tmp_path, "test", spec_text=None, resolved={}, identity={}, seed=None) as rw:
+        rw.append({"time_s": np.arange(3.0), "phase": np.array(["a", "b", "c"], dtype=object)})
+        rw.finish({"x_m": 1.0, "nan": float("nan")})
+    run = next(tmp_path.iterdir())
+    df = read_samples(run)
+    assert list(df["phase"]) == ["a", "b", "c"]
+    s = json.loads((run / "summary.json").read_text())
+    assert s == {"x_m": 1.0, "nan": None}

@@ -12,7 +12,7 @@ from rich.table import Table
 from nanopos_cli.results import dumps
 from nanopos_cli.units import format_si
 
-err = Console(stderr=True, highlight=False)
+err = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
 
 
 def emit_json(obj) -> None:

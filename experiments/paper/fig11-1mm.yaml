@@ -1,0 +1,14 @@
+# Fig. 11 (1 mm): P control alone vs the adaptive pulse-width scheme, on the simulated paper
+# stage with its default friction scatter, pre-sliding and sensor noise.
+#   single run and plot:  nanopos position --spec experiments/paper/fig11-1mm.yaml --plot
+#   statistics:           nanopos position --spec experiments/paper/fig11-1mm.yaml \
+#                            --runs 200 --controller all
+kind: position
+stage: paper
+seed: 1000
+target: 1 mm
+start: 0 um
+controller: adaptive
+output:
+  dir: data/runs
+  plot: true

@@ -47,6 +47,18 @@ def _workload(profile_name: str, repeats: int, seed: int) -> dict:
             "realtime_factor_hold": hold_sim / hold_wall}
 
 
+def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
+    """Wall time of a 50-width x 15-repeat sweep in both directions on the paper stage."""
+    from nanopos_cli.specs import SweepSpec
+    from nanopos_cli.sweep import plan_sweep, run_sweep
+    profile = load_profile("paper").model
+    spec = SweepSpec(seed=seed)
+    plan = plan_sweep(spec, profile)
+    t0 = time.perf_counter()
+    run_sweep(spec, profile, plan, workers=workers)
+    return {"sweep_pulses": plan["pulses"], "sweep_wall_s": time.perf_counter() - t0}
+
+
 def run_bench(repeats: int = 5, seed: int = 0) -> dict:
     integ = _workload("paper", repeats, seed)
     macro = _workload("paper-macro", repeats, seed)

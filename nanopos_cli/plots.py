@@ -101,6 +101,51 @@ def plot_mc(run_dir: str | Path) -> list[Path]:
     return [out]
 
 
+def plot_sweep(run_dir: str | Path) -> list[Path]:
+    """Displacement vs pulse width with confidence intervals, eq. (2), eq. (3): Fig. 10."""
+    import numpy as np
+    d = Path(run_dir)
+    r = json.loads((d / "summary.json").read_text())
+    plt = _plt()
+    w = np.asarray(r["widths_s"])
+    m = np.asarray(r["mean_displacement_m"])
+    ci = np.asarray(r["ci_half_m"])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    for ax, log in ((a, False), (b, True)):
+        sel = w <= 0.3 if not log else np.ones_like(w, bool)
+        ax.errorbar(w[sel] * 1e3, m[sel] * 1e6, yerr=ci[sel] * 1e6, fmt="o", ms=3, capsize=2,
+                    label=f"sweep mean +- {r['confidence'] * 100:g} % CI")
+        tt = np.geomspace(w.min(), w.max(), 300) if log else np.linspace(0, 0.3, 300)
+        b_st = r["b_stage"]
+        ax.plot(tt * 1e3, b_st * tt ** 2 * 1e6, "m:", label="eq. (2), b from the stage")
+        from nanopos_cli.physics import pulse as closed
+        if "eq3_fit" in r and "mass_kg" in r["eq3_fit"]:
+            f = r["eq3_fit"]
+            ax.plot(tt * 1e3, [closed.eq3_displacement(r["amplitude_N"], t, f["mass_kg"],
+                                                       f["coulomb_friction_N"],
+                                                       f["viscous_Ns_per_m"]) * 1e6 for t in tt],
+                    "g-", lw=0.8, label="eq. (3) fitted to the sweep")
+        ax.plot(w[sel] * 1e3, np.asarray(r["eq3_m"])[sel] * 1e6, "r--", lw=0.8,
+                label="eq. (3), stage parameters")
+        if r.get("b_fit"):
+            ax.plot(tt * 1e3, r["b_fit"] * tt ** 2 * 1e6, "c-.", lw=0.8, label="eq. (2), b fitted")
+        ax.set_xlabel("pulse width (ms)")
+        ax.set_ylabel("displacement (um)")
+        ax.grid(alpha=0.3, which="both")
+        if log:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(0, max(m[sel].max() * 1.3, 1e-9) * 1e6)
+            ax.set_xlim(0, 300)
+    a.legend(fontsize=7)
+    a.set_title(f"{r['stage']}: {r['amplitude_N']:g} N pulses, {r['pulses']} pulses")
+    out = d / "sweep.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     d = Path(run_dir)
     meta_p = d / "metadata.json"
@@ -113,4 +158,6 @@ def plot_run(run_dir: str | Path) -> list[Path]:
             else plot_position(d)
     if cmd == "pulse":
         return plot_pulse(d)
+    if cmd == "sweep":
+        return plot_sweep(d)
     raise DataError(f"{d}: no plot for runs of {cmd!r}")

@@ -84,6 +84,15 @@ class PositionPlan:
     adaptive: AdaptivePulseWidth | None
 
 
+def _preset_b(profile: StageProfile, amplitude_N: float) -> float:
+    """The first pulse's b: a measured pulse model (sweep) when the profile has one for this
+    amplitude, else eq. (2) from the profile's mass and friction."""
+    pm = profile.pulse_model
+    if pm is not None and abs(pm.amplitude - amplitude_N) <= 1e-6 * amplitude_N:
+        return pm.b
+    return closed.b_coefficient(amplitude_N, profile.mass, profile.friction.coulomb)
+
+
 def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> float:
     """Bound on the error of a mean of n_avg quantised noisy readings, m: twice the standard
     error of the mean plus the dither bias of the quantiser (its first harmonic,
@@ -113,7 +122,7 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     if amp <= profile.friction.static:
         raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
                          f"{profile.friction.static:g} N: the stage would never break away")
-    b0 = a.b0 or closed.b_coefficient(amp, profile.mass, profile.friction.coulomb)
+    b0 = a.b0 or _preset_b(profile, amp)
     adaptive = AdaptivePulseWidth(
         b0=b0, amplitude_N=amp, min_width_s=a.min_width, max_width_s=a.max_width,
         b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,

@@ -144,6 +144,14 @@ class UndeclaredSpec(Closed):
     thermal_drift: ThermalDriftSpec | None = None
 
 
+class PulseModelSpec(Closed):
+    """What a sweep (or identify) learned about single pulses; seeds the positioning controller."""
+    b: Annotated[float, _q("acceleration")] = Field(gt=0)
+    b_scatter: Fraction = Field(default=0.0, ge=0)
+    amplitude: Force = Field(gt=0)
+    fit_max_width: Time | None = Field(default=None, gt=0)
+
+
 class StageProfile(Closed):
     name: str = "inline"
     description: str = ""
@@ -155,6 +163,7 @@ class StageProfile(Closed):
     sensor: SensorSpec = SensorSpec()
     limits: LimitsSpec
     undeclared: UndeclaredSpec = UndeclaredSpec()
+    pulse_model: PulseModelSpec | None = None
 
 
 # ---- experiments -------------------------------------------------------------------
@@ -213,7 +222,41 @@ class PositionSpec(Common):
     adaptive: AdaptiveSpec = AdaptiveSpec()
 
 
-SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec}
+class WidthsSpec(Closed):
+    """Either an explicit list, or a range: from, to, count, spacing."""
+    values: list[Time] | None = None
+    from_: Time = Field(default=1e-3, alias="from", gt=0)
+    to: Time = Field(default=1.0, gt=0)
+    count: int = Field(default=50, ge=2, le=10000)
+    spacing: Literal["log", "linear"] = "log"
+
+    def resolve(self) -> list[float]:
+        import numpy as np
+        if self.values:
+            return sorted(float(v) for v in self.values)
+        if self.spacing == "log":
+            return [float(v) for v in np.geomspace(self.from_, self.to, self.count)]
+        return [float(v) for v in np.linspace(self.from_, self.to, self.count)]
+
+
+class SweepSpec(Common):
+    kind: Literal["sweep"] = "sweep"
+    widths: WidthsSpec = WidthsSpec()
+    amplitude: Union[Force, str] = "1.25 Fs"
+    repeats: int = Field(default=15, ge=1, le=10000)
+    directions: Literal["both", "positive", "negative"] = "both"
+    start_positions: int = Field(default=5, ge=1, le=100)
+    start_span: Fraction = Field(default=0.8, gt=0, le=1)
+    fit_max_width: Time = Field(default=0.2, gt=0)
+    fit_min_displacement: Length | None = Field(default=None, ge=0)
+    average_samples: int = Field(default=20, ge=1)
+    settle_window: Time = Field(default=1.0, gt=0)
+    settle_tol: Length = Field(default=4e-9, gt=0)
+    settle_timeout: Time = Field(default=30.0, gt=0)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+
+
+SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec, "sweep": SweepSpec}
 
 
 # ---- loading ------------------------------------------------------------------------

@@ -30,7 +30,8 @@ _BASE = {
 _EXTRA = {
     "time": {"min": 60.0, "h": 3600.0},
     "velocity": {"m/s": 1.0, "mm/s": 1e-3, "um/s": 1e-6, "µm/s": 1e-6, "nm/s": 1e-9},
-    "acceleration": {"m/s^2": 1.0, "m/s2": 1.0, "um/s^2": 1e-6, "mm/s^2": 1e-3},
+    "acceleration": {"m/s^2": 1.0, "m/s2": 1.0, "um/s^2": 1e-6, "mm/s^2": 1e-3,
+                     "um/ms^2": 1.0},
     "stiffness": {"N/m": 1.0, "N/mm": 1e3, "N/um": 1e6, "N/µm": 1e6, "N/nm": 1e9},
     "damping": {"N s/m": 1.0, "Ns/m": 1.0, "N*s/m": 1.0, "kg/s": 1.0, "N s/mm": 1e3,
                 "Ns/mm": 1e3, "N s/um": 1e6, "Ns/um": 1e6},

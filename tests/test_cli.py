@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-COMMANDS = ["validate", "pulse", "position", "bench", "plot"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "bench", "plot"]
 
 
 def nanopos(*args, cwd=None):

@@ -46,15 +46,16 @@ def test_simulator_matches_eq3_on_paper_macro(paper_macro, width, sign):
     assert stage.true_position() == pytest.approx(expect, rel=1e-9)  # in fact to rounding
 
 
-def test_presliding_difference_is_visible(paper):
-    """With the pre-sliding model on, the pulse does not equal eq. (3): spring-back."""
+@pytest.mark.parametrize("width,lo,hi", [(0.01, 0.0, 0.2), (0.02, 0.3, 0.8), (0.2, 0.97, 1.0)])
+def test_presliding_difference_is_visible(paper, width, lo, hi):
+    """With the pre-sliding model on, short pulses spring back (net move far below eq. 3);
+    long ones lose only the slide's elastic range (tens of nm)."""
     from dataclasses import replace
     from nanopos_cli.backends.factory import plant_params
     from nanopos_cli.physics.plant import Plant
     pp = replace(plant_params(paper), macro_scatter=0.0, micro_scatter=0.0)
     plant = Plant(pp)
-    plant.advance(342.5, 0.2)
+    plant.advance(342.5, width)
     plant.advance(0.0, 60.0)
-    eq3 = closed.eq3_displacement(342.5, 0.2, 0.723e6, 152, 967167)
-    assert plant.x < 0.95 * eq3      # spring-back of the slide's elastic deformation
-    assert plant.x > 0.70 * eq3
+    eq3 = closed.eq3_displacement(342.5, width, 0.723e6, 152, 967167)
+    assert lo * eq3 <= plant.x <= hi * eq3

@@ -27,7 +27,7 @@ presliding:
   lambda: 0.09 um        # plastic displacement lambda*F^n, F in N
   alpha: 1 /s
   damping: 0.9 N s/mm
-  slide_friction: 1 N
+  slide_friction: 0.1 N
   slide_mass: 1 kg
   elements: 24
 scatter:

@@ -237,14 +237,112 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
                                             if summary.get("plots") else ""))
 
 
+# ---- sweep ------------------------------------------------------------------------------
+def _widths_option(text: str) -> dict:
+    """'5ms,10ms,20ms' (a list) or '1ms:1000ms:50' / '1ms:1000ms:50:linear' (a range)."""
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) not in (3, 4):
+            raise SpecError("give FROM:TO:COUNT[:log|linear], e.g. 1ms:1000ms:50",
+                            field="--widths")
+        try:
+            count = int(parts[2])
+        except ValueError:
+            raise SpecError(f"count {parts[2]!r} is not a whole number", field="--widths") \
+                from None
+        out = {"from": _quantity(parts[0], "time", "--widths"),
+               "to": _quantity(parts[1], "time", "--widths"), "count": count}
+        if len(parts) == 4:
+            if parts[3] not in ("log", "linear"):
+                raise SpecError("spacing must be log or linear", field="--widths")
+            out["spacing"] = parts[3]
+        return out
+    return {"values": [_quantity(v.strip(), "time", "--widths") for v in text.split(",")
+                       if v.strip()]}
+
+
+@app.command(help="Pulse-width sweep: displacement vs width, fits of eqs. (2) and (3), and the "
+                  "width up to which the quadratic law holds.\n\n"
+                  "Example: `nanopos sweep --stage paper-macro --widths 1ms:1000ms:50 "
+                  "--repeats 15 --plot`")
+def sweep(widths: Optional[str] = typer.Option(
+              None, help='"1ms:1000ms:50[:log|linear]" or a list "5ms,10ms,20ms".'),
+          amplitude: Optional[str] = typer.Option(None, help='A force or a multiple of F_s.'),
+          repeats: Optional[int] = typer.Option(None, help="Pulses per width and direction "
+                                                           "(n_s, default 15)."),
+          spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+          stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+          seed: Optional[int] = typer.Option(None, help="Random seed of the simulator."),
+          backend: Optional[str] = typer.Option(None, help="sim (default)."),
+          workers: Optional[int] = typer.Option(None, help="Processes (simulator only)."),
+          out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+          plot: Optional[bool] = typer.Option(None, "--plot/--no-plot",
+                                              help="Write sweep.png (the paper's Fig. 10)."),
+          json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.results import RunWriter, dumps
+    from nanopos_cli.specs import WidthsSpec, load_spec, stage_of
+    from nanopos_cli.sweep import plan_sweep, run_sweep
+    loaded = load_spec(spec_path, "sweep")
+    spec = _common(loaded.model, stage, seed, backend, out, plot)
+    upd = {}
+    if widths is not None:
+        try:
+            upd["widths"] = WidthsSpec.model_validate(_widths_option(widths))
+        except Exception as exc:
+            if isinstance(exc, NanoposError):
+                raise
+            raise SpecError(str(exc).splitlines()[-1].strip(), field="--widths") from None
+    if amplitude is not None:
+        upd["amplitude"] = amplitude
+    if repeats is not None:
+        if repeats < 1:
+            raise SpecError("must be at least 1", field="--repeats")
+        upd["repeats"] = repeats
+    spec = spec.model_copy(update=upd)
+    profile, prov = stage_of(spec, stage)
+    plan = plan_sweep(spec, profile)             # refused here, before anything moves
+    identity = {"backend": spec.backend, "stage": profile.name, "seed": spec.seed}
+    with RunWriter(spec.output.dir, "sweep", spec_text=loaded.text if spec_path else None,
+                   resolved=_resolved(spec, profile) | {"provenance": prov,
+                                                       "widths_s": plan["widths_s"]},
+                   identity=identity, seed=spec.seed, formats=tuple(spec.output.formats)) as rw:
+        t0 = time.perf_counter()
+        with render.progress_bar("pulses", plan["pulses"], enabled=True) as prog:
+            result = run_sweep(spec, profile, plan, rw.append, prog, workers)
+        result.pop("rows")
+        result["wall_s"] = time.perf_counter() - t0
+        result["run_dir"] = str(rw.dir)
+        if result.get("profile_fragment"):
+            import yaml
+            frag = rw.dir / "pulse_model.yaml"
+            frag.write_text("# Measured by nanopos sweep; add to a stage profile to seed the "
+                            "positioning controller.\n" +
+                            yaml.safe_dump(result["profile_fragment"], sort_keys=False))
+            result["profile_fragment_file"] = str(frag)
+        rw.finish(result)
+    if spec.output.plot:
+        from nanopos_cli.plots import plot_sweep
+        result["plots"] = [str(p) for p in plot_sweep(rw.dir)]
+    if json_out:
+        render.emit_json(result)
+    else:
+        render.sweep_report(result)
+        render.err.print(f"run: {rw.dir}")
+
+
 # ---- bench ------------------------------------------------------------------------------
 @app.command(help="Measure the simulator's speed (simulated s per wall s, pulses per s).\n\n"
                   "Example: `nanopos bench --repeats 5`")
 def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
+          sweep: bool = typer.Option(False, "--sweep", help="Also time a 50 x 15 sweep in both "
+                                                            "directions on the paper stage."),
           json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
     from nanopos_cli.cli import render
-    from nanopos_cli.bench import run_bench
+    from nanopos_cli.bench import run_bench, sweep_timing
     r = run_bench(repeats)
+    if sweep:
+        r.update(sweep_timing())
     if json_out:
         render.emit_json(r)
         return
@@ -258,6 +356,8 @@ def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
     render.table("simulator speed (simulated seconds per wall second)", rows,
                  ("model", "overall", "pulses", "positioning", "hold", "pulses/s", "sim s",
                   "wall s"))
+    if sweep:
+        render.err.print(f"sweep: {r['sweep_pulses']} pulses in {r['sweep_wall_s']:.1f} s wall")
 
 
 # ---- plot -------------------------------------------------------------------------------

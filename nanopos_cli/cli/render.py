@@ -94,3 +94,40 @@ def live_status(enabled: bool = True):
             status.update(f"phase {info['phase']}: error {si(info['error_m'], 'm')}, "
                           f"pulses {info['pulses']}")
         yield update
+
+
+def _win(w):
+    return "none" if not w else f"{w[0] * 1e3:.3g}-{w[1] * 1e3:.3g} ms"
+
+
+def sweep_report(r: dict) -> None:
+    rows = []
+    for i, w in enumerate(r["widths_s"]):
+        rows.append((f"{w * 1e3:.4g}", f"{r['mean_displacement_m'][i] * 1e9:.1f}",
+                     f"{r['std_displacement_m'][i] * 1e9:.1f}", f"{r['ci_half_m'][i] * 1e9:.1f}",
+                     f"{r['eq2_m'][i] * 1e9:.1f}", f"{r['eq3_m'][i] * 1e9:.1f}",
+                     f"{r['mean_displacement_m'][i] / r['eq3_m'][i]:.3f}"))
+    table(f"sweep on {r['stage']}: {r['amplitude_N']:g} N, {r['pulses']} pulses", rows,
+          ("width ms", "mean nm", "sd nm", "ci nm", "eq2 nm", "eq3 nm", "mean/eq3"))
+
+    def ms(v):
+        return "-" if v is None else ("below the shortest width" if v == 0 else f"{v * 1e3:.3g} ms")
+    fit = r.get("eq3_fit", {})
+    lines = [("b from the stage (eq. 2)", f"{r['b_stage']:.4g} m/s^2"),
+             ("b fitted", "-" if not r.get("b_fit") else
+              f"{r['b_fit']:.4g} +- {r['b_fit_se']:.2g} m/s^2 (widths <= "
+              f"{r['b_fit_max_width_s'] * 1e3:g} ms), scatter {r['b_scatter'] * 100:.1f} %"),
+             ("quadratic law departs 3 % (b stage)", ms(r["departure_3pct_width_s"])),
+             ("quadratic law departs 10 % (b stage)", ms(r["departure_10pct_width_s"])),
+             ("  same from eqs. (2) and (3)", f"{r['departure_3pct_width_eq3_s'] * 1e3:.3g} ms, "
+              f"{r['departure_10pct_width_eq3_s'] * 1e3:.3g} ms"),
+             ("quadratic law departs 3 % / 10 % (b fitted)",
+              f"{ms(r.get('departure_3pct_width_fit_s'))} / {ms(r.get('departure_10pct_width_fit_s'))}"),
+             ("agrees within 3 % / 10 % (b stage) over",
+              f"{_win(r.get('agreement_3pct_window_s'))} / {_win(r.get('agreement_10pct_window_s'))}"),
+             ("fits use widths moving at least", f"{r['fit_min_displacement_m'] * 1e9:g} nm")]
+    if "mass_kg" in fit:
+        lines.append(("eq. (3) fitted: M, F_c, c",
+                      f"{fit['mass_kg']:.4g} kg, {fit['coulomb_friction_N']:.4g} N, "
+                      f"{fit['viscous_Ns_per_m']:.4g} N s/m (rms {fit['rms_relative'] * 100:.2g} %)"))
+    table("fits", lines, ("", "value"))

@@ -45,7 +45,7 @@ class PreslidingParams:
     lambda_m: float = 0.09e-6          # lambda in m / N^n
     alpha_per_s: float = 1.0
     damping_Ns_per_m: float = 900.0    # c_s = 0.9 N s/mm
-    slide_friction_N: float = 1.0
+    slide_friction_N: float = 1.0     # the library default; the paper profile uses 0.1 N
     slide_mass_kg: float = 1.0
     elements: int = 24
 
@@ -60,23 +60,38 @@ class PreslidingParams:
 
 
 def _elements(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
-    """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements."""
+    """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements.
+
+    A Maxwell-slip bank's virgin curve is sigma(x) = sum_j k_j min(x, d_j), so its tangent
+    stiffness is the stiffness of the elements with d_j > x.  The target tangent is
+    k1 + k2 exp(-beta x) until sigma reaches the slide's friction at x_b, zero beyond: a
+    continuous density k2 beta exp(-beta d) of slip displacements on (0, x_b) plus the rest of
+    the stiffness, k1 + k2 exp(-beta x_b), slipping at x_b (spread +-30 % so the transition to
+    gross sliding is rounded, as in a real slide).  Elements take equal shares of each part.
+    """
+    k1, k2, beta, fs = p.k1_N_per_m, p.k2_N_per_m, p.beta_per_m, p.slide_friction_N
+
+    def virgin(x):
+        return k1 * x + k2 / beta * (1 - math.exp(-beta * x))
+
+    lo, hi = 0.0, fs / k1 if k1 > 0 else 10 * fs / (k1 + k2)
+    for _ in range(200):                       # x_b: where the designed curve reaches fs
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if virgin(mid) < fs else (lo, mid)
+    xb = 0.5 * (lo + hi)
     n2 = max(4, (p.elements * 2) // 3)
     n1 = max(2, p.elements - n2)
-    # k2 part: slip displacements at the quantiles of an exponential law of rate beta, so that
-    # sum_j k_j min(x, d_j) follows (k2/beta)(1 - exp(-beta x)).
-    q = (np.arange(n2) + 0.5) / n2
-    d2 = -np.log1p(-q) / p.beta_per_m
-    k2 = np.full(n2, p.k2_N_per_m / n2)
-    # k1 part: linear until the slide's gross sliding friction, spread +-30 % around it so the
-    # transition is rounded as in a real slide.
-    f_k2_sat = float(np.sum(k2 * d2))
-    x_sat = max(p.slide_friction_N - f_k2_sat, 1e-3 * p.slide_friction_N) / p.k1_N_per_m
-    d1 = x_sat * np.linspace(0.7, 1.3, n1)
-    k1 = np.full(n1, p.k1_N_per_m / n1)
-    # scale the k1 branch so the fully slipped force is exactly slide_friction_N
-    k1 *= (p.slide_friction_N - f_k2_sat) / float(np.sum(k1 * d1))
-    return np.concatenate([k2, k1]), np.concatenate([d2, d1])
+    cont = k2 * (1 - math.exp(-beta * xb))     # stiffness that slips before x_b
+    q = (np.arange(n2) + 0.5) / n2             # equal-stiffness quantiles of the truncated law
+    d2 = -np.log1p(-q * (1 - math.exp(-beta * xb))) / beta
+    kk2 = np.full(n2, cont / n2)
+    d1 = xb * np.linspace(0.7, 1.3, n1)
+    kk1 = np.full(n1, (k1 + k2 * math.exp(-beta * xb)) / n1)
+    k = np.concatenate([kk2, kk1])
+    d = np.concatenate([d2, d1])
+    # discretisation: scale so the fully slipped force is exactly the slide's friction
+    k *= fs / float(np.sum(k * d))
+    return k, d
 
 
 @dataclass

@@ -26,7 +26,7 @@ adaptive:
   # b0: 2.97e-4 m/s^2     # preset b; default: eq. (2) from the stage profile
   b_floor_fraction: 0.02
   per_direction: true
-  forgetting: 0.5
+  forgetting: 0.8
   dead_zone: 0 nm
   min_width: 2 ms
   max_width: 200 ms

@@ -146,6 +146,72 @@ def plot_sweep(run_dir: str | Path) -> list[Path]:
     return [out]
 
 
+def plot_friction(run_dir: str | Path) -> list[Path]:
+    """Friction vs speed with its scatter band across positions: the paper's Fig. 3."""
+    import numpy as np
+    from nanopos_cli.results import read_samples
+    d = Path(run_dir)
+    r = json.loads((d / "summary.json").read_text())
+    df = read_samples(d)
+    df = df[df["steady"] > 0]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
+    for p, g in df.groupby("position_index"):
+        ax.plot(g["speed_m_per_s"] * 1e6, g["force_N"], ".", ms=3, alpha=0.6,
+                color=plt.cm.viridis(p / max(df["position_index"].max(), 1)))
+    vv = np.linspace(df["speed_m_per_s"].min(), df["speed_m_per_s"].max(), 400)
+    P = r["params"]
+    fc, c = P["coulomb_friction_N"], P["viscous_Ns_per_m"]
+    band = r.get("scatter", {}).get("coulomb_friction_N", {}).get("relative_sd", 0.0)
+    model = np.sign(vv) * fc + c * vv
+    ax.plot(vv * 1e6, model, "k-", lw=1, label="fit: F_c sgn(v) + c v")
+    ax.fill_between(vv * 1e6, model - 2 * band * fc * np.sign(vv),
+                    model + 2 * band * fc * np.sign(vv), color="k", alpha=0.12,
+                    label="+-2 sd scatter across positions")
+    if "static_friction_N" in P:
+        ax.plot([0, 0], [-P["static_friction_N"], P["static_friction_N"]], "r_", ms=20, mew=2,
+                label=f"static friction (breakaway) {P['static_friction_N']:.1f} N")
+    ax.set_xlabel("slide speed (um/s)")
+    ax.set_ylabel("friction referred to the slide (N)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("friction vs speed, points coloured by position")
+    out = d / "friction.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
+def plot_presliding(run_dir: str | Path) -> list[Path]:
+    """Load vs displacement, loading and unloading branches (Fig. 7), and the creep tests."""
+    from nanopos_cli.results import read_samples
+    d = Path(run_dir)
+    df = read_samples(d)
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    g = df[df["test"] == "loading"]
+    a.plot(g["position_m"] * 1e9, g["load_N"], "k.-", ms=3, lw=0.8, label="loading to breakaway")
+    for lv, g in df[df["test"].isin(["unload_loading", "unloading"])].groupby("level"):
+        a.plot(g["position_m"] * 1e9, g["load_N"], ".-", ms=2, lw=0.7, label=f"unloading from level {int(lv) + 1}")
+    a.set_xlabel("displacement (nm)")
+    a.set_ylabel("load (N)")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7)
+    a.set_title("pre-sliding: load vs displacement")
+    for lv, g in df[df["test"] == "creep"].groupby("level"):
+        b.plot(g["time_s"], (g["position_m"] - g["position_m"].iloc[0]) * 1e9, lw=0.8,
+               label=f"{g['load_N'].iloc[0]:.3g} N")
+    b.set_xlabel("time under constant load (s)")
+    b.set_ylabel("creep (nm)")
+    b.grid(alpha=0.3)
+    b.legend(fontsize=7)
+    b.set_title("creep")
+    out = d / "presliding.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     d = Path(run_dir)
     meta_p = d / "metadata.json"
@@ -160,4 +226,8 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         return plot_pulse(d)
     if cmd == "sweep":
         return plot_sweep(d)
+    if cmd == "presliding":
+        return plot_presliding(d)
+    if cmd == "identify" and (d / "samples.csv").exists() and (d / "samples.csv").stat().st_size:
+        return plot_friction(d)
     raise DataError(f"{d}: no plot for runs of {cmd!r}")

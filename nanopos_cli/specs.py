@@ -192,7 +192,7 @@ class AdaptiveSpec(Closed):
     b0: Annotated[float, _q("acceleration")] | None = Field(default=None, gt=0)
     b_floor_fraction: float = Field(default=0.02, gt=0, lt=1)
     per_direction: bool = True
-    forgetting: float = Field(default=0.5, gt=0, le=1)
+    forgetting: float = Field(default=0.8, gt=0, le=1)
     dead_zone: Length = Field(default=0.0, ge=0)
     min_width: Time = Field(default=2e-3, gt=0)
     max_width: Time = Field(default=0.2, gt=0)
@@ -256,7 +256,36 @@ class SweepSpec(Common):
     confidence: float = Field(default=0.95, gt=0, lt=1)
 
 
-SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec, "sweep": SweepSpec}
+class IdentifySpec(Common):
+    kind: Literal["identify"] = "identify"
+    positions: int = Field(default=10, ge=1, le=100)
+    position_span: Fraction = Field(default=0.6, gt=0, le=1)
+    speeds: int = Field(default=14, ge=3, le=200)
+    speed_min: Velocity = Field(default=2e-6, gt=0)
+    speed_max: Velocity = Field(default=150e-6, gt=0)
+    step_time: Time = Field(default=2.5, gt=0)
+    average_fraction: Fraction = Field(default=0.4, gt=0, le=1)
+    steady_tol: Fraction = Field(default=0.05, gt=0)
+    ramp_rate: Annotated[float, _q("force_rate")] = Field(default=20.0, gt=0)
+    ramp_max_force: Force = Field(default=600.0, gt=0)
+    motion_tol: Length = Field(default=30e-9, gt=0)
+    stribeck: Literal["auto", "on", "off"] = "auto"
+
+
+class PreslidingTestSpec(Common):
+    kind: Literal["presliding"] = "presliding"
+    load_source: Literal["weights", "motor"] = "weights"
+    load_step: Force = Field(default=0.004, gt=0)
+    max_load: Force = Field(default=5.0, gt=0)
+    step_wait: Time = Field(default=3.0, gt=0)
+    unload_levels: list[Fraction] = [0.3, 0.6, 0.9]
+    creep_levels: list[Fraction] = [0.4, 0.6, 0.8]
+    creep_time: Time = Field(default=10.0, gt=0)
+    release_level: Fraction = Field(default=0.2, gt=0, lt=1)
+
+
+SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec, "sweep": SweepSpec,
+              "identify": IdentifySpec, "presliding": PreslidingTestSpec}
 
 
 # ---- loading ------------------------------------------------------------------------

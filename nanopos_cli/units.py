@@ -40,6 +40,7 @@ _EXTRA = {
     "emf_constant": {"V s/rad": 1.0, "Vs/rad": 1.0, "mV s/rad": 1e-3},
     "inertia": {"kg m^2": 1.0, "kg m2": 1.0, "g cm^2": 1e-7},
     "rate": {"1/s": 1.0, "/s": 1.0},
+    "force_rate": {"N/s": 1.0, "kN/s": 1e3, "mN/s": 1e-3},
     "per_length": {"1/m": 1.0, "/m": 1.0, "1/mm": 1e3, "/mm": 1e3, "1/um": 1e6, "/um": 1e6},
     "velocity_drift": {"m/s": 1.0, "nm/s": 1e-9, "um/s": 1e-6, "nm/min": 1e-9 / 60},
     "dimensionless": {"": 1.0, "%": 0.01},

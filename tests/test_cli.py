@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-COMMANDS = ["validate", "pulse", "position", "sweep", "bench", "plot"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "bench", "plot"]
 
 
 def nanopos(*args, cwd=None):

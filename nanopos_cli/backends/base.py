@@ -132,6 +132,19 @@ class Stage(ABC):
         self.limits.check_voltage(voltage_V)
         return self._hold_impl(None, voltage_V, duration_s, record_dt_s)
 
+    def ramp_force(self, rate_N_per_s: float, max_force_N: float,
+                   motion_tol_m: float = 30e-9, record_dt_s: float = 0.01) -> OpResult:
+        """Ramp the force from zero at ``rate`` (signed) until the stage moves by motion_tol
+        (breakaway: info["breakaway_force_N"]) or |F| reaches max_force_N; then stop."""
+        self.limits.check_force(max_force_N, "ramp force limit")
+        if rate_N_per_s == 0:
+            raise LimitError("ramp rate must not be zero")
+        return self._ramp_impl(rate_N_per_s, max_force_N, motion_tol_m, record_dt_s)
+
+    def truth(self) -> dict:
+        """Simulator internals for checking estimators (empty on a real stage)."""
+        return {}
+
     def settle(self, settle: Settle = Settle()) -> OpResult:
         """No drive; wait until the stage rests."""
         return self._settle_impl(settle)
@@ -158,6 +171,9 @@ class Stage(ABC):
 
     @abstractmethod
     def _settle_impl(self, settle) -> OpResult: ...
+
+    @abstractmethod
+    def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult: ...
 
     @abstractmethod
     def _stop_impl(self) -> None: ...

@@ -46,6 +46,7 @@ def plant_params(profile: StageProfile) -> PlantParams:
         effects=effects_of(profile),
         macro_scatter=profile.scatter.macro,
         micro_scatter=profile.scatter.micro,
+        travel_m=profile.limits.travel_max - profile.limits.travel_min,
     )
 
 

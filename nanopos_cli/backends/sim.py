@@ -192,6 +192,37 @@ class SimStage(Stage):
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1)
 
+    def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
+        rec = _Recorder()
+        plant, motor = self.plant, self.motor
+        x0 = self._read_position_impl(20)
+        dt = 1e-3                      # the device updates the force every ms
+        f = 0.0
+        broke = None
+        k = 0
+        every = max(1, int(round(record_dt_s / dt)))
+        while abs(f) < max_force:
+            f = min(max_force, abs(f) + abs(rate) * dt) * (1 if rate > 0 else -1)
+            motor.force_mode(f, plant.v)
+            plant.advance(f, dt)
+            self._check_travel()
+            k += 1
+            xm = self.sensor.scalar(plant.xs, plant.t)
+            if k % every == 0:
+                rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
+            if (xm - x0) * (1 if rate > 0 else -1) >= motion_tol:
+                broke = f
+                break
+        self._stop_impl()
+        self._advance(2.0, 0.0, None, rec, tick_s=0.05)     # let it stop
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke})
+
+    def truth(self) -> dict:
+        p = self.plant
+        return {"friction_factor": p.friction_factor(p.x, p.t),
+                "micro_factor": p.var.micro(p.xs, p.t), "position_m": p.xs}
+
     def _stop_impl(self) -> None:
         self._force = 0.0
         self.motor.force_mode(0.0, self.plant.v)

@@ -331,6 +331,214 @@ def sweep(widths: Optional[str] = typer.Option(
         render.err.print(f"run: {rw.dir}")
 
 
+# ---- identify ---------------------------------------------------------------------------
+def _poorly_determined(params: dict, intervals: dict) -> list[str]:
+    out = []
+    for k, v in params.items():
+        iv = intervals.get(k)
+        if iv is None or v == 0:
+            continue
+        if (iv[1] - iv[0]) / 2 > 0.5 * abs(v):
+            out.append(k)
+    return out
+
+
+@app.command(help="Identify friction: an experiment on the stage (breakaway ramps and "
+                  "constant-voltage steps at N positions), or the analysis of a measured file.\n\n"
+                  "Example: `nanopos identify --positions 10` or "
+                  "`nanopos identify --data data/emps/emps_estimation.csv --processing published`")
+def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Parquet to analyse "
+                                                            "instead of running an experiment."),
+             model: str = typer.Option("symmetric", help="Inverse dynamics: symmetric, "
+                                                         "asymmetric, stribeck."),
+             processing: str = typer.Option("default", help="Inverse dynamics: default or "
+                                                            "published (the EMPS reference)."),
+             cutoff: Optional[str] = typer.Option(None, help='Butterworth cut-off, e.g. "20Hz".'),
+             decimate: Optional[int] = typer.Option(None, help="Decimation factor."),
+             positions: Optional[int] = typer.Option(None, help="Experiment: positions along "
+                                                                "the travel (default 10)."),
+             stribeck: Optional[str] = typer.Option(None, help="auto (AICc), on, off."),
+             spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+             stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+             seed: Optional[int] = typer.Option(None, help="Random seed of the simulator."),
+             backend: Optional[str] = typer.Option(None, help="sim (default)."),
+             out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+             plot: Optional[bool] = typer.Option(None, "--plot/--no-plot",
+                                                 help="Write friction.png (the paper's Fig. 3)."),
+             json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.specs import load_spec, stage_of
+    loaded = load_spec(spec_path, "identify")
+    spec = _common(loaded.model, stage, seed, backend, out, plot)
+    upd = {}
+    if positions is not None:
+        if positions < 1:
+            raise SpecError("must be at least 1", field="--positions")
+        upd["positions"] = positions
+    if stribeck is not None:
+        if stribeck not in ("auto", "on", "off"):
+            raise SpecError("auto, on or off", field="--stribeck")
+        upd["stribeck"] = stribeck
+    spec = spec.model_copy(update=upd)
+    if data is not None:
+        summary = _identify_data(data, model, processing, cutoff, decimate, spec, stage)
+        with RunWriter(spec.output.dir, "identify", spec_text=None,
+                       resolved={"data": str(data), "model": model, "processing": processing,
+                                 "summary_processing": summary.get("processing")},
+                       identity={"backend": "file", "file": str(data),
+                                 "sha256": summary["data_sha256"]},
+                       seed=None, formats=tuple(spec.output.formats)) as rw:
+            summary["run_dir"] = str(rw.dir)
+            rw.finish(summary)
+        if json_out:
+            render.emit_json(summary)
+        else:
+            render.identify_report(summary)
+            render.err.print(f"run: {rw.dir}")
+        return
+    from nanopos_cli.identify_run import STEP_COLUMNS, plan_identify, run_identify
+    profile, prov = stage_of(spec, stage)
+    plan = plan_identify(spec, profile)          # refused here, before anything moves
+    from nanopos_cli.backends.factory import open_stage
+    st = open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0])
+    with RunWriter(spec.output.dir, "identify", spec_text=loaded.text if spec_path else None,
+                   resolved=_resolved(spec, profile) | {"provenance": prov, "plan": plan},
+                   identity=st.identity, seed=spec.seed, formats=tuple(spec.output.formats)) as rw:
+        t0 = time.perf_counter()
+        with render.progress_bar("positions x directions", 2 * len(plan["positions_m"])) as prog:
+            result = run_identify(spec, profile, plan, rw.append, prog, stage=st)
+        rw.table("breakaways", result.pop("breakaways"))
+        rw.table("per_position", result["per_position"])
+        result.pop("steps")
+        result["wall_s"] = time.perf_counter() - t0
+        result["run_dir"] = str(rw.dir)
+        result["poorly_determined"] = _poorly_determined(result["params"], result["intervals"])
+        import yaml
+        (rw.dir / "friction.yaml").write_text(
+            "# Identified by nanopos identify; a stage-profile fragment.\n" +
+            yaml.safe_dump(result["profile_fragment"], sort_keys=False))
+        result["profile_fragment_file"] = str(rw.dir / "friction.yaml")
+        rw.finish(result)
+    if spec.output.plot:
+        from nanopos_cli.plots import plot_friction
+        result["plots"] = [str(p) for p in plot_friction(rw.dir)]
+    if json_out:
+        render.emit_json(result)
+    else:
+        render.identify_report(result)
+        render.err.print(f"run: {rw.dir}")
+
+
+def _identify_data(path, model, processing, cutoff, decimate, spec, stage) -> dict:
+    import hashlib
+    import dataclasses
+    from nanopos_cli.identify import data_files as dfmod
+    from nanopos_cli.identify.inverse_dynamics import InverseDynamics, Processing
+    df = dfmod.read_table(str(path))
+    kind = dfmod.kind_of(df, str(path))
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    if kind == "motion":
+        dfmod.check_numeric(df, dfmod.MOTION, str(path))
+        if "command_V" in df:
+            dfmod.check_saturation(df["command_V"].to_numpy(), "command_V", str(path),
+                                   limit=10.0)
+        if processing not in ("default", "published"):
+            raise SpecError("default or published", field="--processing")
+        proc = Processing.published() if processing == "published" else Processing()
+        if cutoff is not None:
+            proc = dataclasses.replace(proc, cutoff_Hz=_quantity(cutoff, "frequency", "--cutoff"))
+        if decimate is not None:
+            if decimate < 1:
+                raise SpecError("must be at least 1", field="--decimate")
+            proc = dataclasses.replace(proc, decimate=decimate)
+        est = InverseDynamics(model, proc).fit(df["time_s"].to_numpy(), df["position_m"].to_numpy(),
+                                               df["force_N"].to_numpy())
+        out = est.summary()
+        out["poorly_determined"] = _poorly_determined(est.params_, est.intervals_)
+    else:
+        from nanopos_cli.identify_run import analyse_steps
+        if kind == "steps":
+            dfmod.check_numeric(df, dfmod.STEPS, str(path))
+            rows = df.to_dict("records")
+            for r in rows:
+                r.setdefault("steady", True)
+                r["steady"] = bool(r["steady"])
+        else:
+            from nanopos_cli.backends.factory import drive_params
+            from nanopos_cli.identify.steady_log import points_from_log
+            from nanopos_cli.specs import stage_of
+            dfmod.check_numeric(df, dfmod.STEADY, str(path))
+            dfmod.check_saturation(df["current_A"].to_numpy(), "current_A", str(path))
+            profile, _ = stage_of(spec, stage)
+            rows, _rej = points_from_log(df["time_s"], df["voltage_V"], df["current_A"],
+                                         df["position_m"] if "position_m" in df else None,
+                                         drive_params(profile))
+            for r in rows:
+                r["steady"] = True
+        out = analyse_steps(rows, [], spec.stribeck)
+        out["poorly_determined"] = _poorly_determined(out["params"], out["intervals"])
+    out["data"] = str(path)
+    out["data_sha256"] = digest
+    out["log_kind"] = kind
+    return out
+
+
+# ---- presliding -------------------------------------------------------------------------
+@app.command(help="Static load tests of the slide (loading to breakaway, unloading from several "
+                  "levels, creep, release) and the fit of the pre-sliding model.\n\n"
+                  "Example: `nanopos presliding --stage paper-slide --plot`")
+def presliding(load_step: Optional[str] = typer.Option(None, help='Load increment, e.g. "4mN".'),
+               spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+               stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+               seed: Optional[int] = typer.Option(None, help="Random seed of the simulator."),
+               backend: Optional[str] = typer.Option(None, help="sim (default)."),
+               out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+               plot: Optional[bool] = typer.Option(None, "--plot/--no-plot",
+                                                   help="Write presliding.png (Fig. 7)."),
+               json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.presliding_run import run_presliding
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.specs import load_spec, stage_of
+    loaded = load_spec(spec_path, "presliding")
+    spec = _common(loaded.model, stage, seed, backend, out, plot)
+    q = _quantity(load_step, "force", "--load-step")
+    if q is not None:
+        if q <= 0:
+            raise SpecError("must be positive", field="--load-step")
+        spec = spec.model_copy(update={"load_step": q})
+    profile, prov = stage_of(spec, stage)
+    if profile.presliding is None:
+        raise SpecError(f"stage profile {profile.name!r} has no presliding section",
+                        field="--stage")
+    from nanopos_cli.presliding_run import SimSlide
+    if spec.backend == "sim" and SimSlide(profile, spec.seed).friction_N / spec.load_step < 10:
+        raise SpecError(f"load_step {spec.load_step:g} N is too coarse for this slide",
+                        field="load_step")
+    with RunWriter(spec.output.dir, "presliding", spec_text=loaded.text if spec_path else None,
+                   resolved=_resolved(spec, profile) | {"provenance": prov},
+                   identity={"backend": spec.backend, "stage": profile.name, "seed": spec.seed,
+                             "rig": "slide under weights"},
+                   seed=spec.seed, formats=tuple(spec.output.formats)) as rw:
+        with render.progress_bar("load tests", 4) as prog:
+            result = run_presliding(spec, profile, rw.append, prog)
+        result["run_dir"] = str(rw.dir)
+        import yaml
+        (rw.dir / "presliding.yaml").write_text(
+            "# Identified by nanopos presliding; a stage-profile fragment.\n" +
+            yaml.safe_dump(result["profile_fragment"], sort_keys=False))
+        rw.finish(result)
+    if spec.output.plot:
+        from nanopos_cli.plots import plot_presliding
+        result["plots"] = [str(p) for p in plot_presliding(rw.dir)]
+    if json_out:
+        render.emit_json(result)
+    else:
+        render.presliding_report(result)
+        render.err.print(f"run: {rw.dir}")
+
+
 # ---- bench ------------------------------------------------------------------------------
 @app.command(help="Measure the simulator's speed (simulated s per wall s, pulses per s).\n\n"
                   "Example: `nanopos bench --repeats 5`")

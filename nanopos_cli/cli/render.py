@@ -131,3 +131,53 @@ def sweep_report(r: dict) -> None:
                       f"{fit['mass_kg']:.4g} kg, {fit['coulomb_friction_N']:.4g} N, "
                       f"{fit['viscous_Ns_per_m']:.4g} N s/m (rms {fit['rms_relative'] * 100:.2g} %)"))
     table("fits", lines, ("", "value"))
+
+
+def identify_report(r: dict) -> None:
+    rows = []
+    for k, v in r["params"].items():
+        iv = r.get("intervals", {}).get(k)
+        sd = r.get("std", {}).get(k)
+        rows.append((k, f"{v:.6g}", "-" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]",
+                     "-" if sd is None else f"{sd:.4g}",
+                     "POORLY DETERMINED" if k in r.get("poorly_determined", []) else ""))
+    title = f"identify ({r['method']}" + (f", {r['model']}, {r['processing']['name']} processing"
+                                          if r["method"] == "inverse-dynamics" else "") + ")"
+    table(title, rows, ("parameter (SI, slide axis)", "value", "95 % interval", "sd", ""))
+    if r["method"] == "inverse-dynamics":
+        err.print(f"relative error {r['relative_error_pct']:.4f} %, residual sd "
+                  f"{r['residual_std_N']:.4f} N, condition number {r['condition_number']:.2f}, "
+                  f"{r['samples_used']} samples")
+    else:
+        sc = r.get("scatter", {})
+        if sc:
+            table("scatter across positions", [(k, f"{v['relative_sd'] * 100:.2f} %",
+                                                 f"{v['max_relative_deviation'] * 100:.2f} %")
+                                                for k, v in sc.items()],
+                  ("parameter", "relative sd", "max deviation"))
+        if "simulated" in r:
+            s = r["simulated"]
+            err.print(f"simulator truth: static {s['static_friction_N']:.2f} N, Coulomb "
+                      f"{s['coulomb_friction_N']:.2f} N, viscous {s['viscous_Ns_per_m']:.6g} N s/m, "
+                      f"Coulomb scatter {s['coulomb_scatter_relative_sd'] * 100:.2f} %")
+        for n in r.get("notes", []):
+            err.print(f"note: {n}")
+
+
+def presliding_report(r: dict) -> None:
+    units = {"k1_N_per_m": (1e-6, "N/um"), "k2_N_per_m": (1e-6, "N/um"), "beta_per_m": (1e-6, "/um"),
+             "lambda_m": (1e6, "um (F in N)"), "damping_Ns_per_m": (1e-3, "N s/mm")}
+    rows = []
+    for k, v in r["params"].items():
+        f, u = units.get(k, (1.0, ""))
+        iv = r.get("intervals", {}).get(k)
+        rows.append((k, "not determined" if v is None else f"{v * f:.5g} {u}",
+                     "-" if iv is None else f"[{iv[0] * f:.4g}, {iv[1] * f:.4g}]"))
+    table("pre-sliding model (fitted)", rows, ("parameter", "value", "95 % interval"))
+    q = r["fit_quality"]
+    err.print(f"fit reproduces loading to {q['loading_rms_m'] * 1e9:.2f} nm rms "
+              f"({q['loading_rms_90pct_m'] * 1e9:.2f} nm up to 90 % of breakaway) and unloading "
+              f"to {q['unloading_rms_m'] * 1e9:.2f} nm rms; sensor noise "
+              f"{r['sensor_noise_m'] * 1e9:.2g} nm")
+    for n in r.get("notes", []):
+        err.print(f"note: {n}")

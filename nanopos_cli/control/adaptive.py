@@ -13,7 +13,7 @@ regressor phi = [1, ln(t / t_ref)], measurement ln d:
 Why this one:
 * the model is linear in theta, so RLS is the optimal recursive estimator, and in the log
   domain every pulse weighs by its relative error, not by t^4 as RLS on b t^2 would;
-* forgetting (lambda = 0.5 by default) lets b follow friction that varies with position and
+* forgetting (lambda = 0.8 by default; 0.5 and 0.9 measured in the README) lets b follow friction that varies with position and
   time (the paper's +-15 %);
 * p starts at the paper's 2 with a prior standard deviation of 0.7: in the pre-sliding range
   the slide springs back after a short pulse (only slipped elements and the plastic part stay),
@@ -51,7 +51,7 @@ class AdaptivePulseWidth:
     min_width_s: float = 2e-3
     max_width_s: float = 0.2
     b_floor: float = 0.0
-    forgetting: float = 0.5
+    forgetting: float = 0.8
     dead_zone_m: float = 0.0
     per_direction: bool = True
     adapt: bool = True

@@ -47,6 +47,7 @@ class PlantParams:
     max_slip_step_s: float = 5e-3       # slip steps with position-dependent forces
     max_stick_step_s: float = 0.1       # spring-back steps (omega dt ~ 0.18, exact linear part)
     max_slip_travel_m: float = 2e-6     # and at most this far per slip step
+    travel_m: float = 10e-3             # length over which the friction scatter is defined
 
     @property
     def smooth(self) -> bool:
@@ -83,7 +84,7 @@ def _propagate(x0: float, v0: float, A: float, K: float, c: float, M: float, t: 
 class Plant:
     def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
         self.p = params
-        self.var = Variability(seed, params.macro_scatter, params.micro_scatter)
+        self.var = Variability(seed, params.macro_scatter, params.micro_scatter, params.travel_m)
         self.ps = PreSliding(params.presliding) if params.presliding else None
         self.t = 0.0
         self.x = x0_m          # drive position (equals the slide's without backlash)

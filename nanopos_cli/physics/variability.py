@@ -1,9 +1,11 @@
 """Friction scatter with position and time, deterministic for a seed (paper: up to +-15 %
 macro, +-6 % pre-sliding).
 
-Each multiplier is 1 + A [0.7 p(x) + 0.3 q(t)], where p and q are sums of sinusoids with random
-wavelengths (20 um to 20 mm) or periods (20 s to 2000 s) and phases, normalised so that
-|p|, |q| <= 1: the friction never leaves 1 +- A.
+Each multiplier is 1 + A [0.7 p(x) + 0.3 q(t)], with |p|, |q| <= 1 so the friction never leaves
+1 +- A.  p is a random Fourier series on the travel (6 of the harmonics L/k, k = 1..12, of the
+travel length L, random phases and weights): its mean over the travel is zero, so a profile's
+friction values are the stage's mean values.  q is a sum of sinusoids with periods of 20 s to
+600 s (temperature, lubricant).
 """
 
 from __future__ import annotations
@@ -26,13 +28,24 @@ class _Smooth:
         return sum(w * cos(f * u + ph) for w, f, ph in self._terms)
 
 
+class _Fourier(_Smooth):
+    def __init__(self, rng: np.random.Generator, length: float, terms: int = 6, kmax: int = 12):
+        k = rng.choice(np.arange(1, kmax + 1), size=terms, replace=False)
+        self.freq = 2 * math.pi * k / length
+        self.phase = rng.uniform(0, 2 * math.pi, terms)
+        w = rng.uniform(0.3, 1.0, terms)
+        self.w = w / w.sum()
+        self._terms = tuple(zip(self.w.tolist(), self.freq.tolist(), self.phase.tolist()))
+
+
 class Variability:
-    def __init__(self, seed: int, macro_amplitude: float, micro_amplitude: float):
+    def __init__(self, seed: int, macro_amplitude: float, micro_amplitude: float,
+                 travel_m: float = 10e-3):
         rng = np.random.default_rng([seed, 0x5CA7])
         self.macro_amplitude = macro_amplitude
         self.micro_amplitude = micro_amplitude
-        self._mx, self._mt = _Smooth(rng, 20e-6, 20e-3), _Smooth(rng, 20.0, 2000.0)
-        self._ux, self._ut = _Smooth(rng, 20e-6, 20e-3), _Smooth(rng, 20.0, 2000.0)
+        self._mx, self._mt = _Fourier(rng, travel_m), _Smooth(rng, 20.0, 600.0)
+        self._ux, self._ut = _Fourier(rng, travel_m), _Smooth(rng, 20.0, 600.0)
 
     def macro(self, x_m: float, t_s: float) -> float:
         if self.macro_amplitude == 0:

@@ -1,0 +1,24 @@
+# Friction identification on the simulated paper stage (the paper's section 2.2, Fig. 3):
+# at each position a force ramp until breakaway (static friction), then constant-voltage steps
+# from fast to slow in both directions (Coulomb, viscous, Stribeck if present).
+# nanopos identify --spec experiments/identify.yaml   (or: nanopos identify)
+kind: identify
+stage: paper
+backend: sim
+seed: 0
+positions: 10            # along position_span of the travel (the paper used 10)
+position_span: 0.6
+speeds: 14               # log-spaced, so denser at low speed
+speed_min: 2 um/s
+speed_max: 150 um/s
+step_time: 2.5 s         # per voltage step; the last average_fraction is averaged
+average_fraction: 0.4
+steady_tol: 0.05         # reject a step whose speed still changes by more than 5 %
+ramp_rate: 20 N/s        # breakaway ramp
+ramp_max_force: 600 N
+motion_tol: 30 nm        # motion that counts as breakaway
+stribeck: auto           # auto: kept only if it lowers AICc; on; off
+output:
+  dir: data/runs
+  formats: [csv, parquet]
+  plot: false

@@ -1,0 +1,162 @@
+"""The identification experiment: breakaway ramps and constant-voltage steps at N positions.
+
+Per position and direction: a force ramp at ``ramp_rate`` until the stage moves (static
+friction), then constant-voltage steps from fast to slow (speeds log-spaced, denser at low
+speed where a Stribeck dip lives).  Each step's voltage is set from the previous step's current
+and the target speed; the last ``average_fraction`` of each step is averaged; a step whose speed
+still changes by more than ``steady_tol`` between the halves of that window is rejected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nanopos_cli.backends.base import Settle
+from nanopos_cli.backends.factory import drive_params, limits_of, open_stage
+from nanopos_cli.errors import LimitError
+from nanopos_cli.identify.friction import SteadyStateFriction
+from nanopos_cli.specs import IdentifySpec, StageProfile
+
+STEP_COLUMNS = ("time_s", "position_index", "position_m", "direction", "voltage_V",
+                "current_A", "speed_m_per_s", "omega_rad_per_s", "force_N", "steady",
+                "friction_factor_true")
+
+
+def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
+    lim = limits_of(profile)
+    centre = 0.5 * (lim.travel_min_m + lim.travel_max_m)
+    half = 0.5 * (lim.travel_max_m - lim.travel_min_m) * spec.position_span
+    n = spec.positions
+    positions = [centre] if n == 1 else [float(x) for x in np.linspace(centre - half,
+                                                                       centre + half, n)]
+    speeds = np.geomspace(spec.speed_min, spec.speed_max, spec.speeds)
+    excursion = float(np.sum(speeds) * spec.step_time)
+    for x in positions:
+        lim.check_position(x, "identification position")
+        for s in (1, -1):
+            lim.check_position(x + s * excursion, "a speed sweep from an identification position")
+    lim.check_force(spec.ramp_max_force, "ramp_max_force")
+    d = drive_params(profile)
+    v_needed = d.resistance_ohm * spec.ramp_max_force / d.force_per_amp_N_per_A + \
+        d.emf_constant_Vs_per_rad * d.G_rad_per_m * spec.speed_max
+    if v_needed > lim.max_voltage_V:
+        raise LimitError(f"the fastest step needs about {v_needed:.3g} V, beyond the limit "
+                         f"{lim.max_voltage_V:g} V: lower speed_max")
+    return {"positions_m": positions, "speeds_m_per_s": [float(s) for s in speeds],
+            "excursion_m": excursion}
+
+
+def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=None,
+                 progress=None, stage=None) -> dict:
+    stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0])
+    d = drive_params(profile)
+    G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
+    steps, breaks = [], []
+    total = len(plan["positions_m"]) * 2
+    done = 0
+    truth_ff = []
+    for pi, x_p in enumerate(plan["positions_m"]):
+        stage.p_move(x_p, 1e8, 600.0, Settle(window_s=0.5, tol_m=20e-9), 60.0)
+        # away from the centre first, so the sweep stays inside the travel
+        dirs = (-1.0, 1.0) if x_p > 0 else (1.0, -1.0)
+        for direction in dirs:
+            stage.settle(Settle(window_s=1.0, tol_m=4e-9, timeout_s=30.0))
+            tr = stage.truth()
+            ramp = stage.ramp_force(direction * spec.ramp_rate, spec.ramp_max_force,
+                                    spec.motion_tol)
+            fb = ramp.info.get("breakaway_force_N")
+            if fb is None:
+                raise LimitError(f"no breakaway up to {spec.ramp_max_force:g} N at position "
+                                 f"{x_p * 1e3:g} mm: raise ramp_max_force")
+            breaks.append({"position_index": pi, "position_m": x_p, "force_N": fb,
+                           "friction_factor_true": tr.get("friction_factor", float("nan"))})
+            current = abs(fb) / kf
+            for v_t in sorted(plan["speeds_m_per_s"], reverse=True):
+                volts = direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad * G
+                                     * v_t)
+                op = stage.hold_voltage(volts, spec.step_time, record_dt_s=0.01)
+                s = op.samples
+                n = len(s["time_s"])
+                k0 = int(n * (1 - spec.average_fraction))
+                t, x, i = s["time_s"][k0:], s["position_m"][k0:], s["current_A"][k0:]
+                h = len(t) // 2
+                v1 = np.polyfit(t[:h], x[:h], 1)[0]
+                v2 = np.polyfit(t[h:], x[h:], 1)[0]
+                vm = np.polyfit(t, x, 1)[0]
+                steady = bool(abs(vm) > 0 and abs(v2 - v1) <= spec.steady_tol * abs(vm)
+                              and np.sign(vm) == direction)
+                im = float(np.mean(i))
+                current = abs(im)
+                tr = stage.truth()
+                steps.append({"time_s": float(t[-1]), "position_index": pi,
+                              "position_m": float(x[-1]), "direction": direction,
+                              "voltage_V": float(volts), "current_A": im,
+                              "speed_m_per_s": float(vm), "omega_rad_per_s": float(vm * G),
+                              "force_N": kf * im, "steady": steady,
+                              "friction_factor_true": tr.get("friction_factor", float("nan"))})
+                truth_ff.append(tr.get("friction_factor", float("nan")))
+            stage.stop()
+            stage.settle(Settle(window_s=0.5, tol_m=20e-9, timeout_s=20.0))
+            done += 1
+            if progress:
+                progress({"done": done, "total": total})
+        if sink:
+            sink({c: np.asarray([r[c] for r in steps if r["position_index"] == pi], float)
+                  for c in STEP_COLUMNS})
+    result = analyse_steps(steps, breaks, spec.stribeck)
+    result["breakaways"] = breaks
+    result["steps"] = steps
+    if stage.is_simulated:
+        # what a perfect estimator would report: the same per-position fit applied to the
+        # simulator's true friction at the same points (F_c(x, t) + c v)
+        from nanopos_cli.identify.friction import fit_direction
+        fc0, c0 = profile.friction.coulomb, profile.friction.viscous
+        per_pos = []
+        for p in range(len(plan["positions_m"])):
+            vals = []
+            for sgn in (1, -1):
+                rows = [r for r in steps if r["position_index"] == p and r["steady"]
+                        and np.sign(r["speed_m_per_s"]) == sgn]
+                if len(rows) >= 3:
+                    v = np.array([r["speed_m_per_s"] for r in rows])
+                    ftrue = sgn * (fc0 * np.array([r["friction_factor_true"] for r in rows])
+                                   + c0 * np.abs(v))
+                    vals.append(fit_direction(v, ftrue, "off").coulomb_N)
+            if vals:
+                per_pos.append(float(np.mean(vals)))
+        result["simulated"] = {
+            "coulomb_friction_N": float(np.mean(per_pos)),
+            "coulomb_per_position_N": per_pos,
+            "static_friction_N": profile.friction.static * float(
+                np.mean([b["friction_factor_true"] for b in breaks])),
+            "viscous_Ns_per_m": profile.friction.viscous,
+            "coulomb_scatter_relative_sd": float(np.std(per_pos, ddof=1) / np.mean(per_pos))
+            if len(per_pos) > 1 else 0.0,
+            "profile": {"static_friction_N": profile.friction.static,
+                        "coulomb_friction_N": profile.friction.coulomb,
+                        "viscous_Ns_per_m": profile.friction.viscous}}
+    return result
+
+
+def analyse_steps(steps: list[dict], breaks: list[dict], stribeck: str = "auto") -> dict:
+    ok = [r for r in steps if r["steady"]]
+    rejected = len(steps) - len(ok)
+    if len(ok) < 3:
+        from nanopos_cli.errors import DataError
+        raise DataError(f"only {len(ok)} of {len(steps)} steps reached steady state")
+    est = SteadyStateFriction(stribeck=stribeck).fit(
+        {"speed_m_per_s": [r["speed_m_per_s"] for r in ok],
+         "force_N": [r["force_N"] for r in ok],
+         "position_index": [r["position_index"] for r in ok]},
+        {"force_N": [b["force_N"] for b in breaks],
+         "position_index": [b["position_index"] for b in breaks]} if breaks else None)
+    return {"method": "steady-state", "params": est.params_, "intervals": est.intervals_,
+            "scatter": est.scatter_, "directions": est.directions_,
+            "per_position": est.per_position_, "notes": est.notes_,
+            "steps_used": len(ok), "steps_rejected": rejected,
+            "profile_fragment": {"friction": {
+                "static": f"{est.params_.get('static_friction_N', float('nan')):.6g} N",
+                "coulomb": f"{est.params_['coulomb_friction_N']:.6g} N",
+                "viscous": f"{est.params_['viscous_Ns_per_m']:.6g} N s/m"}}}

@@ -1,0 +1,274 @@
+"""The static load tests of the slide (the paper's Fig. 6 and 7) and the release test.
+
+The load comes from weights on the slide: on the simulator, a simulated slide on its own (the
+paper mounted it on an optical bench); on a real stage, the operator places each load at a
+prompt (``load_source: weights``), or the motor applies it (``load_source: motor``, for stages
+whose drive passes a sub-breakaway force to the slide; the paper-model simulator's drive
+stiction holds such a force, so the simulator supports weights only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.errors import LimitError, SpecError
+from nanopos_cli.identify import presliding_fit as pf
+from nanopos_cli.physics.presliding import PreslidingParams, SlideRig
+from nanopos_cli.physics.sensor import Interferometer, SensorParams
+from nanopos_cli.physics.variability import Variability
+from nanopos_cli.specs import PreslidingTestSpec, StageProfile
+
+
+class SimSlide:
+    """The simulated slide under weights, read by the interferometer (averaged readings)."""
+
+    def __init__(self, profile: StageProfile, seed: int):
+        ps = profile.presliding
+        if ps is None:
+            raise SpecError(f"stage profile {profile.name!r} has no presliding section: "
+                            "nothing to test", field="stage")
+        self.params = PreslidingParams(ps.k1, ps.k2, ps.beta, ps.n, ps.lambda_, ps.alpha,
+                                       ps.damping, ps.slide_friction, ps.slide_mass, ps.elements)
+        var = Variability(seed, profile.scatter.macro, profile.scatter.micro,
+                          profile.limits.travel_max - profile.limits.travel_min)
+        self.mult = var.micro(0.0, 0.0)
+        s = profile.sensor
+        self.sensor = Interferometer(SensorParams(s.resolution, s.noise_rms, s.sample_rate),
+                                     np.random.default_rng([seed, 0x51DE]))
+        self.seed = seed
+        self.reset()
+
+    def reset(self):
+        self.rig = SlideRig(self.params, self.mult)
+
+    @property
+    def friction_N(self) -> float:
+        return self.params.slide_friction_N * self.mult
+
+    def load(self, F: float, hold_s: float, dt_s: float = 0.05):
+        """Apply F and hold; returns (t, x_measured) during the hold; raises on breakaway."""
+        try:
+            t, x = self.rig.quasi_static(F, hold_s=hold_s, dt_s=dt_s)
+        except ValueError:
+            raise LimitError("breakaway") from None
+        xm = np.array([self.sensor.block(xi, ti, 50)[0] for ti, xi in zip(t, x)])
+        return t, xm
+
+    def read(self, n: int = 50) -> float:
+        return self.sensor.block(self.rig.x, self.rig.t, n)[0]
+
+    def release(self, F: float, duration_s: float = 0.03, dt_s: float = 2e-6):
+        self.rig.quasi_static(F)
+        t, x = self.rig.dynamic(lambda _t: 0.0, duration_s, dt_s)
+        q = self.sensor.p.resolution_m
+        # a fast analogue channel: the interferometer's noise, not its averaged reading
+        noise = self.sensor.rng.normal(0, self.sensor.p.noise_rms_m, len(x))
+        xm = x + noise
+        if q > 0:
+            xm = np.round(xm / q) * q
+        return t, xm, x
+
+
+def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
+                   progress=None) -> dict:
+    if spec.backend != "sim":
+        raise SpecError("only the simulator is available for presliding tests yet",
+                        field="backend")
+    if spec.load_source != "weights":
+        raise SpecError("the simulator's drive stiction holds a sub-breakaway motor force, so "
+                        "it supports load_source: weights only", field="load_source")
+    slide = SimSlide(profile, spec.seed)
+    rows = []
+    dF = spec.load_step
+    if slide.friction_N / dF < 10:
+        raise SpecError(f"load_step {dF:g} N is too coarse for a slide that breaks away near "
+                        f"{slide.friction_N:.3g} N (fewer than 10 steps)", field="load_step")
+
+    def record(test, level, F, x, t):
+        rows.append({"test": test, "level": level, "load_N": F, "position_m": x, "time_s": t})
+
+    # 1. loading until breakaway
+    slide.reset()
+    F, t_clock, breakaway = 0.0, 0.0, None
+    hist_loads, hist_durs = [], []
+    while F < spec.max_load:
+        F += dF
+        try:
+            t, xm = slide.load(F, spec.step_wait)
+        except LimitError:
+            breakaway = F - 0.5 * dF      # between the last load held and the first that slid
+            break
+        t_clock += spec.step_wait
+        hist_loads.append(F)
+        hist_durs.append(spec.step_wait)
+        record("loading", 0, F, float(xm[-1]), t_clock)
+    if breakaway is None:
+        raise LimitError(f"no breakaway up to max_load {spec.max_load:g} N: raise max_load")
+    # refine: a fresh slide loaded to the last load held, then steps ten times finer
+    last_ok = breakaway - 0.5 * dF
+    slide.reset()
+    slide.load(last_ok, spec.step_wait)
+    Ff = last_ok
+    while Ff < last_ok + dF:
+        Ff += dF / 10
+        try:
+            slide.load(Ff, spec.step_wait / 3)
+        except LimitError:
+            break
+    breakaway = Ff - dF / 20
+    if progress:
+        progress({"done": 1, "total": 4})
+    # 2. unloading from several levels
+    for li, frac in enumerate(spec.unload_levels):
+        slide.reset()
+        top = frac * breakaway
+        k = max(2, int(round(top / dF)))
+        t_clock = 0.0
+        for F in np.linspace(top / k, top, k):
+            t, xm = slide.load(F, spec.step_wait)
+            t_clock += spec.step_wait
+            record("unload_loading", li, float(F), float(xm[-1]), t_clock)
+        for F in np.linspace(top, 0.0, k + 1)[1:]:
+            t, xm = slide.load(F, spec.step_wait)
+            t_clock += spec.step_wait
+            record("unloading", li, float(F), float(xm[-1]), t_clock)
+    if progress:
+        progress({"done": 2, "total": 4})
+    # 3. creep at several loads
+    creep = []
+    for ci, frac in enumerate(spec.creep_levels):
+        slide.reset()
+        F = frac * breakaway
+        t, xm = slide.load(F, spec.creep_time, dt_s=0.05)
+        for ti, xi in zip(t, xm):
+            record("creep", ci, F, float(xi), float(ti))
+        try:
+            a, alpha, x0 = pf.fit_creep(t, xm)
+        except Exception:
+            a, alpha = 0.0, float("nan")
+        creep.append({"load_N": F, "amplitude_m": a, "alpha_per_s": alpha})
+    if progress:
+        progress({"done": 3, "total": 4})
+    # 4. release test
+    slide.reset()
+    F_rel = spec.release_level * breakaway
+    tr, xr, xr_true = slide.release(F_rel)
+    for ti, xi in zip(tr[::10], xr[::10]):
+        record("release", 0, 0.0, float(xi), float(ti))
+    if progress:
+        progress({"done": 4, "total": 4})
+    if sink:
+        sink({k: np.asarray([r[k] for r in rows], dtype=object if k == "test" else float)
+              for k in ("test", "level", "load_N", "position_m", "time_s")})
+    return analyse(rows, creep, breakaway, (tr, xr), spec, profile, slide)
+
+
+def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
+    # creep is measurable when its amplitude is well above the averaged reading's noise
+    resolvable = 3 * max(profile.sensor.noise_rms / np.sqrt(50), 0.1e-9)
+    notes = []
+    if all(c["amplitude_m"] > resolvable for c in creep) and len(creep) >= 2:
+        lam, n = pf.fit_power([c["load_N"] for c in creep], [c["amplitude_m"] for c in creep])
+        alpha = float(np.median([c["alpha_per_s"] for c in creep]))
+        creep_ok = True
+    else:
+        lam, n, alpha = 0.0, float("nan"), float("nan")
+        creep_ok = False
+        notes.append(f"creep below what the averaged reading resolves ({resolvable * 1e9:.2g} "
+                     "nm) at the tested loads: lambda, n and alpha not determined (the fit "
+                     "uses no plastic element)")
+    load = [r for r in rows if r["test"] == "loading"]
+    FL = np.array([r["load_N"] for r in load])
+    xL = np.array([r["position_m"] for r in load])
+    xp = pf.plastic_history(FL, np.full(len(FL), spec.step_wait), lam, n, alpha) if creep_ok \
+        else np.zeros(len(FL))
+    k1, k2, beta, ivv = pf.fit_virgin(FL, xL - xp, slide_friction=float(breakaway),
+                                      elements=profile.presliding.elements)
+    # unloading slopes at their start
+    slopes = []
+    for li in range(len(spec.unload_levels)):
+        up = [r for r in rows if r["test"] == "unload_loading" and r["level"] == li]
+        dn = [r for r in rows if r["test"] == "unloading" and r["level"] == li]
+        if up and dn:
+            slopes.append((up[-1]["load_N"] - dn[0]["load_N"]) /
+                          (up[-1]["position_m"] - dn[0]["position_m"]))
+    # damping from the release test
+    tr, xr = release
+    m = profile.presliding.slide_mass
+    try:
+        zeta, w, amp = pf.fit_damped(tr, xr)
+        if amp < 1.5 * max(profile.sensor.noise_rms, profile.sensor.resolution / 2) or \
+                not 0.005 < zeta < 0.95:
+            raise ValueError("not resolved")
+        cs = 2 * zeta * w * m        # c_s = 2 zeta w_n m
+    except Exception:
+        zeta, cs = float("nan"), float("nan")
+        notes.append("release test: the oscillation is not resolved above the sensor noise; "
+                     "damping not determined (the fit keeps the profile's c_s)")
+    cs_fit = cs if np.isfinite(cs) else profile.presliding.damping
+    fitted = PreslidingParams(k1, k2, beta, n if creep_ok else 1.0, lam,
+                              alpha if creep_ok else 0.0, float(cs_fit), float(breakaway), m,
+                              profile.presliding.elements)
+    quality = _reproduce(rows, fitted, spec)
+    noise = profile.sensor.noise_rms
+    out = {
+        "params": {"k1_N_per_m": k1, "k2_N_per_m": k2, "beta_per_m": beta,
+                   "n": n if creep_ok else None, "lambda_m": lam if creep_ok else None,
+                   "alpha_per_s": alpha if creep_ok else None,
+                   "damping_Ns_per_m": float(cs) if np.isfinite(cs) else None,
+                   "damping_ratio": float(zeta) if np.isfinite(zeta) else None,
+                   "slide_friction_N": float(breakaway)},
+        "intervals": ivv,
+        "unloading_slopes_N_per_m": slopes,
+        "creep": creep,
+        "fit_quality": quality,
+        "sensor_noise_m": noise,
+        "within_twice_noise": bool(quality["loading_rms_m"] <= 2 * noise and
+                                   quality["unloading_rms_m"] <= 2 * noise),
+        "breakaway_N": float(breakaway),
+        "notes": notes,
+        "not_determined": ([] if creep_ok else ["n", "lambda_m", "alpha_per_s"]) +
+                          ([] if np.isfinite(cs) else ["damping_Ns_per_m"]),
+        "profile_fragment": {"presliding": {
+            "k1": f"{k1 / 1e6:.6g} N/um", "k2": f"{k2 / 1e6:.6g} N/um",
+            "beta": f"{beta / 1e6:.6g} /um", "n": round(n, 4) if creep_ok else 1.0,
+            "lambda": f"{lam * 1e6:.6g} um", "alpha": f"{alpha:.6g} /s" if creep_ok else "0 /s",
+            "damping": f"{cs_fit / 1e3:.6g} N s/mm", "slide_friction": f"{breakaway:.6g} N",
+            "slide_mass": f"{m:g} kg"}},
+        "simulated": {"micro_factor": slide.mult, "slide_friction_N": slide.friction_N},
+    }
+    return out
+
+
+def _smooth(x: np.ndarray, k: int = 25) -> np.ndarray:
+    if len(x) < 3 * k:
+        return x
+    w = np.ones(k) / k
+    return np.convolve(x, w, mode="same")
+
+
+def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
+    """Run the fitted model through the measured load histories; RMS of the differences
+    (also over loads up to 90 % of breakaway, where the breakaway load's own uncertainty does
+    not dominate)."""
+    out = {}
+    limit90 = 0.9 * fitted.slide_friction_N
+    for name, tests in (("loading", ("loading",)), ("unloading", ("unload_loading", "unloading"))):
+        diffs = []
+        levels = sorted({r["level"] for r in rows if r["test"] in tests})
+        for lv in levels:
+            seq = [r for r in rows if r["test"] in tests and r["level"] == lv]
+            rig = SlideRig(fitted)
+            for r in seq:
+                try:
+                    rig.quasi_static(r["load_N"], hold_s=spec.step_wait, dt_s=0.05)
+                except ValueError:
+                    break
+                if name == "loading" or r["test"] == "unloading":
+                    diffs.append((rig.x - r["position_m"], r["load_N"] <= limit90))
+        d = np.asarray([a for a, _ in diffs])
+        d90 = np.asarray([a for a, ok in diffs if ok])
+        out[f"{name}_rms_90pct_m"] = float(np.sqrt(np.mean(d90 ** 2))) if d90.size else float("nan")
+        out[f"{name}_rms_m"] = float(np.sqrt(np.mean(d ** 2))) if d.size else float("nan")
+        out[f"{name}_max_m"] = float(np.max(np.abs(d))) if d.size else float("nan")
+    return out

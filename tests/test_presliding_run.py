@@ -1,0 +1,41 @@
+"""Pre-sliding load tests: the fitted model reproduces the branches within twice the noise."""
+import pytest
+
+from nanopos_cli.presliding_run import run_presliding
+from nanopos_cli.specs import PreslidingTestSpec, load_profile
+
+
+@pytest.fixture(scope="module")
+def slide_result():
+    prof = load_profile("paper-slide").model
+    return prof, run_presliding(PreslidingTestSpec(load_step=0.02), prof)
+
+
+def test_parameters_recovered_on_the_bench_slide(slide_result):
+    prof, r = slide_result
+    p, ps = r["params"], prof.presliding
+    assert p["k1_N_per_m"] == pytest.approx(ps.k1, rel=0.05)
+    assert p["k2_N_per_m"] == pytest.approx(ps.k2, rel=0.05)
+    assert p["beta_per_m"] == pytest.approx(ps.beta, rel=0.05)
+    assert p["lambda_m"] == pytest.approx(ps.lambda_, rel=0.15)
+    assert p["n"] == pytest.approx(ps.n, rel=0.05)
+    assert p["alpha_per_s"] == pytest.approx(ps.alpha, rel=0.05)
+    assert p["slide_friction_N"] == pytest.approx(r["simulated"]["slide_friction_N"], rel=0.01)
+    # the release test sees c_s plus the hysteresis of slipping elements: not below c_s
+    assert ps.damping * 0.9 < p["damping_Ns_per_m"] < ps.damping * 1.6
+
+
+def test_branches_reproduced_within_twice_noise(slide_result):
+    prof, r = slide_result
+    q = r["fit_quality"]
+    assert q["loading_rms_m"] <= 2 * prof.sensor.noise_rms
+    assert q["unloading_rms_m"] <= 2 * prof.sensor.noise_rms
+    assert r["within_twice_noise"]
+
+
+def test_coupled_paper_stage_reports_what_it_cannot_see():
+    prof = load_profile("paper").model
+    r = run_presliding(PreslidingTestSpec(), prof)
+    assert r["within_twice_noise"]
+    assert {"n", "lambda_m", "alpha_per_s"} <= set(r["not_determined"])
+    assert r["params"]["lambda_m"] is None

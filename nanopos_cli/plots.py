@@ -212,6 +212,46 @@ def plot_presliding(run_dir: str | Path) -> list[Path]:
     return [out]
 
 
+def plot_fig11(runs: list[dict], out_dir: str | Path) -> list[Path]:
+    """The paper's Fig. 11: P control alone vs the adaptive scheme, 10 um and 1 mm."""
+    import numpy as np
+    plt = _plt()
+    targets = sorted({r["target_m"] for r in runs})
+    fig, axes = plt.subplots(2, len(targets), figsize=(6 * len(targets), 7),
+                             constrained_layout=True, squeeze=False)
+    for j, tgt in enumerate(targets):
+        these = sorted((r for r in runs if r["target_m"] == tgt),
+                       key=lambda r: r["controller"] == "p")      # P drawn last, on top
+        t_end = max(np.concatenate([f["time_s"] for f in r["frames"]])[-1] for r in these)
+        for r in these:
+            t = np.concatenate([f["time_s"] for f in r["frames"]])
+            x = np.concatenate([f["position_m"] for f in r["frames"]])
+            is_p = r["controller"] == "p"
+            if is_p:       # P control has stalled: its position stays put from here on
+                t = np.append(t, t_end)
+                x = np.append(x, x[-1])
+            lab = "P control alone (stalled)" if is_p else "P, then adaptive pulses"
+            style = dict(lw=1.6, ls="--", color="C3") if is_p else dict(lw=0.9, color="C0")
+            e = r["summary"].get("final_error_true_m", r["summary"]["final_error_m"])
+            axes[0, j].plot(t, x * 1e6, label=f"{lab}: final error {e * 1e9:.0f} nm", **style)
+            axes[1, j].plot(t, (x - tgt) * 1e9, label=lab, **style)
+        axes[0, j].axhline(tgt * 1e6, color="g", lw=0.8)
+        axes[0, j].set_title(f"target {tgt * 1e6:g} um")
+        axes[0, j].set_ylabel("position (um)")
+        axes[1, j].axhspan(-20, 20, color="g", alpha=0.15, label="+-20 nm")
+        axes[1, j].axhspan(-10, 10, color="g", alpha=0.25)
+        axes[1, j].set_ylim(-1500, 1500)
+        axes[1, j].set_ylabel("position - target (nm)")
+        for a in axes[:, j]:
+            a.set_xlabel("time (s)")
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7)
+    out = Path(out_dir) / "fig11.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     d = Path(run_dir)
     meta_p = d / "metadata.json"

@@ -379,7 +379,7 @@ def stage_names() -> list[str]:
 
 def resolve_profile_path(name_or_path: str) -> Path:
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if p.suffix in (".yaml", ".yml") or p.is_file():
         return p
     for base in (Path.cwd() / "experiments" / "stages", packaged_experiments() / "stages"):
         cand = base / f"{name_or_path}.yaml"

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "bench", "plot"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "paper", "bench", "plot"]
 
 
 def nanopos(*args, cwd=None):
@@ -107,3 +107,16 @@ def test_bench_json_keys():
     r = run_bench(repeats=1)
     assert r["realtime_factor_integrated"] > 0 and r["realtime_factor_macro"] > 0
     assert r["pulses_per_second_integrated"] > 0
+
+
+def test_paper_reproduction_smoke(tmp_path):
+    """The whole reproduction runs and every claim row is filled (2 Monte Carlo runs)."""
+    r = nanopos("paper", "--out", str(tmp_path), "--runs", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert len(s["claims"]) >= 12
+    assert all(c["nanopos"] for c in s["claims"])
+    for key in ("fig3", "fig7", "fig10_paper", "fig10_paper-macro", "fig11"):
+        assert all((tmp_path / p).exists() or __import__("os").path.exists(p)
+                   for p in s["figures"][key])
+    assert (tmp_path / "claims.md").read_text().startswith("| the paper |")

@@ -134,7 +134,7 @@ class SimStage(Stage):
         self.motor.force_mode(0.0, self.plant.v)
         rested = True
         if settle is not None:
-            rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.1,
+            rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.2,
                                       settle=settle)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1, {"force_N": force_N, "width_s": width_s})
@@ -188,7 +188,7 @@ class SimStage(Stage):
     def _settle_impl(self, settle) -> OpResult:
         rec = _Recorder()
         x0 = self._read_position_impl(20)
-        rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.1, settle=settle)
+        rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.2, settle=settle)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1)
 

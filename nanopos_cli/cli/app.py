@@ -539,6 +539,32 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
         render.err.print(f"run: {rw.dir}")
 
 
+# ---- paper ------------------------------------------------------------------------------
+@app.command(help="Reproduce the paper: Fig. 3, 7, 10 and 11 on the simulated stages, and a table "
+                  "of each claim beside nanopos's number (claims.md, claims.json).\n\n"
+                  "Example: `nanopos paper --out data/paper`")
+def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the runs, "
+                                                               "figures and claims table."),
+          runs: int = typer.Option(200, help="Monte Carlo runs per target and controller."),
+          json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    from nanopos_cli.cli import render
+    from nanopos_cli.paper import reproduce
+    if runs < 1:
+        raise SpecError("must be at least 1", field="--runs")
+    with render.err.status("reproducing the paper") as status:
+        summary = reproduce(out, runs, lambda i: status.update(
+            f"{i['step']} ({i['elapsed_s']:.0f} s)"))
+    if json_out:
+        render.emit_json(summary)
+    else:
+        render.table("the paper, reproduced", [(c["claim"], c["nanopos"],
+                                                "yes" if c["agrees"] else "NO")
+                                               for c in summary["claims"]],
+                     ("the paper", "nanopos", "agrees"))
+        for k, v in summary["figures"].items():
+            render.err.print(f"{k}: {', '.join(v)}")
+
+
 # ---- bench ------------------------------------------------------------------------------
 @app.command(help="Measure the simulator's speed (simulated s per wall s, pulses per s).\n\n"
                   "Example: `nanopos bench --repeats 5`")

@@ -45,7 +45,7 @@ class PlantParams:
     macro_scatter: float = 0.0
     micro_scatter: float = 0.0
     max_slip_step_s: float = 5e-3       # slip steps with position-dependent forces
-    max_stick_step_s: float = 0.1       # spring-back steps (omega dt ~ 0.18, exact linear part)
+    max_stick_step_s: float = 0.2       # spring-back steps (omega dt ~ 0.35, exact linear part)
     max_slip_travel_m: float = 2e-6     # and at most this far per slip step
     travel_m: float = 10e-3             # length over which the friction scatter is defined
 

@@ -5,7 +5,10 @@ Each multiplier is 1 + A [0.7 p(x) + 0.3 q(t)], with |p|, |q| <= 1 so the fricti
 1 +- A.  p is a random Fourier series on the travel (6 of the harmonics L/k, k = 1..12, of the
 travel length L, random phases and weights): its mean over the travel is zero, so a profile's
 friction values are the stage's mean values.  q is a sum of sinusoids with periods of 20 s to
-600 s (temperature, lubricant).
+600 s (temperature, lubricant).  The multipliers are re-evaluated when the position has moved
+0.5 um or the time 50 ms since the last evaluation: with wavelengths of 0.8 mm and more and
+periods of 20 s and more, that changes the friction by less than 0.05 %, and it is
+deterministic.
 """
 
 from __future__ import annotations
@@ -46,13 +49,27 @@ class Variability:
         self.micro_amplitude = micro_amplitude
         self._mx, self._mt = _Fourier(rng, travel_m), _Smooth(rng, 20.0, 600.0)
         self._ux, self._ut = _Fourier(rng, travel_m), _Smooth(rng, 20.0, 600.0)
+        self._mc: tuple | None = None
+        self._uc: tuple | None = None
+
+    DX, DT = 0.5e-6, 0.05
 
     def macro(self, x_m: float, t_s: float) -> float:
         if self.macro_amplitude == 0:
             return 1.0
-        return 1.0 + self.macro_amplitude * (0.7 * self._mx(x_m) + 0.3 * self._mt(t_s))
+        c = self._mc
+        if c is not None and abs(x_m - c[0]) < self.DX and abs(t_s - c[1]) < self.DT:
+            return c[2]
+        v = 1.0 + self.macro_amplitude * (0.7 * self._mx(x_m) + 0.3 * self._mt(t_s))
+        self._mc = (x_m, t_s, v)
+        return v
 
     def micro(self, x_m: float, t_s: float) -> float:
         if self.micro_amplitude == 0:
             return 1.0
-        return 1.0 + self.micro_amplitude * (0.7 * self._ux(x_m) + 0.3 * self._ut(t_s))
+        c = self._uc
+        if c is not None and abs(x_m - c[0]) < self.DX and abs(t_s - c[1]) < self.DT:
+            return c[2]
+        v = 1.0 + self.micro_amplitude * (0.7 * self._ux(x_m) + 0.3 * self._ut(t_s))
+        self._uc = (x_m, t_s, v)
+        return v

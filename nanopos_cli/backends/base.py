@@ -141,6 +141,22 @@ class Stage(ABC):
             raise LimitError("ramp rate must not be zero")
         return self._ramp_impl(rate_N_per_s, max_force_N, motion_tol_m, record_dt_s)
 
+    def track(self, reference_m, rate_Hz: float, kp_per_s: float, kv_N_per_m_per_s: float,
+              max_force_N: float) -> OpResult:
+        """Follow a sampled reference with the device's cascaded P-P loop,
+        F = kv (kp (ref - x) - v), at rate_Hz; samples are captured at that rate."""
+        import numpy as np
+        ref = np.asarray(reference_m, float)
+        if ref.size == 0 or not np.all(np.isfinite(ref)):
+            raise LimitError("reference must be a non-empty finite series")
+        self.limits.check_position(float(ref.min()), "reference minimum")
+        self.limits.check_position(float(ref.max()), "reference maximum")
+        self.limits.check_force(max_force_N, "tracking force limit")
+        return self._track_impl(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
+
+    def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
+        raise NotImplementedError(f"{type(self).__name__} cannot track a reference")
+
     def truth(self) -> dict:
         """Simulator internals for checking estimators (empty on a real stage)."""
         return {}

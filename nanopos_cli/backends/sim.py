@@ -218,6 +218,24 @@ class SimStage(Stage):
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke})
 
+    def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
+        rec = _Recorder()
+        plant, motor = self.plant, self.motor
+        dt = 1.0 / rate_Hz
+        x0 = self._read_position_impl(1)
+        x_prev = self.sensor.scalar(plant.xs, plant.t)
+        for r in ref:
+            xm = self.sensor.scalar(plant.xs, plant.t)
+            v_est = (xm - x_prev) / dt
+            x_prev = xm
+            f = max(-max_force, min(max_force, kv * (kp * (r - xm) - v_est)))
+            motor.force_mode(f, plant.v)
+            rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
+            plant.advance(f, dt)
+            self._check_travel()
+        self._stop_impl()
+        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1))
+
     def truth(self) -> dict:
         p = self.plant
         return {"friction_factor": p.friction_factor(p.x, p.t),

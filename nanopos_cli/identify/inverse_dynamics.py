@@ -77,6 +77,10 @@ class InverseDynamics:
     samples_used_: int = field(init=False, default=0)
     signals_: dict = field(init=False, default_factory=dict)
 
+    def filter_ba(self, h: float):
+        p = self.processing
+        return signal.butter(p.order, p.cutoff_Hz / (0.5 / (p.sample_time_s or h)))
+
     def _signals(self, t, q, f):
         t = np.asarray(t, float)
         q = np.asarray(q, float)

@@ -1,0 +1,215 @@
+"""diagnose: fit the declared model, test the residual for structure, add the candidate
+effects that earn their parameters, report the error before and after.
+
+Selection (stated): forward stepwise.  At each step every remaining candidate (with its shape
+parameter chosen by the periodogram or a grid, on the training data) is scored by blocked
+cross-validation: K = 5 contiguous blocks of the record, each held out in turn, the held-out
+RMS pooled.  The best candidate is accepted only when it lowers the held-out RMS by at least
+``min_gain`` (2 %) AND lowers the BIC; otherwise selection stops.  An effect that does not
+improve held-out error is never reported.  Remaining structure: after selection, a significant
+periodogram peak of the residual (or residual x sign(v)) against position, or a significant
+dependence of the residual on speed (one-way ANOVA over speed bins), each at p < 1e-6.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from nanopos_cli.diagnose.effects import BASE_NAMES, LIBRARY, Signals, base_columns
+from nanopos_cli.errors import DataError
+from nanopos_cli.identify.inverse_dynamics import InverseDynamics, Processing
+
+
+def prepare(t, q, f, processing: Processing) -> Signals:
+    est = InverseDynamics("symmetric", processing)
+    tt, qq, v, a, ff, h = est._signals(t, q, f)
+    thr = processing.min_speed_fraction * np.max(np.abs(v))
+    keep = np.abs(v) >= thr
+    d = processing.decimate
+    idx = np.flatnonzero(keep)[::d]
+    if len(idx) < 200:
+        raise DataError("too few moving samples for a diagnosis (need >= 200 after decimation)")
+    return Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
+                   v_stuck=thr)
+
+
+def _lstsq(X, y):
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return beta
+
+
+def _blocks(n, k=5):
+    edges = np.linspace(0, n, k + 1).astype(int)
+    return [np.arange(edges[i], edges[i + 1]) for i in range(k)]
+
+
+def cv_rms(X, y, k=5) -> float:
+    n = len(y)
+    sse, m = 0.0, 0
+    for test in _blocks(n, k):
+        train = np.setdiff1d(np.arange(n), test)
+        b = _lstsq(X[train], y[train])
+        e = y[test] - X[test] @ b
+        sse += float(e @ e)
+        m += len(test)
+    return math.sqrt(sse / m)
+
+
+def bic(rss: float, n: int, k: int) -> float:
+    return n * math.log(rss / n) + k * math.log(n)
+
+
+@dataclass
+class Diagnosis:
+    processing: Processing = field(default_factory=Processing)
+    min_gain: float = 0.02
+    folds: int = 5
+    hints: dict = field(default_factory=dict)
+    base_: dict = field(init=False, default_factory=dict)
+    final_base_: dict = field(init=False, default_factory=dict)
+    effects_: list = field(init=False, default_factory=list)
+    rms_before_: float = field(init=False, default=float("nan"))
+    rms_after_: float = field(init=False, default=float("nan"))
+    cv_before_: float = field(init=False, default=float("nan"))
+    cv_after_: float = field(init=False, default=float("nan"))
+    structure_before_: dict = field(init=False, default_factory=dict)
+    structure_after_: dict = field(init=False, default_factory=dict)
+    signals_: Signals | None = field(init=False, default=None)
+    residual_before_: np.ndarray | None = field(init=False, default=None)
+    residual_after_: np.ndarray | None = field(init=False, default=None)
+    chosen_: list = field(init=False, default_factory=list)
+
+    def fit(self, t, q, f):
+        s = prepare(t, q, f, self.processing)
+        self.signals_ = s
+        Xb = base_columns(s)
+        y = s.f
+        beta = _lstsq(Xb, y)
+        r0 = y - Xb @ beta
+        self.base_ = dict(zip(BASE_NAMES, map(float, beta)))
+        self.residual_before_ = r0
+        self.rms_before_ = float(np.sqrt(np.mean(r0 ** 2)))
+        self.cv_before_ = cv_rms(Xb, y, self.folds)
+        self.structure_before_ = residual_structure(s, r0)
+        chosen: list[tuple] = []               # (candidate, shape)
+        X = Xb
+        cur_cv, cur_bic = self.cv_before_, bic(float(r0 @ r0), len(y), Xb.shape[1])
+        resid = r0
+        remaining = list(LIBRARY)
+        while remaining:
+            # each candidate's shape by the training fit (RSS), then all scored held out
+            scored = []
+            for cand in remaining:
+                best = None
+                for shape in cand.shapes(s, resid, self.hints):
+                    Xc = np.column_stack([X, cand.columns(s, shape)])
+                    rss = float(np.sum((y - Xc @ _lstsq(Xc, y)) ** 2))
+                    if best is None or rss < best[0]:
+                        best = (rss, shape, Xc)
+                rss, shape, Xc = best
+                scored.append((cv_rms(Xc, y, self.folds), bic(rss, len(y), Xc.shape[1]),
+                               cand, shape, Xc))
+            scored.sort(key=lambda x: x[0])
+            cv_new, bic_new, cand, shape, Xc = scored[0]
+            if not (cv_new < cur_cv * (1 - self.min_gain) and bic_new < cur_bic):
+                break
+            chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
+            X, cur_cv, cur_bic = Xc, cv_new, bic_new
+            resid = y - X @ _lstsq(X, y)
+            remaining = [c for c in remaining if c is not cand]
+        # final fit, parameters with uncertainties
+        beta = _lstsq(X, y)
+        r = y - X @ beta
+        dof = max(len(y) - X.shape[1], 1)
+        s2 = float(r @ r / dof)
+        cov = s2 * np.linalg.pinv(X.T @ X)
+        self.final_base_ = dict(zip(BASE_NAMES, map(float, beta[:4])))
+        col = 4
+        self.effects_ = []
+        for cand, shape, cv_a, cv_b, bic_a, bic_b in chosen:
+            k = cand.n_params
+            coef = beta[col:col + k]
+            cv_sub = cov[col:col + k, col:col + k]
+            params, sd = cand.params(coef, cv_sub, shape, self.final_base_)
+            # the error this effect alone removes from the final model
+            Xminus = np.delete(X, range(col, col + k), axis=1)
+            rm = y - Xminus @ _lstsq(Xminus, y)
+            self.effects_.append({
+                "name": cand.name, "params": params, "sd": sd,
+                "rms_without_m": float(np.sqrt(np.mean(rm ** 2))),
+                "heldout_rms_before": cv_a, "heldout_rms_after": cv_b,
+                "bic_change": bic_b - bic_a, "candidate": cand})
+            col += k
+        self.chosen_ = chosen
+        self.residual_after_ = r
+        self.rms_after_ = float(np.sqrt(np.mean(r ** 2)))
+        self.cv_after_ = cur_cv
+        self.structure_after_ = residual_structure(s, r)
+        self._X_cols = [(c[0], c[1]) for c in chosen]
+        self._beta = beta
+        # rms after each effect is added (cumulative)
+        Xcum = Xb
+        for e, (cand, shape, *_rest) in zip(self.effects_, chosen):
+            Xcum = np.column_stack([Xcum, cand.columns(s, shape)])
+            rc = y - Xcum @ _lstsq(Xcum, y)
+            e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
+        return self
+
+    def design(self, s: Signals, with_effects: bool = True) -> np.ndarray:
+        X = base_columns(s)
+        if with_effects:
+            for cand, shape in self._X_cols:
+                X = np.column_stack([X, cand.columns(s, shape)])
+        return X
+
+    def validate(self, t, q, f) -> dict:
+        """Error before and after on a second record, with the parameters fixed."""
+        s = prepare(t, q, f, self.processing)
+        Xb = base_columns(s)
+        b0 = np.array([self.base_[k] for k in BASE_NAMES])
+        e0 = s.f - Xb @ b0
+        e1 = s.f - self.design(s) @ self._beta
+        return {"rms_before": float(np.sqrt(np.mean(e0 ** 2))),
+                "rms_after": float(np.sqrt(np.mean(e1 ** 2))), "samples": int(len(s.f))}
+
+
+def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
+    """Tests of the residual: Ljung-Box whiteness, periodogram peaks against position (of r and
+    of r sign(v)), dependence on speed and direction, trend in time."""
+    from scipy.signal import lombscargle
+    out = {}
+    n = len(r)
+    rc = r - r.mean()
+    ac = np.array([float(rc[:-k] @ rc[k:]) / float(rc @ rc) for k in range(1, 21)])
+    qlb = n * (n + 2) * float(np.sum(ac ** 2 / (n - np.arange(1, 21))))
+    out["ljung_box_p"] = float(stats.chi2.sf(qlb, 20))
+    span = float(np.ptp(s.q))
+    dq = float(np.median(np.abs(np.diff(s.q)))) or span / n
+    periods = np.geomspace(max(20 * dq, span / 2000), span / 3, 3000)
+    w = 2 * np.pi / periods
+    for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
+        p = lombscargle(s.q, y - y.mean(), w, normalize=True)
+        i = int(np.argmax(p))
+        # false-alarm probability of the highest of M ~ independent frequencies
+        m_ind = max(len(periods) / 4, 1)
+        fap = 1 - (1 - math.exp(-p[i] * (n - 3) / 2)) ** m_ind if p[i] < 1 else 0.0
+        out[f"periodogram_{name}"] = {"peak_period_m": float(periods[i]),
+                                     "peak_power": float(p[i]), "false_alarm_p": float(fap)}
+    bins = np.quantile(np.abs(s.v), np.linspace(0, 1, 9))
+    groups = [r[(np.abs(s.v) >= lo) & (np.abs(s.v) <= hi)] for lo, hi in zip(bins[:-1], bins[1:])]
+    groups = [g for g in groups if len(g) > 5]
+    out["speed_anova_p"] = float(stats.f_oneway(*groups).pvalue) if len(groups) > 1 else 1.0
+    out["direction_t_p"] = float(stats.ttest_ind(r[s.v > 0], r[s.v < 0]).pvalue) \
+        if (s.v > 0).sum() > 5 and (s.v < 0).sum() > 5 else 1.0
+    slope = stats.linregress(s.t, r)
+    out["time_trend_p"] = float(slope.pvalue)
+    out["structured"] = bool(
+        out["periodogram_position"]["false_alarm_p"] < alpha or
+        out["periodogram_position_signed"]["false_alarm_p"] < alpha or
+        out["speed_anova_p"] < alpha or out["direction_t_p"] < alpha or
+        out["time_trend_p"] < alpha)
+    return out

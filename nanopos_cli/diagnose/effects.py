@@ -1,0 +1,241 @@
+"""Candidate effects: each a parametrised extension of the force model, linear in its
+parameters once its shape parameter (a period, a velocity scale) is fixed.
+
+Each candidate gives regressor columns for the processed signals and turns the fitted
+coefficients back into physical parameters.  The base model is
+force = M a + Fv v + Fc sign(v) + offset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Signals:
+    """Processed signals at full rate (``*_full``) and the decimated samples used for fits.
+
+    Parallel filtering: the force went through the zero-phase filter, so every regressor that
+    is a non-linear function of the motion (sign(v), sign(v) cos(2 pi x / P), ...) is computed
+    at full rate and passed through the same filter before decimation (``project``); the
+    linear ones (a, v, x, t) come from the filtered position already.
+    """
+
+    def __init__(self, t, q, v, a, f, idx, ba, v_stuck=0.0):
+        self.t_full, self.q_full, self.v_full, self.a_full = t, q, v, a
+        self.idx, self.ba = idx, ba
+        # friction state: +-1 while sliding, 0 while stuck (|v| below the threshold), so
+        # the filtered friction columns do not carry the noise of sign(v) at rest
+        self.sgn_full = np.where(np.abs(v) >= v_stuck, np.sign(v), 0.0)
+        self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]
+
+    def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
+        from nanopos_cli.identify.inverse_dynamics import _filtfilt
+        c = np.asarray(cols_full, float)
+        if c.ndim == 1:
+            c = c[:, None]
+        if filtered and self.ba is not None:
+            b, a = self.ba
+            c = np.column_stack([_filtfilt(b, a, c[:, i]) for i in range(c.shape[1])])
+        return c[self.idx]
+
+
+BASE_NAMES = ("mass_kg", "viscous_Ns_per_m", "coulomb_friction_N", "offset_N")
+
+
+def base_columns(s: Signals) -> np.ndarray:
+    sg = s.project(s.sgn_full)[:, 0]
+    return np.column_stack([s.a, s.v, sg, np.ones_like(s.v)])
+
+
+class Candidate:
+    name = ""
+    n_params = 0
+    profile_key: str | None = None
+
+    def shapes(self, s: Signals, residual: np.ndarray, hints: dict) -> list:
+        """Values of the shape parameter to try (None: the candidate has none)."""
+        return [None]
+
+    def columns(self, s: Signals, shape) -> np.ndarray:
+        raise NotImplementedError
+
+    def params(self, coef: np.ndarray, cov: np.ndarray, shape, base: dict) -> tuple[dict, dict]:
+        raise NotImplementedError
+
+    def fragment(self, params: dict) -> dict | None:
+        return None
+
+
+def _periodogram_peaks(q, y, min_period, max_period, n=4000, top=3):
+    """Lomb-Scargle periodogram of y against position q; the top periods."""
+    from scipy.signal import lombscargle
+    periods = np.geomspace(min_period, max_period, n)
+    w = 2 * np.pi / periods
+    yy = y - y.mean()
+    p = lombscargle(q, yy, w, normalize=True)
+    order = np.argsort(p)[::-1]
+    picks = []
+    for i in order:
+        if all(abs(math.log(periods[i] / pp)) > 0.05 for pp in picks):
+            picks.append(float(periods[i]))
+        if len(picks) >= top:
+            break
+    return picks, periods, p
+
+
+class _Periodic(Candidate):
+    n_params = 2
+    with_sign = True
+
+    def shapes(self, s, residual, hints):
+        span = float(np.ptp(s.q))
+        dq = float(np.median(np.abs(np.diff(s.q)))) or span / len(s.q)
+        lo = max(20 * dq, span / 2000)
+        y = residual * np.sign(s.v) if self.with_sign else residual
+        peaks, _, _ = _periodogram_peaks(s.q, y, lo, span / 3)
+        known = [p for p in hints.get("periods_m", []) if lo <= p <= span / 3]
+        out = []
+        for p0 in peaks + known:
+            out += [p0 * f for f in np.linspace(0.97, 1.03, 13)]
+        return out
+
+    def columns(self, s, period):
+        th = 2 * np.pi * s.q_full / period
+        c, sn = np.cos(th), np.sin(th)
+        if self.with_sign:
+            sg = s.sgn_full
+            return s.project(np.column_stack([sg * c, sg * sn]))
+        return s.project(np.column_stack([c, sn]))
+
+
+class PositionPeriodic(_Periodic):
+    """Friction modulated with position: Fc [1 + a cos(2 pi x / P + phi)] sign(v)."""
+    name = "position_periodic"
+    profile_key = "position_periodic"
+
+    def params(self, coef, cov, period, base):
+        c, s = coef
+        fc = base["coulomb_friction_N"]
+        amp = math.hypot(c, s)
+        sd = math.sqrt(max((c * c * cov[0, 0] + s * s * cov[1, 1] + 2 * c * s * cov[0, 1]), 0)
+                       ) / max(amp, 1e-300)
+        return ({"amplitude": amp / fc, "amplitude_N": amp, "period_m": period,
+                 "phase_rad": math.atan2(-s, c)},
+                {"amplitude": sd / fc, "amplitude_N": sd})
+
+    def fragment(self, p):
+        return {"amplitude": round(p["amplitude"], 5), "period": f"{p['period_m'] * 1e3:.6g} mm",
+                "phase": round(p["phase_rad"], 4)}
+
+
+class Cogging(_Periodic):
+    """A conservative force periodic in position, the same in both directions."""
+    name = "cogging"
+    profile_key = "cogging"
+    with_sign = False
+
+    def params(self, coef, cov, period, base):
+        # the drive supplies -F_ext = A sin(theta + phi) = A sin(phi) cos + A cos(phi) sin
+        c, s = coef
+        amp = math.hypot(c, s)
+        sd = math.sqrt(max((c * c * cov[0, 0] + s * s * cov[1, 1] + 2 * c * s * cov[0, 1]), 0)
+                       ) / max(amp, 1e-300)
+        return ({"amplitude_N": amp, "period_m": period, "phase_rad": math.atan2(c, s)},
+                {"amplitude_N": sd})
+
+    def fragment(self, p):
+        return {"amplitude": f"{p['amplitude_N']:.6g} N", "period": f"{p['period_m'] * 1e3:.6g} mm",
+                "phase": round(p["phase_rad"], 4)}
+
+
+class PositionLinear(Candidate):
+    """A spring such as the paper's preload spring: the drive supplies k (x - x0)."""
+    name = "position_linear"
+    profile_key = "preload_spring"
+    n_params = 1
+
+    def columns(self, s, _):
+        return (s.q - s.q.mean())[:, None]       # linear in the filtered position
+
+    def params(self, coef, cov, _, base):
+        return {"stiffness_N_per_m": float(coef[0])}, {"stiffness_N_per_m": math.sqrt(cov[0, 0])}
+
+    def fragment(self, p):
+        if p["stiffness_N_per_m"] <= 0:
+            return None
+        return {"stiffness": f"{p['stiffness_N_per_m']:.6g} N/m"}
+
+
+class DirectionAsymmetry(Candidate):
+    """Coulomb and viscous friction by direction (added to the base: the positive-side
+    differences)."""
+    name = "direction_asymmetry"
+    n_params = 2
+
+    def columns(self, s, _):
+        pos = (s.v_full > 0).astype(float)
+        return s.project(np.column_stack([s.v_full * pos, s.sgn_full * pos]))
+
+    def params(self, coef, cov, _, base):
+        dv, dc = coef
+        fv, fc = base["viscous_Ns_per_m"], base["coulomb_friction_N"]
+        return ({"viscous_pos_Ns_per_m": fv + dv, "viscous_neg_Ns_per_m": fv,
+                 "coulomb_friction_pos_N": fc + dc, "coulomb_friction_neg_N": fc,
+                 "viscous_difference_Ns_per_m": dv, "coulomb_difference_N": dc},
+                {"viscous_difference_Ns_per_m": math.sqrt(cov[0, 0]),
+                 "coulomb_difference_N": math.sqrt(cov[1, 1])})
+
+
+class Stribeck(Candidate):
+    """Friction that rises at low speed: + dF exp(-(|v| / v_s)^2) sign(v)."""
+    name = "stribeck"
+    profile_key = "stribeck_rise"
+    n_params = 1
+
+    def shapes(self, s, residual, hints):
+        vmax = float(np.max(np.abs(s.v)))
+        return list(np.geomspace(vmax * 2e-3, vmax * 0.3, 30))
+
+    def columns(self, s, vs):
+        return s.project(s.sgn_full * np.exp(-(np.abs(s.v_full) / vs) ** 2))
+
+    def params(self, coef, cov, vs, base):
+        return ({"extra_N": float(coef[0]), "velocity_m_per_s": float(vs)},
+                {"extra_N": math.sqrt(cov[0, 0])})
+
+    def fragment(self, p):
+        if p["extra_N"] <= 0:
+            return None
+        return {"extra": f"{p['extra_N']:.6g} N", "velocity": f"{p['velocity_m_per_s']:.6g} m/s"}
+
+
+class VelocityNonlinear(Candidate):
+    """Quadratic drag: + d v |v|."""
+    name = "velocity_nonlinear"
+    n_params = 1
+
+    def columns(self, s, _):
+        return s.project(s.v_full * np.abs(s.v_full))
+
+    def params(self, coef, cov, _, base):
+        return {"quadratic_Ns2_per_m2": float(coef[0])}, {"quadratic_Ns2_per_m2":
+                                                          math.sqrt(cov[0, 0])}
+
+
+class TimeDrift(Candidate):
+    """A force that drifts with time (temperature): + d t."""
+    name = "time_drift"
+    n_params = 1
+
+    def columns(self, s, _):
+        return (s.t - s.t.mean())[:, None]
+
+    def params(self, coef, cov, _, base):
+        return {"drift_N_per_s": float(coef[0])}, {"drift_N_per_s": math.sqrt(cov[0, 0])}
+
+
+LIBRARY = (PositionPeriodic(), Cogging(), PositionLinear(), DirectionAsymmetry(), Stribeck(),
+           VelocityNonlinear(), TimeDrift())

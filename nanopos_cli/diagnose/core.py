@@ -33,8 +33,10 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     idx = np.flatnonzero(keep)[::d]
     if len(idx) < 200:
         raise DataError("too few moving samples for a diagnosis (need >= 200 after decimation)")
+    # friction state: stuck below 0.2 % of the peak speed (samples below 2 % are not fitted,
+    # but the filtered friction columns must carry the friction wherever the stage slides)
     return Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
-                   v_stuck=thr)
+                   v_stuck=0.1 * thr)
 
 
 def _lstsq(X, y):
@@ -63,9 +65,16 @@ def bic(rss: float, n: int, k: int) -> float:
     return n * math.log(rss / n) + k * math.log(n)
 
 
+def diagnosis_processing() -> Processing:
+    """The default processing for diagnosis: as identify's default, without decimation (the
+    candidates' position-periodic columns need every sample)."""
+    import dataclasses
+    return dataclasses.replace(Processing(), name="diagnose", decimate=1)
+
+
 @dataclass
 class Diagnosis:
-    processing: Processing = field(default_factory=Processing)
+    processing: Processing = field(default_factory=diagnosis_processing)
     min_gain: float = 0.02
     folds: int = 5
     hints: dict = field(default_factory=dict)
@@ -188,8 +197,8 @@ def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     qlb = n * (n + 2) * float(np.sum(ac ** 2 / (n - np.arange(1, 21))))
     out["ljung_box_p"] = float(stats.chi2.sf(qlb, 20))
     span = float(np.ptp(s.q))
-    dq = float(np.median(np.abs(np.diff(s.q)))) or span / n
-    periods = np.geomspace(max(20 * dq, span / 2000), span / 3, 3000)
+    periods = np.geomspace(max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000),
+                           span / 3, 3000)
     w = 2 * np.pi / periods
     for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
         p = lombscargle(s.q, y - y.mean(), w, normalize=True)

@@ -92,8 +92,9 @@ class _Periodic(Candidate):
 
     def shapes(self, s, residual, hints):
         span = float(np.ptp(s.q))
-        dq = float(np.median(np.abs(np.diff(s.q)))) or span / len(s.q)
-        lo = max(20 * dq, span / 2000)
+        # at least 10 samples a period at the highest speed: a shorter "period" is nearly
+        # constant along each constant-speed move and would only fit per-move offsets
+        lo = max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000)
         y = residual * np.sign(s.v) if self.with_sign else residual
         peaks, _, _ = _periodogram_peaks(s.q, y, lo, span / 3)
         known = [p for p in hints.get("periods_m", []) if lo <= p <= span / 3]

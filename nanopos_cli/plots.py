@@ -252,6 +252,47 @@ def plot_fig11(runs: list[dict], out_dir: str | Path) -> list[Path]:
     return [out]
 
 
+def plot_diagnose(run_dir: str | Path) -> list[Path]:
+    """Residual against position before and after, and the periodogram of the residual."""
+    import numpy as np
+    from scipy.signal import lombscargle
+    from nanopos_cli.results import read_samples
+    d = Path(run_dir)
+    r = json.loads((d / "summary.json").read_text())
+    df = read_samples(d)
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    step = max(1, len(df) // 6000)
+    g = df.iloc[::step]
+    a.plot(g["position_m"] * 1e3, g["residual_before_N"], ".", ms=1, alpha=0.4,
+           label=f"declared model (rms {r['rms_before']:.3g} N)")
+    a.plot(g["position_m"] * 1e3, g["residual_before_N"] - g["residual_after_N"], ".", ms=1,
+           label="fitted effects")
+    a.plot(g["position_m"] * 1e3, g["residual_after_N"], ".", ms=1, alpha=0.4,
+           label=f"after (rms {r['rms_after']:.3g} N)")
+    a.set_xlabel("position (mm)")
+    a.set_ylabel("force residual (N)")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7, markerscale=8)
+    q = g["position_m"].to_numpy()
+    span = np.ptp(q)
+    periods = np.geomspace(span / 1000, span / 3, 2000)
+    for col, lab in (("residual_before_N", "before"), ("residual_after_N", "after")):
+        y = g[col].to_numpy() * np.sign(g["velocity_m_per_s"].to_numpy())
+        b.semilogx(periods * 1e3, lombscargle(q, y - y.mean(), 2 * np.pi / periods,
+                                              normalize=True), lw=0.8, label=lab)
+    b.set_xlabel("period in position (mm)")
+    b.set_ylabel("normalised power (residual x sign v)")
+    b.grid(alpha=0.3, which="both")
+    b.legend(fontsize=8)
+    names = ", ".join(e["name"] for e in r["effects"]) or "none"
+    a.set_title(f"effects found: {names}")
+    out = d / "diagnose.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
     d = Path(run_dir)
     meta_p = d / "metadata.json"
@@ -268,6 +309,8 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         return plot_sweep(d)
     if cmd == "presliding":
         return plot_presliding(d)
+    if cmd == "diagnose":
+        return plot_diagnose(d)
     if cmd == "identify" and (d / "samples.csv").exists() and (d / "samples.csv").stat().st_size:
         return plot_friction(d)
     raise DataError(f"{d}: no plot for runs of {cmd!r}")

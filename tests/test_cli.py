@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "paper", "bench", "plot"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "diagnose", "paper", "bench", "plot"]
 
 
 def nanopos(*args, cwd=None):

@@ -565,6 +565,85 @@ def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the
             render.err.print(f"{k}: {', '.join(v)}")
 
 
+# ---- diagnose ---------------------------------------------------------------------------
+@app.command(help="Residuals of the declared model on a measured motion log, the effects it "
+                  "lacks (each must lower the held-out error), the error before and after.\n\n"
+                  "Example: `nanopos diagnose --data data/emps/emps_estimation.csv --plot`")
+def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): time_s, "
+                                                 "position_m, force_N."),
+             validate: Optional[Path] = typer.Option(None, "--validate",
+                                                     help="A second record: error before and "
+                                                          "after with the parameters fixed."),
+             stage: Optional[str] = typer.Option(None, help="Stage profile: its screw lead and "
+                                                            "motor revolution are tried as "
+                                                            "periods."),
+             cutoff: Optional[str] = typer.Option(None, help='Filter cut-off, e.g. "20Hz".'),
+             out: Optional[str] = typer.Option("data/runs", "--out", help=OUT_HELP),
+             plot: bool = typer.Option(False, "--plot/--no-plot", help="Write diagnose.png."),
+             json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    import dataclasses
+    import hashlib
+    from nanopos_cli.cli import render
+    from nanopos_cli.diagnose.core import Diagnosis, diagnosis_processing
+    from nanopos_cli.identify import data_files as dfmod
+    from nanopos_cli.results import RunWriter
+
+    def load(path):
+        df = dfmod.read_table(str(path))
+        if dfmod.kind_of(df, str(path)) != "motion":
+            raise SpecError("diagnose reads motion logs (time_s, position_m, force_N)",
+                            field="--data")
+        dfmod.check_numeric(df, dfmod.MOTION, str(path))
+        if "command_V" in df:
+            dfmod.check_saturation(df["command_V"].to_numpy(), "command_V", str(path), 10.0)
+        return df
+
+    df = load(data)
+    dfv = load(validate) if validate is not None else None
+    proc = diagnosis_processing()
+    if cutoff is not None:
+        proc = dataclasses.replace(proc, cutoff_Hz=_quantity(cutoff, "frequency", "--cutoff"))
+    hints = {}
+    if stage is not None:
+        from nanopos_cli.specs import load_profile
+        prof = load_profile(stage).model
+        hints["periods_m"] = [prof.drive.lead, prof.drive.lead / prof.drive.gear_ratio]
+    with render.err.status("diagnosing"):
+        d = Diagnosis(processing=proc, hints=hints).fit(df["time_s"].to_numpy(),
+                                                        df["position_m"].to_numpy(),
+                                                        df["force_N"].to_numpy())
+        summary = d.report()
+        if dfv is not None:
+            summary["validation"] = d.validate(dfv["time_s"].to_numpy(),
+                                               dfv["position_m"].to_numpy(),
+                                               dfv["force_N"].to_numpy())
+    summary["data"] = str(data)
+    summary["data_sha256"] = hashlib.sha256(Path(data).read_bytes()).hexdigest()
+    with RunWriter(out, "diagnose", spec_text=None,
+                   resolved={"data": str(data), "validate": str(validate) if validate else None,
+                             "processing": proc.__dict__, "hints": hints},
+                   identity={"backend": "file", "file": str(data),
+                             "sha256": summary["data_sha256"]}, seed=None) as rw:
+        s = d.signals_
+        rw.append({"time_s": s.t, "position_m": s.q, "velocity_m_per_s": s.v,
+                   "force_N": s.f, "residual_before_N": d.residual_before_,
+                   "residual_after_N": d.residual_after_})
+        import yaml
+        (rw.dir / "augmented_model.yaml").write_text(
+            "# Found by nanopos diagnose; a stage-profile fragment.\n" +
+            yaml.safe_dump(summary["profile_fragment"], sort_keys=False))
+        summary["run_dir"] = str(rw.dir)
+        rw.finish(summary)
+    if plot:
+        from nanopos_cli.plots import plot_diagnose
+        summary["plots"] = [str(p) for p in plot_diagnose(rw.dir)]
+    if json_out:
+        render.emit_json(summary)
+    else:
+        render.diagnose_report(summary)
+        render.err.print(f"run: {rw.dir}")
+
+
 # ---- bench ------------------------------------------------------------------------------
 @app.command(help="Measure the simulator's speed (simulated s per wall s, pulses per s).\n\n"
                   "Example: `nanopos bench --repeats 5`")

@@ -181,3 +181,22 @@ def presliding_report(r: dict) -> None:
               f"{r['sensor_noise_m'] * 1e9:.2g} nm")
     for n in r.get("notes", []):
         err.print(f"note: {n}")
+
+
+def diagnose_report(r: dict) -> None:
+    rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
+             "")]
+    for e in r["effects"]:
+        ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items()
+                       if isinstance(v, (int, float)))
+        rows.append((f"+ {e['name']}", f"{e['rms_after']:.4g}", f"{e['heldout_rms_after']:.4g}",
+                     f"{e['bic_change']:.1f}", ps))
+    table("diagnosis (RMS of the force residual, N)", rows,
+          ("model", "rms", "held-out rms", "BIC change", "parameters"))
+    if not r["effects"]:
+        err.print("no candidate effect lowers the held-out error: none reported")
+    err.print("remaining structure: " + ("YES (no candidate explains it)" if
+                                         r["remaining_structure"] else "none detected"))
+    if "validation" in r:
+        v = r["validation"]
+        err.print(f"validation record: rms {v['rms_before']:.4g} -> {v['rms_after']:.4g} N")

@@ -5,7 +5,7 @@ Selection (stated): forward stepwise.  At each step every remaining candidate (w
 parameter chosen by the periodogram or a grid, on the training data) is scored by blocked
 cross-validation: K = 5 contiguous blocks of the record, each held out in turn, the held-out
 RMS pooled.  The best candidate is accepted only when it lowers the held-out RMS by at least
-``min_gain`` (2 %) AND lowers the BIC; otherwise selection stops.  An effect that does not
+``min_gain`` (5 %) AND lowers the BIC; otherwise selection stops.  An effect that does not
 improve held-out error is never reported.  Remaining structure: after selection, a significant
 periodogram peak of the residual (or residual x sign(v)) against position, or a significant
 dependence of the residual on speed (one-way ANOVA over speed bins), each at p < 1e-6.
@@ -29,14 +29,27 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     tt, qq, v, a, ff, h = est._signals(t, q, f)
     thr = processing.min_speed_fraction * np.max(np.abs(v))
     keep = np.abs(v) >= thr
+    # samples within the filter's support of a standstill are not described by sign(v)
+    # friction once the force is filtered: leave a guard of 1 / cutoff around every stop
+    if processing.filter_force:
+        guard = int(round(1.0 / (processing.cutoff_Hz * h)))
+        stuck = (~keep).astype(float)
+        near = np.convolve(stuck, np.ones(2 * guard + 1), mode="same") > 0
+        keep &= ~near
     d = processing.decimate
     idx = np.flatnonzero(keep)[::d]
     if len(idx) < 200:
         raise DataError("too few moving samples for a diagnosis (need >= 200 after decimation)")
     # friction state: stuck below 0.2 % of the peak speed (samples below 2 % are not fitted,
     # but the filtered friction columns must carry the friction wherever the stage slides)
-    return Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
-                   v_stuck=0.1 * thr)
+    sig = Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
+                  v_stuck=0.1 * thr)
+    # the raw position over the same samples: non-linear functions of position are computed
+    # from it and filtered once, as the force was
+    q_raw = np.asarray(q, float)
+    b = processing.border
+    sig.q_raw_full = q_raw[b:len(q_raw) - b] if b else q_raw
+    return sig
 
 
 def _lstsq(X, y):
@@ -52,9 +65,11 @@ def _blocks(n, k=5):
 def cv_rms(X, y, k=5) -> float:
     n = len(y)
     sse, m = 0.0, 0
+    mask = np.ones(n, bool)
     for test in _blocks(n, k):
-        train = np.setdiff1d(np.arange(n), test)
-        b = _lstsq(X[train], y[train])
+        mask[:] = True
+        mask[test] = False
+        b = _lstsq(X[mask], y[mask])
         e = y[test] - X[test] @ b
         sse += float(e @ e)
         m += len(test)
@@ -75,7 +90,7 @@ def diagnosis_processing() -> Processing:
 @dataclass
 class Diagnosis:
     processing: Processing = field(default_factory=diagnosis_processing)
-    min_gain: float = 0.02
+    min_gain: float = 0.05
     folds: int = 5
     hints: dict = field(default_factory=dict)
     base_: dict = field(init=False, default_factory=dict)
@@ -175,6 +190,37 @@ class Diagnosis:
                 X = np.column_stack([X, cand.columns(s, shape)])
         return X
 
+    def report(self) -> dict:
+        """The summary ``nanopos diagnose --json`` prints (RMS in N, SI parameters)."""
+        effects = [{"name": e["name"], "params": e["params"], "sd": e["sd"],
+                    "rms_after": e["rms_after"], "heldout_rms_before": e["heldout_rms_before"],
+                    "heldout_rms_after": e["heldout_rms_after"], "bic_change": e["bic_change"]}
+                   for e in self.effects_]
+        und = {}
+        for e in self.effects_:
+            key = e["candidate"].profile_key
+            frag = e["candidate"].fragment(e["params"]) if key else None
+            if frag:
+                und[key] = frag
+        b = self.final_base_
+        fragment = {"mass": f"{b['mass_kg']:.6g} kg",
+                    "friction": {"coulomb": f"{b['coulomb_friction_N']:.6g} N",
+                                 "viscous": f"{b['viscous_Ns_per_m']:.6g} N s/m"}}
+        if und:
+            fragment["undeclared"] = und
+        return {"rms_before": self.rms_before_, "rms_after": self.rms_after_,
+                "heldout_rms_before": self.cv_before_, "heldout_rms_after": self.cv_after_,
+                "declared_model": {"params": self.base_}, "final_model": {"params": b},
+                "effects": effects,
+                "remaining_structure": bool(self.structure_after_.get("structured")),
+                "structure_before": self.structure_before_,
+                "structure_after": self.structure_after_,
+                "selection": {"method": "forward stepwise, blocked 5-fold cross-validation",
+                              "min_heldout_gain": self.min_gain, "also": "BIC must decrease"},
+                "samples": int(len(self.signals_.f)), "profile_fragment": fragment,
+                "processing": self.processing.__dict__,
+                "not_in_library": ["backlash", "dwell_stiction"]}
+
     def validate(self, t, q, f) -> dict:
         """Error before and after on a second record, with the parameters fixed."""
         s = prepare(t, q, f, self.processing)
@@ -200,12 +246,18 @@ def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     periods = np.geomspace(max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000),
                            span / 3, 3000)
     w = 2 * np.pi / periods
+    step = max(1, n // 5000)
     for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
-        p = lombscargle(s.q, y - y.mean(), w, normalize=True)
+        p = lombscargle(s.q[::step], (y - y.mean())[::step], w, normalize=True)
+        # a peak at the edge of the searched range is the record's length or sampling, not an
+        # effect: look inside 10 % of either end
+        inner = (periods > periods[0] * 1.1) & (periods < periods[-1] / 1.1)
+        p = np.where(inner, p, 0.0)
         i = int(np.argmax(p))
         # false-alarm probability of the highest of M ~ independent frequencies
         m_ind = max(len(periods) / 4, 1)
-        fap = 1 - (1 - math.exp(-p[i] * (n - 3) / 2)) ** m_ind if p[i] < 1 else 0.0
+        n_eff = len(s.q[::step])
+        fap = 1 - (1 - math.exp(-p[i] * (n_eff - 3) / 2)) ** m_ind if p[i] < 1 else 0.0
         out[f"periodogram_{name}"] = {"peak_period_m": float(periods[i]),
                                      "peak_power": float(p[i]), "false_alarm_p": float(fap)}
     bins = np.quantile(np.abs(s.v), np.linspace(0, 1, 9))

@@ -29,6 +29,7 @@ class Signals:
         # friction state: +-1 while sliding, 0 while stuck (|v| below the threshold), so
         # the filtered friction columns do not carry the noise of sign(v) at rest
         self.sgn_full = np.where(np.abs(v) >= v_stuck, np.sign(v), 0.0)
+        self.q_raw_full = q
         self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]
 
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
@@ -69,9 +70,12 @@ class Candidate:
         return None
 
 
-def _periodogram_peaks(q, y, min_period, max_period, n=4000, top=3):
-    """Lomb-Scargle periodogram of y against position q; the top periods."""
+def _periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
+    """Lomb-Scargle periodogram of y against position q; the top periods (on at most 5000
+    samples: enough to place a peak, which the least-squares shape search then refines)."""
     from scipy.signal import lombscargle
+    step = max(1, len(q) // 5000)
+    q, y = q[::step], y[::step]
     periods = np.geomspace(min_period, max_period, n)
     w = 2 * np.pi / periods
     yy = y - y.mean()
@@ -104,7 +108,7 @@ class _Periodic(Candidate):
         return out
 
     def columns(self, s, period):
-        th = 2 * np.pi * s.q_full / period
+        th = 2 * np.pi * s.q_raw_full / period
         c, sn = np.cos(th), np.sin(th)
         if self.with_sign:
             sg = s.sgn_full
@@ -171,23 +175,21 @@ class PositionLinear(Candidate):
 
 
 class DirectionAsymmetry(Candidate):
-    """Coulomb and viscous friction by direction (added to the base: the positive-side
-    differences)."""
+    """Viscous friction by direction.  (Coulomb friction by direction is the base model's
+    offset already: with an offset, F_c+ = F_c + offset and F_c- = F_c - offset.)"""
     name = "direction_asymmetry"
-    n_params = 2
+    n_params = 1
 
     def columns(self, s, _):
-        pos = (s.v_full > 0).astype(float)
-        return s.project(np.column_stack([s.v_full * pos, s.sgn_full * pos]))
+        return (s.v * (s.v > 0))[:, None]        # linear in the filtered velocity
 
     def params(self, coef, cov, _, base):
-        dv, dc = coef
-        fv, fc = base["viscous_Ns_per_m"], base["coulomb_friction_N"]
+        dv = float(coef[0])
+        fv, fc, off = base["viscous_Ns_per_m"], base["coulomb_friction_N"], base["offset_N"]
         return ({"viscous_pos_Ns_per_m": fv + dv, "viscous_neg_Ns_per_m": fv,
-                 "coulomb_friction_pos_N": fc + dc, "coulomb_friction_neg_N": fc,
-                 "viscous_difference_Ns_per_m": dv, "coulomb_difference_N": dc},
-                {"viscous_difference_Ns_per_m": math.sqrt(cov[0, 0]),
-                 "coulomb_difference_N": math.sqrt(cov[1, 1])})
+                 "viscous_difference_Ns_per_m": dv,
+                 "coulomb_friction_pos_N": fc + off, "coulomb_friction_neg_N": fc - off},
+                {"viscous_difference_Ns_per_m": math.sqrt(cov[0, 0])})
 
 
 class Stribeck(Candidate):

@@ -14,7 +14,8 @@ STEPS = ("speed_m_per_s", "force_N", "position_index")
 KNOWN = {"time_s", "position_m", "force_N", "reference_m", "command_V", "voltage_V",
          "current_A", "position_true_m", "phase", "pulse_index", "width_s", "b_estimate",
          "position_index", "direction", "speed_m_per_s", "omega_rad_per_s", "steady",
-         "friction_factor_true", "configuration", "velocity_m_per_s"}
+         "friction_factor_true", "configuration", "velocity_m_per_s", "residual_before_N",
+         "residual_after_N"}
 _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(_([A-Za-z]+))?$")
 
 

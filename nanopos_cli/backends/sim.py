@@ -67,12 +67,6 @@ class SimStage(Stage):
         return self.plant.xs
 
     # ---- sensor ---------------------------------------------------------------------
-    def _samples(self, n: int) -> np.ndarray:
-        """n consecutive sensor samples taken now (stage at rest or slow: one position)."""
-        dt = 1.0 / self.sensor.p.sample_rate_Hz
-        t = self.plant.t + dt * np.arange(n)
-        return self.sensor.measure(np.full(n, self.plant.xs), t)
-
     def _read_position_impl(self, n_avg: int) -> float:
         return self.sensor.block(self.plant.xs, self.plant.t, n_avg)[0]
 

@@ -58,6 +58,19 @@ def _common(spec, stage, seed, backend, out, plot=None):
     return spec.model_copy(update=upd)
 
 
+def _show(summary: dict, run_dir, json_out: bool, report, plot_fn=None) -> None:
+    """The common end of a command: plots (when asked), then JSON on stdout or the report."""
+    from nanopos_cli.cli import render
+    if plot_fn is not None:
+        summary["plots"] = [str(p) for p in plot_fn(run_dir)]
+    if json_out:
+        render.emit_json(summary)
+    else:
+        report(summary)
+        extra = f"  plot: {summary['plots'][0]}" if summary.get("plots") else ""
+        render.err.print(f"run: {run_dir}{extra}")
+
+
 def _resolved(spec, profile) -> dict:
     return {"spec": spec.model_dump(mode="json", by_alias=True),
             "stage_profile": profile.model_dump(mode="json", by_alias=True)}
@@ -124,14 +137,9 @@ def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200
         summary = run_pulse(spec, profile, rw.append, st)
         summary["run_dir"] = str(rw.dir)
         rw.finish(summary)
-    if spec.output.plot:
-        from nanopos_cli.plots import plot_pulse
-        summary["plots"] = [str(p) for p in plot_pulse(rw.dir)]
-    if json_out:
-        render.emit_json(summary)
-    else:
-        render.pulse_report(summary)
-        render.err.print(f"run: {rw.dir}")
+    from nanopos_cli.plots import plot_pulse
+    _show(summary, rw.dir, json_out, render.pulse_report,
+          plot_pulse if spec.output.plot else None)
 
 
 # ---- position ---------------------------------------------------------------------------
@@ -207,14 +215,9 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
                        "run_dir": str(rw.dir)}
             summary.update(stats)
             rw.finish(summary)
-        if spec.output.plot:
-            from nanopos_cli.plots import plot_mc
-            summary["plots"] = [str(p) for p in plot_mc(rw.dir)]
-        if json_out:
-            render.emit_json(summary)
-        else:
-            render.mc_report(stats, spec.target)
-            render.err.print(f"run: {rw.dir}")
+        from nanopos_cli.plots import plot_mc
+        _show(summary, rw.dir, json_out, lambda _s: render.mc_report(stats, spec.target),
+              plot_mc if spec.output.plot else None)
         return
     plan = plan_position(spec, profile, controllers[0])
     st = open_stage(profile, spec.backend, spec.seed, start_m=plan.start_m)
@@ -226,15 +229,9 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
         summary["wall_s"] = time.perf_counter() - t0
         summary["run_dir"] = str(rw.dir)
         rw.finish(summary)
-    if spec.output.plot:
-        from nanopos_cli.plots import plot_position
-        summary["plots"] = [str(p) for p in plot_position(rw.dir)]
-    if json_out:
-        render.emit_json(summary)
-    else:
-        render.position_report(summary)
-        render.err.print(f"run: {rw.dir}" + (f"  plot: {summary['plots'][0]}"
-                                            if summary.get("plots") else ""))
+    from nanopos_cli.plots import plot_position
+    _show(summary, rw.dir, json_out, render.position_report,
+          plot_position if spec.output.plot else None)
 
 
 # ---- sweep ------------------------------------------------------------------------------
@@ -321,14 +318,9 @@ def sweep(widths: Optional[str] = typer.Option(
                             yaml.safe_dump(result["profile_fragment"], sort_keys=False))
             result["profile_fragment_file"] = str(frag)
         rw.finish(result)
-    if spec.output.plot:
-        from nanopos_cli.plots import plot_sweep
-        result["plots"] = [str(p) for p in plot_sweep(rw.dir)]
-    if json_out:
-        render.emit_json(result)
-    else:
-        render.sweep_report(result)
-        render.err.print(f"run: {rw.dir}")
+    from nanopos_cli.plots import plot_sweep
+    _show(result, rw.dir, json_out, render.sweep_report,
+          plot_sweep if spec.output.plot else None)
 
 
 # ---- identify ---------------------------------------------------------------------------
@@ -391,11 +383,7 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
                        seed=None, formats=tuple(spec.output.formats)) as rw:
             summary["run_dir"] = str(rw.dir)
             rw.finish(summary)
-        if json_out:
-            render.emit_json(summary)
-        else:
-            render.identify_report(summary)
-            render.err.print(f"run: {rw.dir}")
+        _show(summary, rw.dir, json_out, render.identify_report)
         return
     from nanopos_cli.identify_run import STEP_COLUMNS, plan_identify, run_identify
     profile, prov = stage_of(spec, stage)
@@ -420,14 +408,9 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
             yaml.safe_dump(result["profile_fragment"], sort_keys=False))
         result["profile_fragment_file"] = str(rw.dir / "friction.yaml")
         rw.finish(result)
-    if spec.output.plot:
-        from nanopos_cli.plots import plot_friction
-        result["plots"] = [str(p) for p in plot_friction(rw.dir)]
-    if json_out:
-        render.emit_json(result)
-    else:
-        render.identify_report(result)
-        render.err.print(f"run: {rw.dir}")
+    from nanopos_cli.plots import plot_friction
+    _show(result, rw.dir, json_out, render.identify_report,
+          plot_friction if spec.output.plot else None)
 
 
 def _identify_data(path, model, processing, cutoff, decimate, spec, stage) -> dict:
@@ -529,14 +512,9 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
             "# Identified by nanopos presliding; a stage-profile fragment.\n" +
             yaml.safe_dump(result["profile_fragment"], sort_keys=False))
         rw.finish(result)
-    if spec.output.plot:
-        from nanopos_cli.plots import plot_presliding
-        result["plots"] = [str(p) for p in plot_presliding(rw.dir)]
-    if json_out:
-        render.emit_json(result)
-    else:
-        render.presliding_report(result)
-        render.err.print(f"run: {rw.dir}")
+    from nanopos_cli.plots import plot_presliding
+    _show(result, rw.dir, json_out, render.presliding_report,
+          plot_presliding if spec.output.plot else None)
 
 
 # ---- paper ------------------------------------------------------------------------------
@@ -634,14 +612,8 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
             yaml.safe_dump(summary["profile_fragment"], sort_keys=False))
         summary["run_dir"] = str(rw.dir)
         rw.finish(summary)
-    if plot:
-        from nanopos_cli.plots import plot_diagnose
-        summary["plots"] = [str(p) for p in plot_diagnose(rw.dir)]
-    if json_out:
-        render.emit_json(summary)
-    else:
-        render.diagnose_report(summary)
-        render.err.print(f"run: {rw.dir}")
+    from nanopos_cli.plots import plot_diagnose
+    _show(summary, rw.dir, json_out, render.diagnose_report, plot_diagnose if plot else None)
 
 
 # ---- bench ------------------------------------------------------------------------------

@@ -23,16 +23,10 @@ class Interferometer:
         self._i = 0
 
     def _noise(self, n: int) -> np.ndarray:
-        if self.p.noise_rms_m <= 0:
-            return np.zeros(n)
-        if self._i + n > self._buf.size:
-            self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
-            self._i = 0
-        out = self._buf[self._i:self._i + n]
-        self._i += n
-        return out
+        out = self._take(n)
+        return np.zeros(n) if out is None else out
 
-    def _take(self, n: int) -> np.ndarray:
+    def _take(self, n: int) -> np.ndarray | None:
         if self.p.noise_rms_m <= 0:
             return None
         if self._i + n > self._buf.size:

@@ -131,3 +131,27 @@ def test_poorly_determined_parameter_flagged(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert {"coulomb_friction_N", "offset_N"} <= set(s["poorly_determined"])
+
+
+def test_element_by_element(tmp_path):
+    """Steady points labelled by configuration: each element's share, on the motor axis."""
+    from nanopos_cli.backends.factory import drive_params
+    from nanopos_cli.specs import load_profile
+    G = drive_params(load_profile("paper").model).G_rad_per_m
+    rows = []
+    truth = {"motor": (40.0, 2e5), "+ gear": (90.0, 5e5), "+ screw": (152.0, 967167.0)}
+    for name, (fc, c) in truth.items():
+        for v in np.geomspace(5e-6, 150e-6, 8):
+            for s in (1, -1):
+                rows.append({"configuration": name, "position_index": 0,
+                             "speed_m_per_s": s * v, "force_N": s * (fc + c * v)})
+    p = _write(tmp_path, pd.DataFrame(rows), "steps.csv")
+    r = _cli("--data", str(p), "--stage", "paper", "--json", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    conf = {c["configuration"]: c for c in s["configurations"]}
+    assert list(conf) == ["motor", "+ gear", "+ screw"]
+    assert conf["+ gear"]["added_coulomb_torque_motor_Nm"] == pytest.approx(50.0 / G, rel=1e-9)
+    assert conf["+ screw"]["added_viscous_motor_Nms_per_rad"] == pytest.approx(
+        (967167.0 - 5e5) / G ** 2, rel=1e-9)
+    assert s["params"]["coulomb_friction_N"] == pytest.approx(152.0, rel=1e-9)

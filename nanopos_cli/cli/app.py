@@ -447,6 +447,24 @@ def _identify_data(path, model, processing, cutoff, decimate, spec, stage) -> di
             for r in rows:
                 r.setdefault("steady", True)
                 r["steady"] = bool(r["steady"])
+            if "configuration" in df:
+                # the element-by-element procedure: friction of each configuration and the
+                # contribution of each added element, referred to the motor axis
+                from nanopos_cli.backends.factory import drive_params
+                from nanopos_cli.identify.friction import element_contributions
+                from nanopos_cli.specs import stage_of
+                profile, _ = stage_of(spec, stage)
+                G = drive_params(profile).G_rad_per_m
+                out = {"method": "element-by-element", "gear_lead_G_rad_per_m": G,
+                       "configurations": element_contributions(
+                           [r for r in rows if r["steady"]], G)}
+                last = out["configurations"][-1]
+                out["params"] = {"coulomb_friction_N": last["coulomb_friction_N"],
+                                 "viscous_Ns_per_m": last["viscous_Ns_per_m"]}
+                out["intervals"] = last["intervals"]
+                out["poorly_determined"] = _poorly_determined(out["params"], out["intervals"])
+                out["data"], out["data_sha256"], out["log_kind"] = str(path), digest, kind
+                return out
         else:
             from nanopos_cli.backends.factory import drive_params
             from nanopos_cli.identify.steady_log import points_from_log

@@ -134,6 +134,16 @@ def sweep_report(r: dict) -> None:
 
 
 def identify_report(r: dict) -> None:
+    if r["method"] == "element-by-element":
+        table("element by element (friction referred to the motor axis)",
+              [(c["configuration"], c["points"], f"{c['coulomb_torque_motor_Nm'] * 1e3:.4g}",
+                f"{c['added_coulomb_torque_motor_Nm'] * 1e3:.4g}",
+                f"{c['viscous_motor_Nms_per_rad'] * 1e6:.4g}",
+                f"{c['added_viscous_motor_Nms_per_rad'] * 1e6:.4g}")
+               for c in r["configurations"]],
+              ("configuration", "points", "Coulomb mN m", "added mN m", "viscous uN m s/rad",
+               "added uN m s/rad"))
+        return
     rows = []
     for k, v in r["params"].items():
         iv = r.get("intervals", {}).get(k)

@@ -186,3 +186,40 @@ class SteadyStateFriction:
                                    "model is not beaten by AICc); Stribeck parameters not "
                                    "determined")
         return self
+
+
+def element_contributions(rows: list[dict], G_rad_per_m: float) -> list[dict]:
+    """The paper's element-by-element procedure: steady points labelled by ``configuration``
+    (in the order the elements were added: motor alone, + gear, + screw, ...).  Each
+    configuration is fitted with Coulomb plus viscous (both directions pooled by magnitude);
+    its friction referred to the motor axis is M_c = F_c / G and b_v = c / G^2; the
+    contribution of an element is the difference from the configuration before it."""
+    order: list[str] = []
+    for r in rows:
+        if r["configuration"] not in order:
+            order.append(r["configuration"])
+    out, prev = [], None
+    for name in order:
+        pts = [r for r in rows if r["configuration"] == name]
+        v = np.array([r["speed_m_per_s"] for r in pts])
+        f = np.array([r["force_N"] for r in pts])
+        fc, c, cov, sd, _ = _linear_fit(v, f)
+        row = {"configuration": name, "points": len(pts),
+               "coulomb_friction_N": fc, "viscous_Ns_per_m": c,
+               "coulomb_torque_motor_Nm": fc / G_rad_per_m,
+               "viscous_motor_Nms_per_rad": c / G_rad_per_m ** 2,
+               "intervals": {"coulomb_friction_N": [fc - 1.96 * math.sqrt(cov[0, 0]),
+                                                    fc + 1.96 * math.sqrt(cov[0, 0])],
+                             "viscous_Ns_per_m": [c - 1.96 * math.sqrt(cov[1, 1]),
+                                                  c + 1.96 * math.sqrt(cov[1, 1])]}}
+        if prev is not None:
+            row["added_coulomb_torque_motor_Nm"] = row["coulomb_torque_motor_Nm"] - \
+                prev["coulomb_torque_motor_Nm"]
+            row["added_viscous_motor_Nms_per_rad"] = row["viscous_motor_Nms_per_rad"] - \
+                prev["viscous_motor_Nms_per_rad"]
+        else:
+            row["added_coulomb_torque_motor_Nm"] = row["coulomb_torque_motor_Nm"]
+            row["added_viscous_motor_Nms_per_rad"] = row["viscous_motor_Nms_per_rad"]
+        out.append(row)
+        prev = row
+    return out

@@ -27,7 +27,7 @@ adaptive:
   b_floor_fraction: 0.02
   per_direction: true
   forgetting: 0.8
-  dead_zone: 0 nm
+  dead_zone: 5 nm          # moves smaller than this do not adapt b (half a sensor step)
   min_width: 2 ms
   max_width: 200 ms
 output:

@@ -193,7 +193,7 @@ class AdaptiveSpec(Closed):
     b_floor_fraction: float = Field(default=0.02, gt=0, lt=1)
     per_direction: bool = True
     forgetting: float = Field(default=0.8, gt=0, le=1)
-    dead_zone: Length = Field(default=0.0, ge=0)
+    dead_zone: Length = Field(default=5e-9, ge=0)
     min_width: Time = Field(default=2e-3, gt=0)
     max_width: Time = Field(default=0.2, gt=0)
 

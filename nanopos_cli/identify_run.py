@@ -9,8 +9,6 @@ still changes by more than ``steady_tol`` between the halves of that window is r
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from nanopos_cli.backends.base import Settle

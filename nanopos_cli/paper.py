@@ -3,7 +3,6 @@ paper beside nanopos's number.  ``reproduce(out_dir)`` runs everything from expe
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -26,7 +25,7 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     from nanopos_cli import plots
     from nanopos_cli.identify_run import plan_identify, run_identify
     from nanopos_cli.presliding_run import run_presliding
-    from nanopos_cli.runner import mc_statistics, monte_carlo, plan_position, position_once
+    from nanopos_cli.runner import mc_statistics, monte_carlo, position_once
     from nanopos_cli.sweep import plan_sweep, run_sweep
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

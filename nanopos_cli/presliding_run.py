@@ -240,13 +240,6 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
     return out
 
 
-def _smooth(x: np.ndarray, k: int = 25) -> np.ndarray:
-    if len(x) < 3 * k:
-        return x
-    w = np.ones(k) / k
-    return np.convolve(x, w, mode="same")
-
-
 def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
     """Run the fitted model through the measured load histories; RMS of the differences
     (also over loads up to 90 % of breakaway, where the breakaway load's own uncertainty does

@@ -6,7 +6,6 @@ independent simulated stage (seed + index), so start positions run in parallel o
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np

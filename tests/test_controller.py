@@ -1,5 +1,4 @@
 """The controllers on the simulator: adaptive beats fixed b and P control."""
-import math
 
 import pytest
 
@@ -7,7 +6,7 @@ from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.runner import plan_position, position_once, run_position
+from nanopos_cli.runner import plan_position, position_once
 from nanopos_cli.specs import PositionSpec
 
 

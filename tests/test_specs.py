@@ -1,7 +1,6 @@
 """Bad specs give one clear line naming file, line and field; nothing is written."""
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

@@ -7,8 +7,6 @@ to far below the resolution at these speeds).  Samples are recorded in blocks of
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from nanopos_cli import __version__
@@ -93,7 +91,7 @@ class SimStage(Stage):
                     f = motor.voltage_mode(voltage_V, plant.v, dt)
                 else:
                     f = motor.force_mode(force_N, plant.v)
-                taken = plant.step(f, dt)
+                plant.step(f, dt)
                 self._force = f
                 self._check_travel()
             last_mean, last = self.sensor.block(plant.xs, plant.t, block)

@@ -277,7 +277,7 @@ def sweep(widths: Optional[str] = typer.Option(
                                               help="Write sweep.png (the paper's Fig. 10)."),
           json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
     from nanopos_cli.cli import render
-    from nanopos_cli.results import RunWriter, dumps
+    from nanopos_cli.results import RunWriter
     from nanopos_cli.specs import WidthsSpec, load_spec, stage_of
     from nanopos_cli.sweep import plan_sweep, run_sweep
     loaded = load_spec(spec_path, "sweep")
@@ -385,7 +385,7 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
             rw.finish(summary)
         _show(summary, rw.dir, json_out, render.identify_report)
         return
-    from nanopos_cli.identify_run import STEP_COLUMNS, plan_identify, run_identify
+    from nanopos_cli.identify_run import plan_identify, run_identify
     profile, prov = stage_of(spec, stage)
     plan = plan_identify(spec, profile)          # refused here, before anything moves
     from nanopos_cli.backends.factory import open_stage

@@ -9,7 +9,6 @@ force = M a + Fv v + Fc sign(v) + offset.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -5,8 +5,8 @@
 * the loading branch, after removing the plastic part the creep fit predicts for the same load
   history, gives k1, k2 and beta of the virgin curve k1 x + (k2/beta)(1 - exp(-beta x));
 * the unloading slope at its start (k1 + k2 by the model) is reported as a check;
-* the release test (load removed suddenly) gives the damping ratio by the logarithmic
-  decrement, and c_s = 2 zeta sqrt((k1 + k2) m) with the slide mass m;
+* the release test (load removed suddenly) gives the damping ratio and natural frequency by
+  a least-squares fit of a damped sinusoid, and c_s = 2 zeta w_n m with the slide mass m;
 * the breakaway load gives the slide's friction.
 Fit quality: the fitted model is run through the measured load history and compared with the
 measured loading and unloading branches (RMS and max difference).
@@ -145,13 +145,3 @@ def fit_damped(t: np.ndarray, x: np.ndarray):
             best = res
     a, lz, lw, ph, xi = best.x
     return float(1 / (1 + math.exp(-lz))), float(math.exp(lw)), float(abs(a)) * scale
-
-
-def log_decrement_damping(x: np.ndarray) -> float:
-    """Damping ratio from successive positive peaks of a decaying oscillation about 0."""
-    x = np.asarray(x, float)
-    peaks = [i for i in range(1, len(x) - 1) if x[i] > x[i - 1] and x[i] >= x[i + 1] and x[i] > 0]
-    if len(peaks) < 2:
-        raise DataError("release test: fewer than two oscillation peaks (overdamped or too short)")
-    d = math.log(x[peaks[0]] / x[peaks[1]])
-    return d / math.sqrt(4 * math.pi ** 2 + d * d)

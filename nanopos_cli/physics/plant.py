@@ -187,7 +187,7 @@ class Plant:
             K = self._tangent(direction)
             A = -Q
             dt = min(dt_max, p.max_stick_step_s)
-            x1, v1 = _propagate(self.x, self.v, A + K * 0.0, K, c + cs, M, dt)
+            x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
             self._commit(x1, v1, dt)
             return dt
         # SLIP

@@ -137,10 +137,6 @@ class PreSliding:
         """Bank force after a further elastic displacement dxe, without changing state."""
         return float(self.k @ np.clip(self.z + dxe, -self.d, self.d))
 
-    def tangent_stiffness(self) -> float:
-        """Summed stiffness of the elements that still stick, N/m."""
-        return float(self.k[np.abs(self.z) < self.d].sum())
-
     @property
     def plastic_m(self) -> float:
         return self.plastic_committed_m + self.plastic_excursion_m

@@ -80,17 +80,19 @@ class PositionPlan:
     average_samples: int
     guard_m: float
     settle: Settle
+    bias_N: float
     p: PControl
     adaptive: AdaptivePulseWidth | None
 
 
-def _preset_b(profile: StageProfile, amplitude_N: float) -> float:
+def _preset_b(profile: StageProfile, amplitude_N: float, coulomb_N: float | None = None) -> float:
     """The first pulse's b: a measured pulse model (sweep) when the profile has one for this
-    amplitude, else eq. (2) from the profile's mass and friction."""
+    amplitude, else eq. (2) from the profile's mass and the (local) Coulomb friction."""
     pm = profile.pulse_model
     if pm is not None and abs(pm.amplitude - amplitude_N) <= 1e-6 * amplitude_N:
         return pm.b
-    return closed.b_coefficient(amplitude_N, profile.mass, profile.friction.coulomb)
+    return closed.b_coefficient(amplitude_N, profile.mass,
+                                profile.friction.coulomb if coulomb_N is None else coulomb_N)
 
 
 def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> float:
@@ -107,22 +109,29 @@ def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> 
 
 def plan_position(spec: PositionSpec, profile: StageProfile,
                   controller: str | None = None) -> PositionPlan:
-    """Everything a positioning run will do, checked against the stage's limits first."""
+    """Everything a positioning run will do, checked against the stage's limits first.
+
+    ``profile`` is the controller's model.  Its declared effects (``effects:``) set the
+    local friction at the target (amplitudes given as "k Fs" scale with it, and so does the
+    first b) and a feed-forward force that cancels the declared cogging and spring there."""
     from nanopos_cli.backends.factory import limits_of
+    from nanopos_cli.control.local_model import local_model
     lim = limits_of(profile)
     lim.check_position(spec.start, "start")
     lim.check_position(spec.target, "target")
     ctrl = controller or spec.controller
     a = spec.adaptive
-    amp = force_value(a.amplitude, profile, "adaptive.amplitude")
+    here = local_model(profile, spec.target)
+    amp = force_value(a.amplitude, profile, "adaptive.amplitude", here.static_N)
     lim.check_force(amp, "pulse amplitude")
+    lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
     lim.check_force(spec.p_control.max_force, "p_control.max_force")
     lim.check_width(a.min_width)
     lim.check_width(a.max_width)
-    if amp <= profile.friction.static:
+    if amp <= here.static_N:
         raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
-                         f"{profile.friction.static:g} N: the stage would never break away")
-    b0 = a.b0 or _preset_b(profile, amp)
+                         f"{here.static_N:g} N: the stage would never break away")
+    b0 = a.b0 or _preset_b(profile, amp, here.coulomb_N)
     adaptive = AdaptivePulseWidth(
         b0=b0, amplitude_N=amp, min_width_s=a.min_width, max_width_s=a.max_width,
         b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,
@@ -136,7 +145,7 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                          f"reading resolves ({guard * 1e9:.2g} nm): average more samples")
     return PositionPlan(spec.target, spec.start, ctrl, spec.tolerance, spec.p_threshold,
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
-                        Settle(spec.settle_window, spec.settle_tol, 30.0),
+                        Settle(spec.settle_window, spec.settle_tol, 30.0), here.bias_N,
                         PControl(pc.gain, pc.max_force, pc.rate, pc.timeout), adaptive)
 
 
@@ -190,7 +199,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
                 break
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
-            op = stage.pulse(cmd.force_N, cmd.width_s, plan.settle)
+            op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, plan.settle)
             pulses += 1
             x_new = stage.read_position(plan.average_samples)
             ctrl.update(cmd, x_new - x)
@@ -220,10 +229,20 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
     return out
 
 
+def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:
+    """The controller's model: ``spec.model`` when given, else the stage's own profile."""
+    if spec.model is None:
+        return profile
+    if isinstance(spec.model, StageProfile):
+        return spec.model
+    from nanopos_cli.specs import load_profile
+    return load_profile(spec.model).model
+
+
 def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
                   controller: str | None = None, sink: Sink = _noop,
                   progress: Progress = _noop) -> dict:
-    plan = plan_position(spec, profile, controller)
+    plan = plan_position(spec, model_of(spec, profile), controller)
     stage = open_stage(profile, spec.backend, seed, start_m=plan.start_m)
     wall = time.perf_counter()
     out = run_position(plan, stage, sink, progress)
@@ -244,7 +263,7 @@ def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str
     import multiprocessing as mp
     import os
     for c in controllers:
-        plan_position(spec, profile, c)       # refuse bad plans before anything runs
+        plan_position(spec, model_of(spec, profile), c)   # refuse bad plans before anything runs
     jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)]
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     results = []

@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
+                      model_validator)
 
 from nanopos_cli.errors import SpecError, UnitError
 from nanopos_cli.units import parse
@@ -162,8 +163,20 @@ class StageProfile(Closed):
     drive: DriveSpec
     sensor: SensorSpec = SensorSpec()
     limits: LimitsSpec
+    # effects the simulator has and the model does not know (diagnose must find them) ...
     undeclared: UndeclaredSpec = UndeclaredSpec()
+    # ... and effects that are part of the model: simulated, and used by the controllers
+    # (diagnose writes what it found here)
+    effects: UndeclaredSpec = UndeclaredSpec()
     pulse_model: PulseModelSpec | None = None
+
+    @model_validator(mode="after")
+    def _effects_once(self):
+        both = [k for k in UndeclaredSpec.model_fields
+                if getattr(self.undeclared, k) is not None and getattr(self.effects, k) is not None]
+        if both:
+            raise ValueError(f"{both[0]} is both declared (effects) and undeclared; keep one")
+        return self
 
 
 # ---- experiments -------------------------------------------------------------------
@@ -220,6 +233,9 @@ class PositionSpec(Common):
     settle_tol: Length = Field(default=4e-9, gt=0)
     p_control: PControlSpec = PControlSpec()
     adaptive: AdaptiveSpec = AdaptiveSpec()
+    # the profile the controller plans with (default: the stage's own); on the simulator this
+    # lets a declared model drive a stage whose profile has undeclared effects
+    model: Union[str, StageProfile, None] = None
 
 
 class WidthsSpec(Closed):
@@ -449,8 +465,10 @@ def stage_of(spec, override: str | None = None) -> tuple[StageProfile, dict]:
     return loaded.model, {"stage": ref, "stage_file": loaded.path, "stage_sha256": loaded.sha256}
 
 
-def force_value(value: float | str, profile: StageProfile, field: str = "amplitude") -> float:
-    """A force given as SI/unit string or as a multiple of static friction ("1.25 Fs")."""
+def force_value(value: float | str, profile: StageProfile, field: str = "amplitude",
+                static_N: float | None = None) -> float:
+    """A force given as SI/unit string or as a multiple of static friction ("1.25 Fs"; the
+    profile's, or ``static_N`` where the model knows the local value)."""
     if isinstance(value, (int, float)):
         return float(value)
     s = value.strip()
@@ -459,7 +477,7 @@ def force_value(value: float | str, profile: StageProfile, field: str = "amplitu
             k = float(s[:-2].strip() or "1")
         except ValueError:
             raise SpecError(f"cannot read {value!r} as a multiple of Fs", field=field) from None
-        return k * profile.friction.static
+        return k * (profile.friction.static if static_N is None else static_N)
     try:
         return parse(s, "force")
     except UnitError as exc:

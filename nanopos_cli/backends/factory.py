@@ -13,8 +13,14 @@ from nanopos_cli.physics.sensor import SensorParams
 from nanopos_cli.specs import StageProfile
 
 
-def effects_of(profile: StageProfile) -> fx.Effects:
-    u = profile.undeclared
+def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects:
+    """The effects the simulator runs (declared and undeclared), or only those the model
+    declares (what a controller may know)."""
+    from nanopos_cli.specs import UndeclaredSpec
+    merged = {k: getattr(profile.effects, k) if getattr(profile.effects, k) is not None
+              else (None if declared_only else getattr(profile.undeclared, k))
+              for k in UndeclaredSpec.model_fields}
+    u = UndeclaredSpec.model_construct(**merged)
     return fx.Effects(
         position_periodic=(fx.PositionPeriodic(u.position_periodic.amplitude,
                                                u.position_periodic.period,

@@ -154,6 +154,9 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
              tolerance: Optional[str] = typer.Option(None, help='Stop tolerance, e.g. "10nm".'),
              spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
              stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+             model: Optional[str] = typer.Option(
+                 None, help="Profile the controller plans with (default: the stage's); e.g. "
+                            "the stage plus the effects `diagnose` found."),
              seed: Optional[int] = typer.Option(None, help="Seed (first seed with --runs)."),
              backend: Optional[str] = typer.Option(None, help="sim (default)."),
              workers: Optional[int] = typer.Option(None, help="Processes for --runs "
@@ -165,8 +168,9 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
     from nanopos_cli.cli import render
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.results import RunWriter
-    from nanopos_cli.runner import mc_statistics, monte_carlo, plan_position, run_position
-    from nanopos_cli.specs import load_spec, stage_of
+    from nanopos_cli.runner import (mc_statistics, model_of, monte_carlo, plan_position,
+                                    run_position)
+    from nanopos_cli.specs import load_profile, load_spec, stage_of
     loaded = load_spec(spec_path, "position")
     spec = _common(loaded.model, stage, seed, backend, out, plot)
     upd = {}
@@ -180,6 +184,9 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
         if runs < 1:
             raise SpecError("must be at least 1", field="--runs")
         upd["runs"] = runs
+    if model is not None:
+        load_profile(model)                       # a bad model file stops here
+        upd["model"] = model
     controllers = None
     if controller is not None:
         allowed = ("adaptive", "p", "fixed-pulse")
@@ -194,9 +201,11 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
     controllers = controllers or [spec.controller]
     profile, prov = stage_of(spec, stage)
     for c in controllers:
-        plan_position(spec, profile, c)          # refused here, before anything moves
+        plan_position(spec, model_of(spec, profile), c)   # refused here, before anything moves
     text = loaded.text if spec_path else None
     resolved = _resolved(spec, profile) | {"provenance": prov, "controllers": controllers}
+    if spec.model is not None:
+        resolved["model_profile"] = model_of(spec, profile).model_dump(mode="json", by_alias=True)
     if spec.runs > 1 or len(controllers) > 1:
         identity = {"backend": spec.backend, "stage": profile.name,
                     "seeds": [spec.seed, spec.seed + spec.runs - 1]}
@@ -219,7 +228,7 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
         _show(summary, rw.dir, json_out, lambda _s: render.mc_report(stats, spec.target),
               plot_mc if spec.output.plot else None)
         return
-    plan = plan_position(spec, profile, controllers[0])
+    plan = plan_position(spec, model_of(spec, profile), controllers[0])
     st = open_stage(profile, spec.backend, spec.seed, start_m=plan.start_m)
     with RunWriter(spec.output.dir, "position", spec_text=text, resolved=resolved,
                    identity=st.identity, seed=spec.seed, formats=tuple(spec.output.formats)) as rw:

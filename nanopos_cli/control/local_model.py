@@ -1,0 +1,38 @@
+"""What a controller's model predicts at one position: static and Coulomb friction scaled by
+the declared position-periodic modulation, and the conservative force (cogging, preload
+spring) the drive must cancel there.  Only declared effects (``effects:`` in the profile)
+count: an undeclared effect is, by definition, unknown to the controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from nanopos_cli.backends.factory import effects_of
+from nanopos_cli.specs import StageProfile
+
+
+@dataclass(frozen=True)
+class LocalModel:
+    position_m: float
+    friction_factor: float      # F_c(x) / F_c and F_s(x) / F_s
+    static_N: float
+    coulomb_N: float
+    external_N: float           # cogging + spring acting on the stage at x (drive must add -F)
+    declared: tuple[str, ...]
+
+    @property
+    def bias_N(self) -> float:
+        """Feed-forward that cancels the declared conservative force."""
+        return -self.external_N
+
+
+def local_model(profile: StageProfile, x_m: float) -> LocalModel:
+    e = effects_of(profile, declared_only=True)
+    factor = e.position_periodic.friction_factor(x_m) if e.position_periodic else 1.0
+    ext = 0.0
+    if e.cogging:
+        ext += e.cogging.force(x_m)
+    if e.preload_spring:
+        ext += e.preload_spring.force(x_m)
+    f = profile.friction
+    return LocalModel(x_m, factor, f.static * factor, f.coulomb * factor, ext, tuple(e.names()))

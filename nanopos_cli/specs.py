@@ -300,8 +300,37 @@ class PreslidingTestSpec(Common):
     release_level: Fraction = Field(default=0.2, gt=0, lt=1)
 
 
+class ExcitationSpec(Closed):
+    """Back-and-forth moves over ``span`` from ``start`` at each plateau speed, trapezoidal
+    velocity (the shape of the EMPS excitation), with a dwell after every move."""
+    start: Length = 0.0
+    span: Length = Field(default=0.24, gt=0)
+    speeds: list[Velocity] = Field(default=[0.042, 0.083, 0.125], min_length=1)
+    acceleration: Annotated[float, _q("acceleration")] = Field(default=1.0, gt=0)
+    dwell: Time = Field(default=0.3, ge=0)
+    repeats: int = Field(default=1, ge=1, le=1000)
+
+    @model_validator(mode="after")
+    def _positive_speeds(self):
+        if any(v <= 0 for v in self.speeds):
+            raise ValueError("speeds must be positive")
+        return self
+
+
+class TrackSpec(Common):
+    """Follow an excitation with the device's cascaded P-P loop, F = kv (kp (ref - x) - v),
+    and log time_s, position_m, force_N: the record `diagnose` and `identify --data` read."""
+    kind: Literal["track"] = "track"
+    stage: Union[str, StageProfile] = "emps-like"
+    excitation: ExcitationSpec = ExcitationSpec()
+    rate: Frequency = Field(default=1000.0, gt=0)
+    kp: Rate = Field(default=160.18, gt=0)
+    kv: Damping = Field(default=243.45 * 35.15065, gt=0)
+    max_force: Force | None = Field(default=None, gt=0)
+
+
 SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec, "sweep": SweepSpec,
-              "identify": IdentifySpec, "presliding": PreslidingTestSpec}
+              "identify": IdentifySpec, "presliding": PreslidingTestSpec, "track": TrackSpec}
 
 
 # ---- loading ------------------------------------------------------------------------

@@ -36,6 +36,13 @@ def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
     return x - np.linspace(0, x[-1], len(x))
 
 
+def reference_of(spec) -> np.ndarray:
+    """The sampled reference of a TrackSpec's excitation."""
+    e = spec.excitation
+    return e.start + emps_reference(spec.rate, e.span, tuple(e.speeds), e.acceleration, e.dwell,
+                                    e.repeats)
+
+
 def record_motion(profile: StageProfile, reference: np.ndarray, seed: int = 0,
                   rate_Hz: float = 1000.0, kp_per_s: float = 160.18,
                   kv_N_per_m_per_s: float = 243.45 * 35.15065, max_force_N: float | None = None,

@@ -544,6 +544,59 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
           plot_presliding if spec.output.plot else None)
 
 
+# ---- track ------------------------------------------------------------------------------
+@app.command(help="Follow an excitation (back-and-forth moves at plateau speeds) with the "
+                  "stage's P-P loop and record time_s, position_m, force_N: the motion log that "
+                  "`diagnose` and `identify --data` read.\n\n"
+                  "Example: `nanopos track --spec experiments/track-paper-ripple.yaml`")
+def track(spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HELP),
+          stage: Optional[str] = typer.Option(None, help=STAGE_HELP),
+          seed: Optional[int] = typer.Option(None, help="Random seed of the simulator."),
+          backend: Optional[str] = typer.Option(None, help="sim (default)."),
+          out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
+          json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    import numpy as np
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.cli import render
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.runner import frame_of
+    from nanopos_cli.specs import load_spec, stage_of
+    from nanopos_cli.trajectory import reference_of
+    loaded = load_spec(spec_path, "track")
+    spec = _common(loaded.model, stage, seed, backend, out)
+    profile, prov = stage_of(spec, stage)
+    ref = reference_of(spec)
+    max_force = spec.max_force if spec.max_force is not None else profile.limits.max_force
+    st = open_stage(profile, spec.backend, spec.seed, start_m=float(ref[0]))
+    # refused here, before anything moves: travel and force
+    st.limits.check_position(float(ref.min()), "excitation minimum")
+    st.limits.check_position(float(ref.max()), "excitation maximum")
+    st.limits.check_force(max_force, "max_force")
+    with RunWriter(spec.output.dir, "track", spec_text=loaded.text if spec_path else None,
+                   resolved=_resolved(spec, profile) | {"provenance": prov},
+                   identity=st.identity, seed=spec.seed,
+                   formats=tuple(spec.output.formats)) as rw:
+        with render.err.status(f"tracking {len(ref) / spec.rate:.0f} s of excitation"):
+            op = st.track(ref, spec.rate, spec.kp, spec.kv, max_force)
+        smp = op.samples
+        n = len(smp["time_s"])
+        frame = frame_of(op, phase="track")
+        frame["reference_m"] = ref[:n]
+        rw.append(frame)
+        f = np.asarray(smp["force_N"])
+        summary = {"samples": n, "duration_s": float(smp["time_s"][-1] - smp["time_s"][0]),
+                   "tracking_error_rms_m": float(np.sqrt(np.mean((ref[:n] - smp["position_m"])
+                                                                 ** 2))),
+                   "peak_force_N": float(np.max(np.abs(f))),
+                   "saturated_fraction": float(np.mean(np.abs(f) >= max_force * (1 - 1e-9))),
+                   "stage": str(spec.stage if stage is None else stage),
+                   "run_dir": str(rw.dir)}
+        rw.finish(summary)
+    summary["samples_file"] = str(rw.dir / ("samples.parquet" if "parquet" in spec.output.formats
+                                            else "samples.csv"))
+    _show(summary, rw.dir, json_out, render.track_report)
+
+
 # ---- paper ------------------------------------------------------------------------------
 @app.command(help="Reproduce the paper: Fig. 3, 7, 10 and 11 on the simulated stages, and a table "
                   "of each claim beside nanopos's number (claims.md, claims.json).\n\n"
@@ -609,6 +662,7 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
     if cutoff is not None:
         proc = dataclasses.replace(proc, cutoff_Hz=_quantity(cutoff, "frequency", "--cutoff"))
     hints = {}
+    prof = None
     if stage is not None:
         from nanopos_cli.specs import load_profile
         prof = load_profile(stage).model
@@ -634,9 +688,17 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
                    "force_N": s.f, "residual_before_N": d.residual_before_,
                    "residual_after_N": d.residual_after_})
         import yaml
-        (rw.dir / "augmented_model.yaml").write_text(
+        (rw.dir / "augmented_fragment.yaml").write_text(
             "# Found by nanopos diagnose; a stage-profile fragment.\n" +
             yaml.safe_dump(summary["profile_fragment"], sort_keys=False))
+        if prof is not None:
+            from nanopos_cli.diagnose.core import augmented_profile
+            path = rw.dir / "augmented_model.yaml"
+            path.write_text(f"# {prof.name} (declared) plus the effects nanopos diagnose found "
+                            f"in {data}.\n# Use: nanopos position --stage STAGE --model {path}\n"
+                            + yaml.safe_dump(augmented_profile(prof, summary["profile_fragment"]),
+                                             sort_keys=False))
+            summary["augmented_model"] = str(path)
         summary["run_dir"] = str(rw.dir)
         rw.finish(summary)
     from nanopos_cli.plots import plot_diagnose

@@ -210,3 +210,13 @@ def diagnose_report(r: dict) -> None:
     if "validation" in r:
         v = r["validation"]
         err.print(f"validation record: rms {v['rms_before']:.4g} -> {v['rms_after']:.4g} N")
+
+
+def track_report(r: dict) -> None:
+    table("motion record", [
+        ("samples", f"{r['samples']}"), ("duration", si(r["duration_s"], "s")),
+        ("tracking error rms", si(r["tracking_error_rms_m"], "m")),
+        ("peak force", si(r["peak_force_N"], "N")),
+        ("at the force limit", f"{r['saturated_fraction'] * 100:.2f} %")],
+        ("quantity", "value"))
+    err.print(f"diagnose it: nanopos diagnose --data {r['samples_file']} --stage {r['stage']}")

@@ -207,7 +207,7 @@ class Diagnosis:
                     "friction": {"coulomb": f"{b['coulomb_friction_N']:.6g} N",
                                  "viscous": f"{b['viscous_Ns_per_m']:.6g} N s/m"}}
         if und:
-            fragment["undeclared"] = und
+            fragment["effects"] = und
         return {"rms_before": self.rms_before_, "rms_after": self.rms_after_,
                 "heldout_rms_before": self.cv_before_, "heldout_rms_after": self.cv_after_,
                 "declared_model": {"params": self.base_}, "final_model": {"params": b},
@@ -230,6 +230,23 @@ class Diagnosis:
         e1 = s.f - self.design(s) @ self._beta
         return {"rms_before": float(np.sqrt(np.mean(e0 ** 2))),
                 "rms_after": float(np.sqrt(np.mean(e1 ** 2))), "samples": int(len(s.f))}
+
+
+def augmented_profile(profile, fragment: dict) -> dict:
+    """The declared profile plus the effects diagnose found, as a complete stage profile
+    (YAML-ready): what ``position --model`` and ``sweep --stage`` take.  Mass and friction stay
+    the declared ones (the diagnosis's refit of them is in the report), so the two models
+    differ by the effects alone; ``undeclared`` is dropped: the model does not know it."""
+    d = profile.model_dump(mode="json", by_alias=True, exclude_none=True)
+    d.pop("undeclared", None)
+    d["name"] = f"{profile.name}-augmented"
+    d["description"] = f"{profile.name} with the effects nanopos diagnose found."
+    eff = dict(d.get("effects") or {})
+    eff.update(fragment.get("effects", {}))
+    d["effects"] = eff
+    from nanopos_cli.specs import StageProfile
+    StageProfile.model_validate(d)          # it must load back
+    return d
 
 
 def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:

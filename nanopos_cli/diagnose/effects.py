@@ -162,15 +162,20 @@ class PositionLinear(Candidate):
     n_params = 1
 
     def columns(self, s, _):
-        return (s.q - s.q.mean())[:, None]       # linear in the filtered position
+        self._centre = float(s.q.mean())
+        return (s.q - self._centre)[:, None]     # linear in the filtered position
 
     def params(self, coef, cov, _, base):
-        return {"stiffness_N_per_m": float(coef[0])}, {"stiffness_N_per_m": math.sqrt(cov[0, 0])}
+        # the rest position is not separable from the base model's offset: it is stated as
+        # the record's mean position, with the offset kept in the base model
+        return ({"stiffness_N_per_m": float(coef[0]), "rest_position_m": self._centre},
+                {"stiffness_N_per_m": math.sqrt(cov[0, 0])})
 
     def fragment(self, p):
         if p["stiffness_N_per_m"] <= 0:
             return None
-        return {"stiffness": f"{p['stiffness_N_per_m']:.6g} N/m"}
+        return {"stiffness": f"{p['stiffness_N_per_m']:.6g} N/m",
+                "rest_position": f"{p['rest_position_m'] * 1e3:.6g} mm"}
 
 
 class DirectionAsymmetry(Candidate):

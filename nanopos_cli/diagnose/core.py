@@ -3,8 +3,8 @@ effects that earn their parameters, report the error before and after.
 
 Selection (stated): forward stepwise.  At each step every remaining candidate (with its shape
 parameter chosen by the periodogram or a grid, on the training data) is scored by blocked
-cross-validation: K = 5 contiguous blocks of the record, each held out in turn, the held-out
-RMS pooled.  The best candidate is accepted only when it lowers the held-out RMS by at least
+cross-validation: the record cut into 25 contiguous segments, segment i in fold i mod 5, each
+fold held out in turn, the held-out RMS pooled.  The best candidate is accepted only when it lowers the held-out RMS by at least
 ``min_gain`` (5 %) AND lowers the BIC; otherwise selection stops.  An effect that does not
 improve held-out error is never reported.  Remaining structure: after selection, a significant
 periodogram peak of the residual (or residual x sign(v)) against position, or a significant
@@ -57,9 +57,31 @@ def _lstsq(X, y):
     return beta
 
 
-def _blocks(n, k=5):
-    edges = np.linspace(0, n, k + 1).astype(int)
-    return [np.arange(edges[i], edges[i + 1]) for i in range(k)]
+def _blocks(n, k=5, per_fold=5):
+    """K folds, each made of ``per_fold`` contiguous segments spread over the record (segment
+    i goes to fold i mod K).  Contiguous, so the residual's correlation does not leak into
+    the held-out error; spread, so no fold holds one kind of motion alone (a fold of nothing
+    but the fast moves would leave the mass undetermined by the others)."""
+    edges = np.linspace(0, n, k * per_fold + 1).astype(int)
+    segs = [np.arange(edges[i], edges[i + 1]) for i in range(k * per_fold)]
+    return [np.concatenate(segs[f::k]) for f in range(k)]
+
+
+def _refine(cand, s, X, y, shape, rss, Xc, span):
+    """Polish a shape parameter found on a grid: bounded scalar search of the training RSS in
+    log(shape) within a grid step either side."""
+    from scipy.optimize import minimize_scalar
+
+    def f(logp):
+        Xt = np.column_stack([X, cand.columns(s, float(np.exp(logp)))])
+        return float(np.sum((y - Xt @ _lstsq(Xt, y)) ** 2))
+    lo, hi = math.log(shape / span), math.log(shape * span)
+    r = minimize_scalar(f, bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-4, "maxiter": 30})
+    if r.fun < rss:
+        shape = float(np.exp(r.x))
+        return r.fun, shape, np.column_stack([X, cand.columns(s, shape)])
+    return rss, shape, Xc
 
 
 def cv_rms(X, y, k=5) -> float:
@@ -135,6 +157,8 @@ class Diagnosis:
                     if best is None or rss < best[0]:
                         best = (rss, shape, Xc)
                 rss, shape, Xc = best
+                if shape is not None and cand.refine_span > 1:
+                    rss, shape, Xc = _refine(cand, s, X, y, shape, rss, Xc, cand.refine_span)
                 scored.append((cv_rms(Xc, y, self.folds), bic(rss, len(y), Xc.shape[1]),
                                cand, shape, Xc))
             scored.sort(key=lambda x: x[0])
@@ -215,7 +239,8 @@ class Diagnosis:
                 "remaining_structure": bool(self.structure_after_.get("structured")),
                 "structure_before": self.structure_before_,
                 "structure_after": self.structure_after_,
-                "selection": {"method": "forward stepwise, blocked 5-fold cross-validation",
+                "selection": {"method": "forward stepwise, blocked 5-fold cross-validation "
+                                        "(25 contiguous segments, segment i in fold i mod 5)",
                               "min_heldout_gain": self.min_gain, "also": "BIC must decrease"},
                 "samples": int(len(self.signals_.f)), "profile_fragment": fragment,
                 "processing": self.processing.__dict__,

@@ -54,6 +54,7 @@ class Candidate:
     name = ""
     n_params = 0
     profile_key: str | None = None
+    refine_span = 1.0          # > 1: polish the best grid shape within shape / r .. shape * r
 
     def shapes(self, s: Signals, residual: np.ndarray, hints: dict) -> list:
         """Values of the shape parameter to try (None: the candidate has none)."""
@@ -92,6 +93,7 @@ def _periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
 class _Periodic(Candidate):
     n_params = 2
     with_sign = True
+    refine_span = 1.005        # the grid's step (0.5 %): RSS against period has many minima
 
     def shapes(self, s, residual, hints):
         span = float(np.ptp(s.q))
@@ -201,10 +203,16 @@ class Stribeck(Candidate):
     name = "stribeck"
     profile_key = "stribeck_rise"
     n_params = 1
+    refine_span = 1.12         # about the grid's step
 
     def shapes(self, s, residual, hints):
-        vmax = float(np.max(np.abs(s.v)))
-        return list(np.geomspace(vmax * 2e-3, vmax * 0.3, 30))
+        # only speed scales the record has samples at: below the 5th percentile of the fitted
+        # speeds (/1.5, where the shape is still 0.1), the column lives on a handful of samples
+        # in the accelerations and would fit the filter's transients at the stops
+        speed = np.abs(s.v)
+        vmax = float(np.max(speed))
+        lo = max(vmax * 2e-3, float(np.percentile(speed, 5)) / 1.5)
+        return list(np.geomspace(lo, max(vmax * 0.3, 1.5 * lo), 30))
 
     def columns(self, s, vs):
         return s.project(s.sgn_full * np.exp(-(np.abs(s.v_full) / vs) ** 2))

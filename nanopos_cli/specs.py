@@ -302,13 +302,15 @@ class PreslidingTestSpec(Common):
 
 class ExcitationSpec(Closed):
     """Back-and-forth moves over ``span`` from ``start`` at each plateau speed, trapezoidal
-    velocity (the shape of the EMPS excitation), with a dwell after every move."""
+    velocity (the shape of the EMPS excitation), with a dwell after every move and an optional
+    final hold."""
     start: Length = 0.0
     span: Length = Field(default=0.24, gt=0)
     speeds: list[Velocity] = Field(default=[0.042, 0.083, 0.125], min_length=1)
     acceleration: Annotated[float, _q("acceleration")] = Field(default=1.0, gt=0)
     dwell: Time = Field(default=0.3, ge=0)
     repeats: int = Field(default=1, ge=1, le=1000)
+    hold: Time = Field(default=0.0, ge=0)      # a final rest: the reading's drift shows there
 
     @model_validator(mode="after")
     def _positive_speeds(self):

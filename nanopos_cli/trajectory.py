@@ -15,8 +15,9 @@ from nanopos_cli.specs import StageProfile
 
 def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
                    speeds=(0.042, 0.083, 0.125), accel: float = 1.0, dwell_s: float = 0.3,
-                   repeats: int = 1) -> np.ndarray:
-    """Back-and-forth moves over span_m at each plateau speed, trapezoidal velocity."""
+                   repeats: int = 1, hold_s: float = 0.0) -> np.ndarray:
+    """Back-and-forth moves over span_m at each plateau speed, trapezoidal velocity; then an
+    optional hold at the start position."""
     dt = 1.0 / rate_Hz
     v_profile = []
     for _ in range(repeats):
@@ -33,14 +34,15 @@ def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
     v = np.concatenate([np.zeros(int(round(dwell_s / dt)))] + v_profile)
     x = np.cumsum(v) * dt
     # correct the small drift of the discrete integration so every cycle returns to zero
-    return x - np.linspace(0, x[-1], len(x))
+    x = x - np.linspace(0, x[-1], len(x))
+    return np.concatenate([x, np.full(int(round(hold_s / dt)), x[-1])])
 
 
 def reference_of(spec) -> np.ndarray:
     """The sampled reference of a TrackSpec's excitation."""
     e = spec.excitation
     return e.start + emps_reference(spec.rate, e.span, tuple(e.speeds), e.acceleration, e.dwell,
-                                    e.repeats)
+                                    e.repeats, e.hold)
 
 
 def record_motion(profile: StageProfile, reference: np.ndarray, seed: int = 0,

@@ -196,13 +196,27 @@ def presliding_report(r: dict) -> None:
 def diagnose_report(r: dict) -> None:
     rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
              "")]
-    for e in r["effects"]:
+    force = [e for e in r["effects"] if e.get("quantity", "force_N") == "force_N"]
+    for e in force:
         ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items()
                        if isinstance(v, (int, float)))
         rows.append((f"+ {e['name']}", f"{e['rms_after']:.4g}", f"{e['heldout_rms_after']:.4g}",
                      f"{e['bic_change']:.1f}", ps))
     table("diagnosis (RMS of the force residual, N)", rows,
           ("model", "rms", "held-out rms", "BIC change", "parameters"))
+    for key, title in (("rest", "at rest: the reading (RMS, m)"),
+                       ("reversals", "lost motion at starts (RMS, m)")):
+        part = r.get(key) or {}
+        if "rms_before" not in part:
+            err.print(f"{title.split(':')[0].split(' (')[0]}: {part.get('note', 'not tested')}")
+            continue
+        rows = [("declared model", si(part["rms_before"], "m"),
+                 si(part["heldout_rms_before"], "m"), "")]
+        for e in part["effects"]:
+            ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items())
+            rows.append((f"+ {e['name']}", si(e["rms_after"], "m"),
+                         si(e["heldout_rms_after"], "m"), ps))
+        table(title, rows, ("model", "rms", "held-out rms", "parameters"))
     if not r["effects"]:
         err.print("no candidate effect lowers the held-out error: none reported")
     err.print("remaining structure: " + ("YES (no candidate explains it)" if
@@ -210,6 +224,8 @@ def diagnose_report(r: dict) -> None:
     if "validation" in r:
         v = r["validation"]
         err.print(f"validation record: rms {v['rms_before']:.4g} -> {v['rms_after']:.4g} N")
+    if r.get("augmented_model"):
+        err.print(f"augmented model: {r['augmented_model']}")
 
 
 def track_report(r: dict) -> None:

@@ -49,6 +49,9 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     q_raw = np.asarray(q, float)
     b = processing.border
     sig.q_raw_full = q_raw[b:len(q_raw) - b] if b else q_raw
+    sig.support_s = 1.0 / processing.cutoff_Hz
+    f_raw = np.asarray(f, float)
+    sig.f_raw_full = f_raw[b:len(f_raw) - b] if b else f_raw
     return sig
 
 
@@ -128,10 +131,16 @@ class Diagnosis:
     residual_before_: np.ndarray | None = field(init=False, default=None)
     residual_after_: np.ndarray | None = field(init=False, default=None)
     chosen_: list = field(init=False, default_factory=list)
+    rest_: dict | None = field(init=False, default=None)
+    reversals_: dict | None = field(init=False, default=None)
 
     def fit(self, t, q, f):
+        from nanopos_cli.diagnose.rest import diagnose_rest, rest_segments
         s = prepare(t, q, f, self.processing)
         self.signals_ = s
+        self.rest_ = diagnose_rest(s.t_full, s.q_raw_full,
+                                   rest_segments(s.t_full, s.v_full, s.v_stuck),
+                                   self.min_gain, self.folds)
         Xb = base_columns(s)
         y = s.f
         beta = _lstsq(Xb, y)
@@ -197,6 +206,8 @@ class Diagnosis:
         self.rms_after_ = float(np.sqrt(np.mean(r ** 2)))
         self.cv_after_ = cur_cv
         self.structure_after_ = residual_structure(s, r)
+        from nanopos_cli.diagnose.reversal import diagnose_reversals
+        self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain)
         self._X_cols = [(c[0], c[1]) for c in chosen]
         self._beta = beta
         # rms after each effect is added (cumulative)
@@ -226,6 +237,14 @@ class Diagnosis:
             frag = e["candidate"].fragment(e["params"]) if key else None
             if frag:
                 und[key] = frag
+        from nanopos_cli.diagnose.rest import drift_fragment
+        rest_effects = self.rest_["effects"] if self.rest_ else []
+        for e in rest_effects:
+            und["thermal_drift"] = drift_fragment(e)
+            effects.append(e)
+        for e in (self.reversals_ or {}).get("effects", []):
+            und["backlash"] = {"gap": f"{e['params']['gap_m'] * 1e6:.6g} um"}
+            effects.append(e)
         b = self.final_base_
         fragment = {"mass": f"{b['mass_kg']:.6g} kg",
                     "friction": {"coulomb": f"{b['coulomb_friction_N']:.6g} N",
@@ -243,8 +262,11 @@ class Diagnosis:
                                         "(25 contiguous segments, segment i in fold i mod 5)",
                               "min_heldout_gain": self.min_gain, "also": "BIC must decrease"},
                 "samples": int(len(self.signals_.f)), "profile_fragment": fragment,
+                "reversals": self.reversals_,
+                "rest": self.rest_ or {"segments": 0,
+                                       "note": "no rest of 2 s or more: reading drift not tested"},
                 "processing": self.processing.__dict__,
-                "not_in_library": ["backlash", "dwell_stiction"]}
+                "not_in_library": ["dwell_stiction"]}
 
     def validate(self, t, q, f) -> dict:
         """Error before and after on a second record, with the parameters fixed."""

@@ -27,6 +27,7 @@ class Signals:
         self.idx, self.ba = idx, ba
         # friction state: +-1 while sliding, 0 while stuck (|v| below the threshold), so
         # the filtered friction columns do not carry the noise of sign(v) at rest
+        self.v_stuck = v_stuck
         self.sgn_full = np.where(np.abs(v) >= v_stuck, np.sign(v), 0.0)
         self.q_raw_full = q
         self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]

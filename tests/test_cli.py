@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "diagnose", "paper", "bench", "plot"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track", "diagnose",
+            "paper", "bench", "plot"]
 
 
 def nanopos(*args, cwd=None):

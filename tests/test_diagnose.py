@@ -13,53 +13,113 @@ from nanopos_cli.specs import UndeclaredSpec, load_profile
 from nanopos_cli.trajectory import emps_reference, record_motion
 
 EMPS = Path(__file__).resolve().parent.parent / "data" / "emps" / "emps_estimation.csv"
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 RNG = np.random.default_rng(2026)
+# each undeclared effect of the simulator, parameters drawn in a realistic range, with the
+# excitation that shows it: the EMPS shape; its low-speed variant for the Stribeck rise; the
+# EMPS shape and a 600 s hold for the reading drift
 CASES = {
-    "position_periodic": {"amplitude": RNG.uniform(0.05, 0.2), "period": RNG.uniform(3e-3, 20e-3),
-                          "phase": RNG.uniform(0, 6)},
-    "cogging": {"amplitude": RNG.uniform(1.0, 5.0), "period": RNG.uniform(2e-3, 10e-3),
-                "phase": RNG.uniform(0, 6)},
-    "preload_spring": {"stiffness": RNG.uniform(20, 100), "rest_position": RNG.uniform(0, 0.2)},
+    "position_periodic": ("emps", {"amplitude": RNG.uniform(0.05, 0.2),
+                                   "period": RNG.uniform(3e-3, 20e-3),
+                                   "phase": RNG.uniform(0, 6)}),
+    "cogging": ("emps", {"amplitude": RNG.uniform(1.0, 5.0), "period": RNG.uniform(2e-3, 10e-3),
+                         "phase": RNG.uniform(0, 6)}),
+    "preload_spring": ("emps", {"stiffness": RNG.uniform(20, 100),
+                                "rest_position": RNG.uniform(0, 0.2)}),
+    "stribeck_rise": ("low_speed", {"extra": RNG.uniform(2.0, 8.0),
+                                    "velocity": RNG.uniform(2e-3, 10e-3)}),
+    "thermal_drift": ("hold", {"rate": RNG.uniform(1e-9, 5e-9)}),
+    "thermal_drift_saturating": ("hold", {"rate": RNG.uniform(1e-9, 5e-9),
+                                          "time_constant": RNG.uniform(100, 400)}),
+    "backlash": ("emps", {"gap": RNG.uniform(10e-6, 100e-6)}),
 }
 FOUND_AS = {"position_periodic": "position_periodic", "cogging": "cogging",
-            "preload_spring": "position_linear"}
+            "preload_spring": "position_linear", "stribeck_rise": "stribeck",
+            "thermal_drift": "reading_drift",
+            "thermal_drift_saturating": "reading_drift_saturating", "backlash": "backlash"}
+QUANTISER_RMS = 50e-9 / np.sqrt(12)          # the EMPS-like encoder at rest
 
 
-def _diagnose(undeclared: dict):
+def _reference(kind):
+    if kind == "low_speed":
+        from nanopos_cli.specs import load_spec
+        from nanopos_cli.trajectory import reference_of
+        return reference_of(load_spec(EXPERIMENTS / "track-low-speed.yaml", "track").model)
+    return emps_reference(hold_s=600.0 if kind == "hold" else 0.0)
+
+
+def _diagnose(undeclared: dict, kind="emps"):
     base = load_profile("emps-like").model
     prof = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(undeclared)})
-    log = record_motion(prof, emps_reference(), seed=0)
+    log = record_motion(prof, _reference(kind), seed=0)
     return Diagnosis().fit(log["time_s"], log["position_m"], log["force_N"])
+
+
+_CLEAN = {}
+
+
+def _clean(kind):
+    if kind not in _CLEAN:
+        _CLEAN[kind] = _diagnose({}, kind)
+    return _CLEAN[kind]
 
 
 @pytest.fixture(scope="module")
 def clean():
-    return _diagnose({})
+    return _clean("emps")
 
 
-def test_clean_record_reports_no_effect(clean):
-    assert clean.effects_ == []
-    assert clean.rms_after_ == clean.rms_before_
+@pytest.mark.parametrize("kind", ["emps", "low_speed", "hold"])
+def test_clean_record_reports_no_effect(kind):
+    d = _clean(kind)
+    r = d.report()
+    assert r["effects"] == [], [e["name"] for e in r["effects"]]
+    assert d.rms_after_ == d.rms_before_
+    assert "backlash" not in r["profile_fragment"].get("effects", {})
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_undeclared_effect_is_found(name, clean):
-    d = _diagnose({name: CASES[name]})
-    names = [e["name"] for e in d.effects_]
+def _truth_key(name):
+    return "thermal_drift" if name.startswith("thermal_drift") else name
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_undeclared_effect_is_found(name):
+    kind, truth = CASES[name]
+    d = _diagnose({_truth_key(name): truth}, kind)
+    clean = _clean(kind)
+    r = d.report()
+    names = [e["name"] for e in r["effects"]]
     assert names == [FOUND_AS[name]], names
-    p = d.effects_[0]["params"]
-    truth = CASES[name]
-    if name == "position_periodic":
-        assert p["amplitude"] == pytest.approx(truth["amplitude"], rel=0.10)
+    e = r["effects"][0]
+    p = e["params"]
+    assert e["heldout_rms_after"] < e["heldout_rms_before"]
+    if name in ("position_periodic", "cogging"):
+        key = "amplitude" if name == "position_periodic" else "amplitude_N"
+        assert p[key] == pytest.approx(truth["amplitude"], rel=0.10)
         assert p["period_m"] == pytest.approx(truth["period"], rel=0.10)
-    elif name == "cogging":
-        assert p["amplitude_N"] == pytest.approx(truth["amplitude"], rel=0.10)
-        assert p["period_m"] == pytest.approx(truth["period"], rel=0.10)
-    else:
+    elif name == "preload_spring":
         assert p["stiffness_N_per_m"] == pytest.approx(truth["stiffness"], rel=0.10)
+    elif name == "stribeck_rise":
+        assert p["extra_N"] == pytest.approx(truth["extra"], rel=0.10)
+        assert p["velocity_m_per_s"] == pytest.approx(truth["velocity"], rel=0.10)
+    elif name.startswith("thermal_drift"):
+        assert p["rate_m_per_s"] == pytest.approx(truth["rate"], rel=0.10)
+        if "time_constant" in truth:
+            assert p["time_constant_s"] == pytest.approx(truth["time_constant"], rel=0.10)
+        # the reading at rest is left at the quantiser's floor
+        assert r["rest"]["rms_before"] > 3 * QUANTISER_RMS
+        assert r["rest"]["rms_after"] <= 1.15 * QUANTISER_RMS
+        assert r["profile_fragment"]["effects"]["thermal_drift"]
+        return
+    elif name == "backlash":
+        assert p["gap_m"] == pytest.approx(truth["gap"], rel=0.10)
+        rv = r["reversals"]
+        assert rv["rms_after"] < 0.15 * rv["rms_before"]
+        # the force fit is not disturbed: the clean record's floor
+        assert d.rms_after_ <= 1.15 * clean.rms_before_
+        return
     assert d.rms_before_ > 1.5 * clean.rms_before_          # the effect was there ...
     assert d.rms_after_ <= 1.15 * clean.rms_before_          # ... and is gone: noise floor
-    assert d.effects_[0]["heldout_rms_after"] < d.effects_[0]["heldout_rms_before"]
 
 
 def test_emps_record_diagnosis(tmp_path):

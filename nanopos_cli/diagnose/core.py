@@ -50,6 +50,7 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     b = processing.border
     sig.q_raw_full = q_raw[b:len(q_raw) - b] if b else q_raw
     sig.support_s = 1.0 / processing.cutoff_Hz
+    sig.crop(int(round(20 * sig.support_s / h)))
     f_raw = np.asarray(f, float)
     sig.f_raw_full = f_raw[b:len(f_raw) - b] if b else f_raw
     return sig
@@ -299,7 +300,7 @@ def augmented_profile(profile, fragment: dict) -> dict:
 def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     """Tests of the residual: Ljung-Box whiteness, periodogram peaks against position (of r and
     of r sign(v)), dependence on speed and direction, trend in time."""
-    from scipy.signal import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle
     out = {}
     n = len(r)
     rc = r - r.mean()
@@ -312,7 +313,7 @@ def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     w = 2 * np.pi / periods
     step = max(1, n // 5000)
     for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
-        p = lombscargle(s.q[::step], (y - y.mean())[::step], w, normalize=True)
+        p = lombscargle(s.q[::step], (y - y.mean())[::step], w)
         # a peak at the edge of the searched range is the record's length or sampling, not an
         # effect: look inside 10 % of either end
         inner = (periods > periods[0] * 1.1) & (periods < periods[-1] / 1.1)

@@ -32,15 +32,23 @@ class Signals:
         self.q_raw_full = q
         self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]
 
+    def crop(self, pad: int) -> None:
+        """Filter only the stretch that holds the fitted samples (and ``pad`` samples either
+        side, many filter time constants): a long rest before or after costs nothing."""
+        self._lo = max(0, int(self.idx.min()) - pad)
+        self._hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
+
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
         from nanopos_cli.identify.inverse_dynamics import _filtfilt
         c = np.asarray(cols_full, float)
         if c.ndim == 1:
             c = c[:, None]
+        lo, hi = getattr(self, "_lo", 0), getattr(self, "_hi", len(c))
+        c = c[lo:hi]
         if filtered and self.ba is not None:
             b, a = self.ba
             c = np.column_stack([_filtfilt(b, a, c[:, i]) for i in range(c.shape[1])])
-        return c[self.idx]
+        return c[self.idx - lo]
 
 
 BASE_NAMES = ("mass_kg", "viscous_Ns_per_m", "coulomb_friction_N", "offset_N")
@@ -74,13 +82,13 @@ class Candidate:
 def _periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
     """Lomb-Scargle periodogram of y against position q; the top periods (on at most 5000
     samples: enough to place a peak, which the least-squares shape search then refines)."""
-    from scipy.signal import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle
     step = max(1, len(q) // 5000)
     q, y = q[::step], y[::step]
     periods = np.geomspace(min_period, max_period, n)
     w = 2 * np.pi / periods
     yy = y - y.mean()
-    p = lombscargle(q, yy, w, normalize=True)
+    p = lombscargle(q, yy, w)
     order = np.argsort(p)[::-1]
     picks = []
     for i in order:

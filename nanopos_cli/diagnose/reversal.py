@@ -10,7 +10,9 @@ show: the lost motion of that start.
 ``backlash``: the drive crosses a gap before the slide (and the sensor on it) follows, at every
 reversal.  Its estimate is the mean lost motion over the reversals; it is checked held out
 (each reversal predicted from the others: leave-one-out) and must lower that error by
-``min_gain``, exceed three standard errors and two quanta of the reading.  RMS values in metres.
+``min_gain``, exceed three standard errors and five times the reading's start threshold.
+Starts in the same direction as the last move are the control: their mean lost motion (what
+the method reads without backlash) is subtracted.  RMS values in metres.
 
 Stated assumption: the declared model breaks away at F_c (a stage whose static friction is well
 above F_c shows a stiction delay as lost motion; starts in the same direction as the last move
@@ -71,7 +73,7 @@ def _holds(q, thr, min_len):
     return out
 
 
-def starts_of_motion(s, base: dict, min_hold_s=0.005) -> list[dict]:
+def starts_of_motion(s, base: dict, min_hold_s=0.005) -> tuple[list[dict], float]:
     """Every instant the reading stops (a rest, or a pause at a turning point) for at least
     min_hold_s and then moves again.  Where the reading stops, the drive stops too (the slide
     is pushed until then), so the declared model starts there at rest and is run under the
@@ -108,33 +110,39 @@ def starts_of_motion(s, base: dict, min_hold_s=0.005) -> list[dict]:
                     "reversal": bool(came_from != direction),
                     "lost_motion_m": float(direction * (x_model - q[r1])),
                     "hold_s": float(t[r1] - t[r0])})
-    return out
+    return out, thr
 
 
 def diagnose_reversals(s, base: dict, min_gain=0.05) -> dict:
-    starts = starts_of_motion(s, base)
+    starts, thr = starts_of_motion(s, base)
     rev = np.array([x["lost_motion_m"] for x in starts if x["reversal"]])
     same = np.array([x["lost_motion_m"] for x in starts if not x["reversal"]])
-    quantum = _quantum(s.q_raw_full)
+    # starts in the same direction are the control: what the method reads without lost motion
+    control = float(np.mean(same)) if same.size >= 2 else 0.0
+    floor = 5 * thr                   # the reading must leave rest by thr before a start shows
     out = {"quantity": "position_m", "starts": len(starts), "reversals": int(rev.size),
            "lost_motion_reversal_m": rev.tolist(), "lost_motion_same_direction_m": same.tolist(),
-           "effects": []}
+           "control_m": control, "resolvable_m": floor, "effects": []}
     if rev.size < 3:
         out["note"] = "fewer than 3 reversals from rest: backlash not tested"
         return out
-    before = float(np.sqrt(np.mean(rev ** 2)))
-    loo = np.array([rev[i] - np.mean(np.delete(rev, i)) for i in range(rev.size)])
+    y = rev - control
+    before = float(np.sqrt(np.mean(y ** 2)))
+    loo = np.array([y[i] - np.mean(np.delete(y, i)) for i in range(y.size)])
     after = float(np.sqrt(np.mean(loo ** 2)))
-    gap = float(np.mean(rev))
-    se = float(np.std(rev, ddof=1) / math.sqrt(rev.size))
+    gap = float(np.mean(y))
+    se = float(np.std(y, ddof=1) / math.sqrt(y.size))
     out.update({"rms_before": before, "heldout_rms_before": before, "rms_after": before,
                 "heldout_rms_after": before, "mean_lost_motion_m": gap,
                 "mean_lost_motion_se_m": se})
-    if after < (1 - min_gain) * before and gap > 3 * se and gap > 2 * quantum:
-        rms_after = float(np.sqrt(np.mean((rev - gap) ** 2)))
+    if after < (1 - min_gain) * before and gap > 3 * se and gap > floor:
+        rms_after = float(np.sqrt(np.mean((y - gap) ** 2)))
         out["effects"].append({"name": "backlash", "quantity": "position_m",
                                "params": {"gap_m": gap}, "sd": {"gap_m": se},
                                "rms_after": rms_after, "heldout_rms_before": before,
                                "heldout_rms_after": after, "bic_change": None})
         out["rms_after"], out["heldout_rms_after"] = rms_after, after
+    elif gap > 3 * se:
+        out["note"] = (f"lost motion {gap * 1e9:.0f} nm at reversals is below what the reading "
+                       f"resolves here ({floor * 1e9:.0f} nm): not reported")
     return out

@@ -1,0 +1,97 @@
+"""The loop closed: a motion record of a stage with an undeclared friction ripple, diagnosed,
+and positioning with the augmented model against the declared one (same seeds)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def nanopos(*args):
+    r = subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
+                       text=True)
+    return r
+
+
+@pytest.fixture(scope="module")
+def diagnosed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("loop")
+    r = nanopos("track", "--spec", str(ROOT / "experiments" / "track-paper-ripple.yaml"),
+                "--json", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    rec = json.loads(r.stdout)
+    assert rec["saturated_fraction"] == 0.0
+    r = nanopos("diagnose", "--data", rec["samples_file"], "--stage", "paper-ripple", "--json",
+                "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout), out
+
+
+def test_ripple_found(diagnosed):
+    s, _ = diagnosed
+    assert [e["name"] for e in s["effects"]][:1] == ["position_periodic"]
+    p = s["effects"][0]["params"]
+    assert p["amplitude"] == pytest.approx(0.2, rel=0.10)       # experiments/stages/paper-ripple
+    assert p["period_m"] == pytest.approx(1e-3, rel=0.02)
+    assert s["heldout_rms_after"] < 0.5 * s["heldout_rms_before"]
+    assert Path(s["augmented_model"]).exists()
+
+
+def test_augmented_model_positions_better(diagnosed):
+    s, out = diagnosed
+    res = {}
+    for name, extra in (("declared", []), ("augmented", ["--model", s["augmented_model"]])):
+        r = nanopos("position", "--stage", "paper-ripple", "--target", "10um", "--runs", "40",
+                    "--seed", "1000", "--json", "--out", str(out), *extra)
+        assert r.returncode == 0, r.stderr
+        res[name] = json.loads(r.stdout)["controllers"]["adaptive"]
+    d, a = res["declared"], res["augmented"]
+    # the declared model's pulses are too weak where the ripple raises friction: some runs
+    # never get there; the augmented model sizes them for the local friction
+    assert a["success_rate_20nm"] >= 0.95
+    assert a["success_rate_20nm"] >= d["success_rate_20nm"] + 0.05
+    assert a["pulses_p95"] < d["pulses_p95"]
+
+
+def test_model_with_both_declared_and_undeclared_is_refused(tmp_path):
+    import yaml
+    prof = yaml.safe_load((ROOT / "experiments" / "stages" / "paper-ripple.yaml").read_text())
+    prof["effects"] = {"position_periodic": prof["undeclared"]["position_periodic"]}
+    p = tmp_path / "both.yaml"
+    p.write_text(yaml.safe_dump(prof))
+    r = nanopos("position", "--stage", str(p), "--target", "10um", "--out", str(tmp_path))
+    assert r.returncode == 2
+    assert "both declared" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not any(tmp_path.glob("*position*"))
+
+
+def test_bad_model_file_refused_before_anything_moves(tmp_path):
+    r = nanopos("position", "--target", "10um", "--model", str(tmp_path / "missing.yaml"),
+                "--out", str(tmp_path))
+    assert r.returncode == 2 and "missing.yaml" in r.stderr
+    assert not any(tmp_path.glob("*position*"))
+
+
+def test_track_beyond_travel_refused(tmp_path):
+    spec = (ROOT / "experiments" / "track-paper-ripple.yaml").read_text().replace(
+        "span: 8 mm", "span: 20 mm")
+    p = tmp_path / "t.yaml"
+    p.write_text(spec)
+    r = nanopos("track", "--spec", str(p), "--out", str(tmp_path))
+    assert r.returncode != 0 and "travel" in r.stderr.lower()
+    assert not any(tmp_path.glob("*track*"))
+
+
+def test_periodogram_matches_scipy():
+    from scipy.signal import lombscargle as reference
+    from nanopos_cli.diagnose.periodogram import lombscargle
+    rng = np.random.default_rng(1)
+    x = np.sort(rng.uniform(0, 0.24, 800))
+    y = np.sin(2 * np.pi * x / 5e-3) + rng.normal(0, 1, x.size)
+    y -= y.mean()
+    w = 2 * np.pi / np.geomspace(1e-3, 0.08, 500)
+    assert np.allclose(lombscargle(x, y, w), reference(x, y, w, normalize=True), atol=1e-12)

@@ -255,7 +255,7 @@ def plot_fig11(runs: list[dict], out_dir: str | Path) -> list[Path]:
 def plot_diagnose(run_dir: str | Path) -> list[Path]:
     """Residual against position before and after, and the periodogram of the residual."""
     import numpy as np
-    from scipy.signal import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle
     from nanopos_cli.results import read_samples
     d = Path(run_dir)
     r = json.loads((d / "summary.json").read_text())
@@ -279,8 +279,8 @@ def plot_diagnose(run_dir: str | Path) -> list[Path]:
     periods = np.geomspace(span / 1000, span / 3, 2000)
     for col, lab in (("residual_before_N", "before"), ("residual_after_N", "after")):
         y = g[col].to_numpy() * np.sign(g["velocity_m_per_s"].to_numpy())
-        b.semilogx(periods * 1e3, lombscargle(q, y - y.mean(), 2 * np.pi / periods,
-                                              normalize=True), lw=0.8, label=lab)
+        b.semilogx(periods * 1e3, lombscargle(q, y - y.mean(), 2 * np.pi / periods), lw=0.8,
+                   label=lab)
     b.set_xlabel("period in position (mm)")
     b.set_ylabel("normalised power (residual x sign v)")
     b.grid(alpha=0.3, which="both")

@@ -219,6 +219,10 @@ def diagnose_report(r: dict) -> None:
         table(title, rows, ("model", "rms", "held-out rms", "parameters"))
     if not r["effects"]:
         err.print("no candidate effect lowers the held-out error: none reported")
+    rej = r.get("best_rejected")
+    if rej:
+        err.print(f"best candidate below the bar: {rej['name']} (held-out gain "
+                  f"{rej['heldout_gain'] * 100:.1f} %, BIC change {rej['bic_change']:.1f})")
     err.print("remaining structure: " + ("YES (no candidate explains it)" if
                                          r["remaining_structure"] else "none detected"))
     if "validation" in r:

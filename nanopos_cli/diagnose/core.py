@@ -134,6 +134,7 @@ class Diagnosis:
     chosen_: list = field(init=False, default_factory=list)
     rest_: dict | None = field(init=False, default=None)
     reversals_: dict | None = field(init=False, default=None)
+    rejected_: dict | None = field(init=False, default=None)
 
     def fit(self, t, q, f):
         from nanopos_cli.diagnose.rest import diagnose_rest, rest_segments
@@ -174,6 +175,14 @@ class Diagnosis:
             scored.sort(key=lambda x: x[0])
             cv_new, bic_new, cand, shape, Xc = scored[0]
             if not (cv_new < cur_cv * (1 - self.min_gain) and bic_new < cur_bic):
+                # the best of the rest, for the report: what fell below the bar, and by how much
+                self.rejected_ = {"name": cand.name,
+                                  "params": cand.params(_lstsq(Xc, y)[X.shape[1]:],
+                                                        np.eye(cand.n_params), shape,
+                                                        dict(zip(BASE_NAMES,
+                                                                 _lstsq(Xc, y)[:4])))[0],
+                                  "heldout_gain": 1 - cv_new / cur_cv,
+                                  "bic_change": bic_new - cur_bic}
                 break
             chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
             X, cur_cv, cur_bic = Xc, cv_new, bic_new
@@ -264,6 +273,7 @@ class Diagnosis:
                               "min_heldout_gain": self.min_gain, "also": "BIC must decrease"},
                 "samples": int(len(self.signals_.f)), "profile_fragment": fragment,
                 "reversals": self.reversals_,
+                "best_rejected": self.rejected_,
                 "rest": self.rest_ or {"segments": 0,
                                        "note": "no rest of 2 s or more: reading drift not tested"},
                 "processing": self.processing.__dict__,

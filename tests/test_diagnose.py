@@ -99,6 +99,8 @@ def test_undeclared_effect_is_found(name):
         assert p["period_m"] == pytest.approx(truth["period"], rel=0.10)
     elif name == "preload_spring":
         assert p["stiffness_N_per_m"] == pytest.approx(truth["stiffness"], rel=0.10)
+        # the simulated drive has no offset, so all of the fitted one is the spring's
+        assert p["rest_position_m"] == pytest.approx(truth["rest_position"], abs=2e-3)
     elif name == "stribeck_rise":
         assert p["extra_N"] == pytest.approx(truth["extra"], rel=0.10)
         assert p["velocity_m_per_s"] == pytest.approx(truth["velocity"], rel=0.10)

@@ -177,9 +177,11 @@ class PositionLinear(Candidate):
         return (s.q - self._centre)[:, None]     # linear in the filtered position
 
     def params(self, coef, cov, _, base):
-        # the rest position is not separable from the base model's offset: it is stated as
-        # the record's mean position, with the offset kept in the base model
-        return ({"stiffness_N_per_m": float(coef[0]), "rest_position_m": self._centre},
+        # the rest position is not separable from the base model's offset (a constant force):
+        # the offset is attributed to the spring, x0 = mean position - offset / k
+        k = float(coef[0])
+        x0 = self._centre - base["offset_N"] / k if k else self._centre
+        return ({"stiffness_N_per_m": k, "rest_position_m": x0},
                 {"stiffness_N_per_m": math.sqrt(cov[0, 0])})
 
     def fragment(self, p):

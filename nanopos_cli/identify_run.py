@@ -71,10 +71,13 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
             breaks.append({"position_index": pi, "position_m": x_p, "force_N": fb,
                            "friction_factor_true": tr.get("friction_factor", float("nan"))})
             current = abs(fb) / kf
-            for v_t in sorted(plan["speeds_m_per_s"], reverse=True):
+            for k, v_t in enumerate(sorted(plan["speeds_m_per_s"], reverse=True)):
                 volts = direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad * G
                                      * v_t)
-                op = stage.hold_voltage(volts, spec.step_time, record_dt_s=0.01)
+                # the first step starts from rest (the breakaway): three step times, so its
+                # acceleration has died out like the later steps' (which start near speed)
+                op = stage.hold_voltage(volts, spec.step_time * (3 if k == 0 else 1),
+                                        record_dt_s=0.01)
                 s = op.samples
                 n = len(s["time_s"])
                 k0 = int(n * (1 - spec.average_fraction))

@@ -627,14 +627,18 @@ def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the
 @app.command(help="Residuals of the declared model on a measured motion log, the effects it "
                   "lacks (each must lower the held-out error), the error before and after.\n\n"
                   "Example: `nanopos diagnose --data data/emps/emps_estimation.csv --plot`")
-def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): time_s, "
-                                                 "position_m, force_N."),
+def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (time_s, "
+                                                 "position_m, force_N), friction points "
+                                                 "(identify's steps) or a pulse record "
+                                                 "(sweep's samples)."),
              validate: Optional[Path] = typer.Option(None, "--validate",
                                                      help="A second record: error before and "
                                                           "after with the parameters fixed."),
              stage: Optional[str] = typer.Option(None, help="Stage profile: its screw lead and "
                                                             "motor revolution are tried as "
-                                                            "periods."),
+                                                            "periods; the declared model of a "
+                                                            "pulse record (default paper); "
+                                                            "with it, augmented_model.yaml."),
              cutoff: Optional[str] = typer.Option(None, help='Filter cut-off, e.g. "20Hz".'),
              out: Optional[str] = typer.Option("data/runs", "--out", help=OUT_HELP),
              plot: bool = typer.Option(False, "--plot/--no-plot", help="Write diagnose.png."),
@@ -646,18 +650,26 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
     from nanopos_cli.identify import data_files as dfmod
     from nanopos_cli.results import RunWriter
 
-    def load(path):
+    def load(path, kinds=("motion", "steps", "pulses")):
         df = dfmod.read_table(str(path))
-        if dfmod.kind_of(df, str(path)) != "motion":
-            raise SpecError("diagnose reads motion logs (time_s, position_m, force_N)",
+        kind = dfmod.kind_of(df, str(path))
+        if kind not in kinds:
+            raise SpecError(f"diagnose reads motion logs (time_s, position_m, force_N), "
+                            f"friction points (speed_m_per_s, force_N, position_index) or pulse "
+                            f"records (width_s, displacement_m, force_N); {path} is {kind!r}",
                             field="--data")
-        dfmod.check_numeric(df, dfmod.MOTION, str(path))
+        cols = {"motion": dfmod.MOTION, "steps": dfmod.STEPS, "pulses": dfmod.PULSES}[kind]
+        dfmod.check_numeric(df, cols, str(path))
         if "command_V" in df:
             dfmod.check_saturation(df["command_V"].to_numpy(), "command_V", str(path), 10.0)
-        return df
+        return df, kind
 
-    df = load(data)
-    dfv = load(validate) if validate is not None else None
+    df, kind = load(data)
+    dfv = None
+    if validate is not None:
+        if kind != "motion":
+            raise SpecError("--validate works with motion logs", field="--validate")
+        dfv, _ = load(validate, ("motion",))
     proc = diagnosis_processing()
     if cutoff is not None:
         proc = dataclasses.replace(proc, cutoff_Hz=_quantity(cutoff, "frequency", "--cutoff"))
@@ -667,6 +679,9 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
         from nanopos_cli.specs import load_profile
         prof = load_profile(stage).model
         hints["periods_m"] = [prof.drive.lead, prof.drive.lead / prof.drive.gear_ratio]
+    if kind != "motion":
+        _diagnose_table(df, kind, prof, hints, data, out, json_out)
+        return
     with render.err.status("diagnosing"):
         d = Diagnosis(processing=proc, hints=hints).fit(df["time_s"].to_numpy(),
                                                         df["position_m"].to_numpy(),
@@ -703,6 +718,33 @@ def diagnose(data: Path = typer.Option(..., help="Motion log (CSV or Parquet): t
         rw.finish(summary)
     from nanopos_cli.plots import plot_diagnose
     _show(summary, rw.dir, json_out, render.diagnose_report, plot_diagnose if plot else None)
+
+
+def _diagnose_table(df, kind, prof, hints, data, out, json_out):
+    """diagnose for friction points (identify's steps) and pulse records (sweep)."""
+    import hashlib
+    from nanopos_cli.cli import render
+    from nanopos_cli.diagnose.tables import diagnose_friction_points, diagnose_pulses
+    from nanopos_cli.results import RunWriter
+    from nanopos_cli.specs import load_profile
+    with render.err.status("diagnosing"):
+        if kind == "steps":
+            summary = diagnose_friction_points(df, hints)
+        else:
+            summary = diagnose_pulses(df, prof or load_profile("paper").model, hints)
+    r0, r1 = summary.pop("_residual_before"), summary.pop("_residual_after")
+    summary["data"] = str(data)
+    summary["data_sha256"] = hashlib.sha256(Path(data).read_bytes()).hexdigest()
+    unit = "N" if summary["quantity"] == "force_N" else "log"
+    with RunWriter(out, "diagnose", spec_text=None,
+                   resolved={"data": str(data), "record": kind, "hints": hints,
+                             "stage": prof.name if prof else None},
+                   identity={"backend": "file", "file": str(data),
+                             "sha256": summary["data_sha256"]}, seed=None) as rw:
+        rw.append({f"residual_before_{unit}": r0, f"residual_after_{unit}": r1})
+        summary["run_dir"] = str(rw.dir)
+        rw.finish(summary)
+    _show(summary, rw.dir, json_out, render.diagnose_table_report)
 
 
 # ---- bench ------------------------------------------------------------------------------

@@ -232,6 +232,28 @@ def diagnose_report(r: dict) -> None:
         err.print(f"augmented model: {r['augmented_model']}")
 
 
+def diagnose_table_report(r: dict) -> None:
+    unit = {"force_N": "N", "log_displacement": "relative (log)"}[r["quantity"]]
+    rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
+             "")]
+    for e in r["effects"]:
+        ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items())
+        rows.append((f"+ {e['name']}", f"{e['rms_after']:.4g}", f"{e['heldout_rms_after']:.4g}",
+                     f"{e['bic_change']:.1f}", ps))
+    table(f"diagnosis of {r['record'].replace('_', ' ')} (RMS, {unit})", rows,
+          ("model", "rms", "held-out rms", "BIC change", "parameters"))
+    if "rms_before_m" in r:
+        err.print(f"displacement rms {si(r['rms_before_m'], 'm')} -> {si(r['rms_after_m'], 'm')}")
+    if not r["effects"]:
+        err.print("no candidate effect lowers the held-out error: none reported")
+    rej = r.get("best_rejected")
+    if rej:
+        err.print(f"best candidate below the bar: {rej['name']} (held-out gain "
+                  f"{rej['heldout_gain'] * 100:.1f} %, BIC change {rej['bic_change']:.1f})")
+    err.print("remaining structure: " + ("YES (the residual is correlated in record order)"
+                                         if r["remaining_structure"] else "none detected"))
+
+
 def track_report(r: dict) -> None:
     table("motion record", [
         ("samples", f"{r['samples']}"), ("duration", si(r["duration_s"], "s")),

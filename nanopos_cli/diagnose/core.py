@@ -88,6 +88,54 @@ def _refine(cand, s, X, y, shape, rss, Xc, span):
     return rss, shape, Xc
 
 
+def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
+                   floor=0.0):
+    """Forward stepwise selection (the rule in the module docstring).  ``data`` is what the
+    candidates read (their ``shapes(data, residual, hints)`` and ``columns(data, shape)``).
+    Returns the final design, the chosen [(candidate, shape, cv_before, cv_after, bic_before,
+    bic_after)], the best rejected candidate (or None) and the final held-out RMS.  A residual
+    already at ``floor`` (the numbers' own precision) has nothing left to explain."""
+    chosen: list[tuple] = []
+    X = X0
+    r0 = y - X0 @ _lstsq(X0, y)
+    cur_cv, cur_bic = cv_rms(X0, y, folds), bic(float(r0 @ r0), len(y), X0.shape[1])
+    resid, rejected = r0, None
+    remaining = list(library)
+    while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
+        # each candidate's shape by the training fit (RSS), then all scored held out
+        scored = []
+        for cand in remaining:
+            best = None
+            for shape in cand.shapes(data, resid, hints):
+                Xc = np.column_stack([X, cand.columns(data, shape)])
+                rss = float(np.sum((y - Xc @ _lstsq(Xc, y)) ** 2))
+                if best is None or rss < best[0]:
+                    best = (rss, shape, Xc)
+            if best is None:
+                continue
+            rss, shape, Xc = best
+            if shape is not None and cand.refine_span > 1:
+                rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
+            scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))
+        if not scored:
+            break
+        scored.sort(key=lambda x: x[0])
+        cv_new, bic_new, cand, shape, Xc = scored[0]
+        if not (cv_new < cur_cv * (1 - min_gain) and bic_new < cur_bic):
+            # the best of the rest, for the report: what fell below the bar, and by how much
+            beta = _lstsq(Xc, y)
+            rejected = {"name": cand.name,
+                        "params": cand.params(beta[X.shape[1]:], np.eye(cand.n_params), shape,
+                                              dict(zip(base_names, map(float, beta))))[0],
+                        "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
+            break
+        chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
+        X, cur_cv, cur_bic = Xc, cv_new, bic_new
+        resid = y - X @ _lstsq(X, y)
+        remaining = [c for c in remaining if c is not cand]
+    return X, chosen, rejected, cur_cv
+
+
 def cv_rms(X, y, k=5) -> float:
     n = len(y)
     sse, m = 0.0, 0
@@ -152,42 +200,8 @@ class Diagnosis:
         self.rms_before_ = float(np.sqrt(np.mean(r0 ** 2)))
         self.cv_before_ = cv_rms(Xb, y, self.folds)
         self.structure_before_ = residual_structure(s, r0)
-        chosen: list[tuple] = []               # (candidate, shape)
-        X = Xb
-        cur_cv, cur_bic = self.cv_before_, bic(float(r0 @ r0), len(y), Xb.shape[1])
-        resid = r0
-        remaining = list(LIBRARY)
-        while remaining:
-            # each candidate's shape by the training fit (RSS), then all scored held out
-            scored = []
-            for cand in remaining:
-                best = None
-                for shape in cand.shapes(s, resid, self.hints):
-                    Xc = np.column_stack([X, cand.columns(s, shape)])
-                    rss = float(np.sum((y - Xc @ _lstsq(Xc, y)) ** 2))
-                    if best is None or rss < best[0]:
-                        best = (rss, shape, Xc)
-                rss, shape, Xc = best
-                if shape is not None and cand.refine_span > 1:
-                    rss, shape, Xc = _refine(cand, s, X, y, shape, rss, Xc, cand.refine_span)
-                scored.append((cv_rms(Xc, y, self.folds), bic(rss, len(y), Xc.shape[1]),
-                               cand, shape, Xc))
-            scored.sort(key=lambda x: x[0])
-            cv_new, bic_new, cand, shape, Xc = scored[0]
-            if not (cv_new < cur_cv * (1 - self.min_gain) and bic_new < cur_bic):
-                # the best of the rest, for the report: what fell below the bar, and by how much
-                self.rejected_ = {"name": cand.name,
-                                  "params": cand.params(_lstsq(Xc, y)[X.shape[1]:],
-                                                        np.eye(cand.n_params), shape,
-                                                        dict(zip(BASE_NAMES,
-                                                                 _lstsq(Xc, y)[:4])))[0],
-                                  "heldout_gain": 1 - cv_new / cur_cv,
-                                  "bic_change": bic_new - cur_bic}
-                break
-            chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
-            X, cur_cv, cur_bic = Xc, cv_new, bic_new
-            resid = y - X @ _lstsq(X, y)
-            remaining = [c for c in remaining if c is not cand]
+        X, chosen, self.rejected_, cur_cv = forward_select(
+            s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
         # final fit, parameters with uncertainties
         beta = _lstsq(X, y)
         r = y - X @ beta

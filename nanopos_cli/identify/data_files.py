@@ -15,7 +15,9 @@ KNOWN = {"time_s", "position_m", "force_N", "reference_m", "command_V", "voltage
          "current_A", "position_true_m", "phase", "pulse_index", "width_s", "b_estimate",
          "position_index", "direction", "speed_m_per_s", "omega_rad_per_s", "steady",
          "friction_factor_true", "configuration", "velocity_m_per_s", "residual_before_N",
-         "residual_after_N"}
+         "residual_after_N", "start_index", "start_position_m", "repeat", "displacement_m",
+         "displacement_true_m", "rested"}
+PULSES = ("width_s", "displacement_m", "force_N")
 _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(_([A-Za-z]+))?$")
 
 
@@ -41,6 +43,8 @@ def kind_of(df, path: str) -> str:
     cols = set(df.columns)
     if set(STEPS) <= cols:
         return "steps"
+    if set(PULSES) <= cols:
+        return "pulses"
     if set(MOTION) <= cols:
         return "motion"
     if set(STEADY) <= cols:

@@ -1,0 +1,76 @@
+"""diagnose on the other records nanopos writes: identify's friction points and sweep's pulse
+records, each from a simulated stage with an undeclared effect (random parameters)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+RNG = np.random.default_rng(7)
+STRIBECK = {"extra": RNG.uniform(15, 40), "velocity": RNG.uniform(10e-6, 40e-6)}
+SPRING = {"stiffness": RNG.uniform(1000, 3000), "rest_position": -RNG.uniform(8e-3, 12e-3)}
+
+
+def nanopos(*args):
+    return subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
+                          text=True)
+
+
+def _stage(tmp_path, name, undeclared):
+    prof = yaml.safe_load((ROOT / "experiments" / "stages" / "paper-macro.yaml").read_text())
+    prof["name"] = name
+    prof["undeclared"] = undeclared
+    prof["sensor"] = {"resolution": "10 nm", "noise_rms": "3 nm", "sample_rate": "1 kHz"}
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(yaml.safe_dump(prof))
+    return p
+
+
+def _record(tmp_path, *args):
+    r = nanopos(*args, "--json", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    return Path(json.loads(r.stdout)["run_dir"]) / "samples.parquet"
+
+
+def _diagnose(tmp_path, data, *args):
+    r = nanopos("diagnose", "--data", str(data), *args, "--json", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_friction_points_stribeck(tmp_path):
+    stage = _stage(tmp_path, "macro-stribeck", {"stribeck_rise": STRIBECK})
+    data = _record(tmp_path, "identify", "--stage", str(stage), "--positions", "3")
+    s = _diagnose(tmp_path, data)
+    assert s["record"] == "friction_points" and s["quantity"] == "force_N"
+    e = s["effects"][0]
+    assert e["name"] == "stribeck"
+    assert e["params"]["extra_N"] == pytest.approx(STRIBECK["extra"], rel=0.10)
+    assert e["params"]["velocity_m_per_s"] == pytest.approx(STRIBECK["velocity"], rel=0.10)
+    assert s["heldout_rms_after"] < 0.2 * s["heldout_rms_before"]
+
+
+def _sweep(tmp_path, stage):
+    return _record(tmp_path, "sweep", "--stage", str(stage), "--widths", "20ms:200ms:8",
+                   "--repeats", "3")
+
+
+def test_pulse_record_spring(tmp_path):
+    stage = _stage(tmp_path, "macro-spring", {"preload_spring": SPRING})
+    s = _diagnose(tmp_path, _sweep(tmp_path, stage), "--stage", "paper-macro")
+    assert s["record"] == "pulses"
+    assert [e["name"] for e in s["effects"]] == ["preload_spring"]
+    p = s["effects"][0]["params"]
+    assert p["stiffness_N_per_m"] == pytest.approx(SPRING["stiffness"], rel=0.10)
+    assert p["rest_position_m"] == pytest.approx(SPRING["rest_position"], abs=1e-3)
+    assert s["rms_after_m"] < 0.05 * s["rms_before_m"]
+
+
+def test_pulse_record_clean(tmp_path):
+    s = _diagnose(tmp_path, _sweep(tmp_path, "paper-macro"), "--stage", "paper-macro")
+    assert s["effects"] == []
+    assert s["rms_before_m"] < 1e-9            # eq. (3) is exact on the macro stage

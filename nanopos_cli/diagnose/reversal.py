@@ -1,11 +1,13 @@
 """Starts of motion: does the reading leave rest when the declared model says the stage does?
 
-For every rest of the record (the filtered speed below the standstill threshold for at least
-``min_rest_s``) the declared model, as fitted (M, F_v, F_c, offset), is run forward from rest,
-driven by the measured force: it breaks away when |F - offset| exceeds F_c and slides until its
-speed crosses zero.  Its travel at the instant the reading has left its rest value (by more than
-two quanta, or six standard deviations of the reading at rest) is the motion the reading did not
-show: the lost motion of that start.
+Wherever the reading stops (a rest, or a pause of at least ``min_hold_s`` at a turning point)
+and then moves again, the drive has stopped too: the slide is pushed until then.  The declared
+model, as fitted (M, F_v, F_c, offset), is started there (from the drive's state one sample
+before the stop, from a quadratic through the last 10 ms of approach) and run under the
+measured force: it breaks away when |F - offset| exceeds F_c and slides until its speed crosses
+zero.  Its travel at the instant the reading leaves its hold (by more than 1.5 quanta, or six
+standard deviations of the reading's noise) less what the reading shows is the motion the
+reading did not show: the lost motion of that start.
 
 ``backlash``: the drive crosses a gap before the slide (and the sensor on it) follows, at every
 reversal.  Its estimate is the mean lost motion over the reversals; it is checked held out

@@ -74,3 +74,26 @@ def test_pulse_record_clean(tmp_path):
     s = _diagnose(tmp_path, _sweep(tmp_path, "paper-macro"), "--stage", "paper-macro")
     assert s["effects"] == []
     assert s["rms_before_m"] < 1e-9            # eq. (3) is exact on the macro stage
+
+
+def test_positioning_run_too_short_is_refused(tmp_path):
+    data = _record(tmp_path, "position", "--target", "10um")
+    r = nanopos("diagnose", "--data", str(data), "--out", str(tmp_path / "d"))
+    assert r.returncode == 2
+    assert "positioning run" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "d").exists()
+
+
+def test_pulses_of_positioning_run(tmp_path):
+    import pandas as pd
+    from nanopos_cli.diagnose.tables import pulses_of_positioning
+    data = _record(tmp_path, "position", "--target", "10um")
+    df = pd.read_parquet(data)
+    pulses = pulses_of_positioning(df)
+    summary = json.loads((data.parent / "summary.json").read_text())
+    assert len(pulses) == summary["pulses"]
+    assert set(np.sign(pulses["force_N"])) <= {1.0, -1.0}
+    # the pulses' displacements add up to the move after the P phase (single readings)
+    p = df[df["phase"] == "pulse"]
+    assert pulses["displacement_m"].sum() == pytest.approx(
+        p["position_m"].iloc[-1] - p["position_m"].iloc[0], abs=30e-9)

@@ -10,7 +10,7 @@ from typing import Optional
 import typer
 
 from nanopos_cli import __version__
-from nanopos_cli.errors import NanoposError, SpecError, UnitError
+from nanopos_cli.errors import DataError, NanoposError, SpecError, UnitError
 from nanopos_cli.units import parse
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -650,15 +650,17 @@ def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (
     from nanopos_cli.identify import data_files as dfmod
     from nanopos_cli.results import RunWriter
 
-    def load(path, kinds=("motion", "steps", "pulses")):
+    def load(path, kinds=("motion", "steps", "pulses", "positioning")):
         df = dfmod.read_table(str(path))
         kind = dfmod.kind_of(df, str(path))
         if kind not in kinds:
             raise SpecError(f"diagnose reads motion logs (time_s, position_m, force_N), "
-                            f"friction points (speed_m_per_s, force_N, position_index) or pulse "
-                            f"records (width_s, displacement_m, force_N); {path} is {kind!r}",
+                            f"friction points (speed_m_per_s, force_N, position_index), pulse "
+                            f"records (width_s, displacement_m, force_N) or positioning runs; "
+                            f"{path} is {kind!r}",
                             field="--data")
-        cols = {"motion": dfmod.MOTION, "steps": dfmod.STEPS, "pulses": dfmod.PULSES}[kind]
+        cols = {"motion": dfmod.MOTION, "steps": dfmod.STEPS, "pulses": dfmod.PULSES,
+                "positioning": dfmod.MOTION}[kind]
         dfmod.check_numeric(df, cols, str(path))
         if "command_V" in df:
             dfmod.check_saturation(df["command_V"].to_numpy(), "command_V", str(path), 10.0)
@@ -731,6 +733,12 @@ def _diagnose_table(df, kind, prof, hints, data, out, json_out):
         if kind == "steps":
             summary = diagnose_friction_points(df, hints)
         else:
+            if kind == "positioning":
+                from nanopos_cli.diagnose.tables import pulses_of_positioning
+                df = pulses_of_positioning(df)
+                if len(df) < 12:
+                    raise DataError(f"{data}: a positioning run with {len(df)} pulses: too few "
+                                    f"to diagnose (need >= 12); diagnose a sweep instead")
             summary = diagnose_pulses(df, prof or load_profile("paper").model, hints)
     r0, r1 = summary.pop("_residual_before"), summary.pop("_residual_after")
     summary["data"] = str(data)

@@ -283,6 +283,23 @@ class PRTime(_PR):
 PR_LIBRARY = (PRWidth(), PRDirection(), PRSpring(), PRPeriodic(), PRTime())
 
 
+def pulses_of_positioning(df):
+    """The pulse record inside a positioning run's samples: per pulse, its width, the signed
+    amplitude, the reading at its start and after it settled (single readings: the run's own
+    averaged ones are not in the samples)."""
+    import pandas as pd
+    p = df[df["phase"] == "pulse"]
+    rows = []
+    for k, g in p.groupby("pulse_index", sort=True):
+        f = g["force_N"].to_numpy(float)
+        amp = f[np.argmax(np.abs(f))]
+        x = g["position_m"].to_numpy(float)
+        rows.append({"time_s": float(g["time_s"].iloc[0]), "width_s": float(g["width_s"].iloc[0]),
+                     "direction": float(np.sign(amp)), "force_N": float(amp),
+                     "start_position_m": float(x[0]), "displacement_m": float(x[-1] - x[0])})
+    return pd.DataFrame(rows)
+
+
 def diagnose_pulses(df, profile, hints=None, min_gain=0.05, folds=5) -> dict:
     from nanopos_cli.physics.pulse import eq3_displacement
     M, fc, c = profile.mass, profile.friction.coulomb, profile.friction.viscous

@@ -45,6 +45,8 @@ def kind_of(df, path: str) -> str:
         return "steps"
     if set(PULSES) <= cols:
         return "pulses"
+    if {"pulse_index", "width_s", "phase"} | set(MOTION) <= cols:
+        return "positioning"
     if set(MOTION) <= cols:
         return "motion"
     if set(STEADY) <= cols:

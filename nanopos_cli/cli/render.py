@@ -193,13 +193,24 @@ def presliding_report(r: dict) -> None:
         err.print(f"note: {n}")
 
 
+def _params_text(e: dict) -> str:
+    """name value (+- standard error where known), for the numeric parameters."""
+    sd = e.get("sd") or {}
+    out = []
+    for k, v in e["params"].items():
+        if not isinstance(v, (int, float)) or v is None:
+            continue
+        u = sd.get(k)
+        out.append(f"{k} {v:.4g}" + (f" +- {u:.2g}" if isinstance(u, (int, float)) else ""))
+    return ", ".join(out)
+
+
 def diagnose_report(r: dict) -> None:
     rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
              "")]
     force = [e for e in r["effects"] if e.get("quantity", "force_N") == "force_N"]
     for e in force:
-        ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items()
-                       if isinstance(v, (int, float)))
+        ps = _params_text(e)
         rows.append((f"+ {e['name']}", f"{e['rms_after']:.4g}", f"{e['heldout_rms_after']:.4g}",
                      f"{e['bic_change']:.1f}", ps))
     table("diagnosis (RMS of the force residual, N)", rows,
@@ -213,7 +224,7 @@ def diagnose_report(r: dict) -> None:
         rows = [("declared model", si(part["rms_before"], "m"),
                  si(part["heldout_rms_before"], "m"), "")]
         for e in part["effects"]:
-            ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items())
+            ps = _params_text(e)
             rows.append((f"+ {e['name']}", si(e["rms_after"], "m"),
                          si(e["heldout_rms_after"], "m"), ps))
         table(title, rows, ("model", "rms", "held-out rms", "parameters"))
@@ -237,9 +248,8 @@ def diagnose_table_report(r: dict) -> None:
     rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
              "")]
     for e in r["effects"]:
-        ps = ", ".join(f"{k} {v:.4g}" for k, v in e["params"].items())
         rows.append((f"+ {e['name']}", f"{e['rms_after']:.4g}", f"{e['heldout_rms_after']:.4g}",
-                     f"{e['bic_change']:.1f}", ps))
+                     f"{e['bic_change']:.1f}", _params_text(e)))
     table(f"diagnosis of {r['record'].replace('_', ' ')} (RMS, {unit})", rows,
           ("model", "rms", "held-out rms", "BIC change", "parameters"))
     if "rms_before_m" in r:

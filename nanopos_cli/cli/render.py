@@ -205,6 +205,16 @@ def _params_text(e: dict) -> str:
     return ", ".join(out)
 
 
+def _selection_lines(r: dict) -> None:
+    """What selection did not accept: nothing at all, or the best candidate below the bar."""
+    if not r["effects"]:
+        err.print("no candidate effect lowers the held-out error: none reported")
+    rej = r.get("best_rejected")
+    if rej:
+        err.print(f"best candidate below the bar: {rej['name']} (held-out gain "
+                  f"{rej['heldout_gain'] * 100:.1f} %, BIC change {rej['bic_change']:.1f})")
+
+
 def diagnose_report(r: dict) -> None:
     rows = [("declared model", f"{r['rms_before']:.4g}", f"{r['heldout_rms_before']:.4g}", "-",
              "")]
@@ -228,12 +238,7 @@ def diagnose_report(r: dict) -> None:
             rows.append((f"+ {e['name']}", si(e["rms_after"], "m"),
                          si(e["heldout_rms_after"], "m"), ps))
         table(title, rows, ("model", "rms", "held-out rms", "parameters"))
-    if not r["effects"]:
-        err.print("no candidate effect lowers the held-out error: none reported")
-    rej = r.get("best_rejected")
-    if rej:
-        err.print(f"best candidate below the bar: {rej['name']} (held-out gain "
-                  f"{rej['heldout_gain'] * 100:.1f} %, BIC change {rej['bic_change']:.1f})")
+    _selection_lines(r)
     err.print("remaining structure: " + ("YES (no candidate explains it)" if
                                          r["remaining_structure"] else "none detected"))
     if "validation" in r:
@@ -254,12 +259,7 @@ def diagnose_table_report(r: dict) -> None:
           ("model", "rms", "held-out rms", "BIC change", "parameters"))
     if "rms_before_m" in r:
         err.print(f"displacement rms {si(r['rms_before_m'], 'm')} -> {si(r['rms_after_m'], 'm')}")
-    if not r["effects"]:
-        err.print("no candidate effect lowers the held-out error: none reported")
-    rej = r.get("best_rejected")
-    if rej:
-        err.print(f"best candidate below the bar: {rej['name']} (held-out gain "
-                  f"{rej['heldout_gain'] * 100:.1f} %, BIC change {rej['bic_change']:.1f})")
+    _selection_lines(r)
     err.print("remaining structure: " + ("YES (the residual is correlated in record order)"
                                          if r["remaining_structure"] else "none detected"))
 

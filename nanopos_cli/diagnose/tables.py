@@ -59,10 +59,28 @@ def _period_shapes(x, y, hints, min_points=6):
 FP_BASE = ("coulomb_friction_N", "viscous_Ns_per_m", "offset_N")
 
 
-class _FP(Candidate):
+class _Keyed(Candidate):
+    """A candidate whose coefficients are its parameters, named by ``keys``."""
+    keys: tuple = ()
+
     def params(self, coef, cov, shape, base):
         return ({k: float(c) for k, c in zip(self.keys, coef)},
                 {k: math.sqrt(max(cov[i, i], 0)) for i, k in enumerate(self.keys)})
+
+
+class _Time(_Keyed):
+    n_params = 1
+    name = "time_drift"
+
+    def shapes(self, d, r, hints):
+        return [] if d.t is None else [None]
+
+    def columns(self, d, _):
+        return (d.t - d.t.mean())[:, None]
+
+
+class _FP(_Keyed):
+    pass
 
 
 class FPStribeck(_FP):
@@ -121,14 +139,8 @@ class FPQuadratic(_FP):
         return (d.v * np.abs(d.v))[:, None]
 
 
-class FPTime(_FP):
-    name, n_params, keys = "time_drift", 1, ("drift_N_per_s",)
-
-    def shapes(self, d, r, hints):
-        return [] if d.t is None else [None]
-
-    def columns(self, d, _):
-        return (d.t - d.t.mean())[:, None]
+class FPTime(_Time):
+    keys = ("drift_N_per_s",)
 
 
 FP_LIBRARY = (FPStribeck(), FPAsymmetry(), FPPeriodic(), FPLinear(), FPQuadratic(), FPTime())
@@ -204,12 +216,8 @@ def diagnose_friction_points(df, hints=None, min_gain=0.05, folds=5) -> dict:
 
 
 # ---- pulse records --------------------------------------------------------------------------
-class _PR(Candidate):
-    keys: tuple = ()
-
-    def params(self, coef, cov, shape, base):
-        return ({k: float(c) for k, c in zip(self.keys, coef)},
-                {k: math.sqrt(max(cov[i, i], 0)) for i, k in enumerate(self.keys)})
+class _PR(_Keyed):
+    pass
 
 
 class PRWidth(_PR):
@@ -270,14 +278,8 @@ class PRPeriodic(_PR):
                  "phase_rad": math.atan2(-s, c)}, {})
 
 
-class PRTime(_PR):
-    name, n_params, keys = "time_drift", 1, ("log_drift_per_s",)
-
-    def shapes(self, d, r, hints):
-        return [] if d.t is None else [None]
-
-    def columns(self, d, _):
-        return (d.t - d.t.mean())[:, None]
+class PRTime(_Time):
+    keys = ("log_drift_per_s",)
 
 
 PR_LIBRARY = (PRWidth(), PRDirection(), PRSpring(), PRPeriodic(), PRTime())

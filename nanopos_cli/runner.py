@@ -113,7 +113,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
 
     ``profile`` is the controller's model.  Its declared effects (``effects:``) set the
     local friction at the target (amplitudes given as "k Fs" scale with it, and so does the
-    first b) and a feed-forward force that cancels the declared cogging and spring there."""
+    first b) and a feed-forward force that cancels the declared cogging and spring there,
+    added to each pulse (not to the P phase, nor while the stage slows down)."""
     from nanopos_cli.backends.factory import limits_of
     from nanopos_cli.control.local_model import local_model
     lim = limits_of(profile)

@@ -95,3 +95,20 @@ def test_periodogram_matches_scipy():
     y -= y.mean()
     w = 2 * np.pi / np.geomspace(1e-3, 0.08, 500)
     assert np.allclose(lombscargle(x, y, w), reference(x, y, w, normalize=True), atol=1e-12)
+
+
+def test_local_model_uses_declared_effects_only():
+    from nanopos_cli.control.local_model import local_model
+    from nanopos_cli.specs import UndeclaredSpec, load_profile
+    base = load_profile("paper").model
+    spring = {"preload_spring": {"stiffness": 2000.0, "rest_position": -0.01}}
+    hidden = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(spring)})
+    known = base.model_copy(update={"effects": UndeclaredSpec.model_validate(spring)})
+    assert local_model(hidden, 0.0).bias_N == 0.0          # the controller cannot know it
+    m = local_model(known, 0.0)
+    assert m.bias_N == pytest.approx(20.0)                   # cancels -k (x - x0) = -20 N
+    ripple = load_profile("paper-ripple").model
+    assert local_model(ripple, 0.0).static_N == base.friction.static   # undeclared ripple
+    decl = ripple.model_copy(update={"effects": ripple.undeclared,
+                                     "undeclared": UndeclaredSpec()})
+    assert local_model(decl, 0.0).static_N == pytest.approx(1.2 * base.friction.static)

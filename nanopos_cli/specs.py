@@ -413,32 +413,43 @@ def _read(path: str | Path) -> str:
 
 
 def packaged_experiments() -> Path:
-    """The directory of the shipped example specs (experiments/ in a checkout)."""
-    here = Path(__file__).resolve().parent.parent / "experiments"
-    if (here / "stages").is_dir():
-        return here
-    return Path(str(resources.files("nanopos_cli._experiments")))
+    """The shipped example specs and stage profiles: the installed package's
+    ``nanopos_cli._experiments`` (the checkout's experiments/, which the wheel ships)."""
+    try:
+        return Path(str(resources.files("nanopos_cli._experiments")))
+    except ModuleNotFoundError:              # a bare checkout that was never installed
+        return Path(__file__).resolve().parent.parent / "experiments"
 
 
 def stage_names() -> list[str]:
     return sorted(p.stem for p in (packaged_experiments() / "stages").glob("*.yaml"))
 
 
-def resolve_profile_path(name_or_path: str) -> Path:
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.is_file():
-        return p
-    for base in (Path.cwd() / "experiments" / "stages", packaged_experiments() / "stages"):
-        cand = base / f"{name_or_path}.yaml"
-        if cand.exists():
+def is_profile_name(ref: str) -> bool:
+    """A bare name (no folder, no .yaml/.yml ending) names a shipped profile; else a path."""
+    return "/" not in ref and "\\" not in ref and Path(ref).suffix not in (".yaml", ".yml")
+
+
+def resolve_profile_path(ref: str, base_dir: str | Path | None = None) -> Path:
+    """The file a stage reference means.  A bare name is always the shipped profile, whatever
+    the working directory holds (a file of one's own is given by its path, ``./paper.yaml``);
+    a relative path is relative to ``base_dir`` when given (the folder of the spec that names
+    it), else to the working directory."""
+    if is_profile_name(ref):
+        cand = packaged_experiments() / "stages" / f"{ref}.yaml"
+        if cand.is_file():
             return cand
-    raise SpecError(f"no stage profile named {name_or_path!r} (known: "
-                    f"{', '.join(stage_names())}; or give a path to a .yaml file)",
-                    field="stage")
+        raise SpecError(f"no shipped stage profile named {ref!r} (shipped: "
+                        f"{', '.join(stage_names())}); give a file of your own by its path, "
+                        f"e.g. ./{ref}.yaml", field="stage")
+    p = Path(ref).expanduser()
+    if not p.is_absolute() and base_dir is not None:
+        p = Path(base_dir) / p
+    return p
 
 
-def load_profile(name_or_path: str) -> Loaded:
-    path = resolve_profile_path(name_or_path)
+def load_profile(name_or_path: str, base_dir: str | Path | None = None) -> Loaded:
+    path = resolve_profile_path(name_or_path, base_dir)
     text = _read(path)
     node, data = _parse_yaml(text, str(path))
     model = _validate(StageProfile, data, node, str(path))
@@ -468,6 +479,12 @@ def load_spec(path: str | Path | None, kind: str) -> Loaded:
     model = _validate(SPEC_KINDS[kind], data, node, str(path))
     if isinstance(model.stage, StageProfile):
         _check_profile(model.stage, str(path), None)
+    # a profile path in a spec is relative to the spec's folder, not to where one runs it
+    for key in ("stage", "model"):
+        ref = getattr(model, key, None)
+        if (isinstance(ref, str) and not is_profile_name(ref)
+                and not Path(ref).expanduser().is_absolute()):
+            model = model.model_copy(update={key: str(Path(path).parent / ref)})
     return Loaded(model, text, str(path), hashlib.sha256(text.encode()).hexdigest())
 
 
@@ -493,7 +510,8 @@ def stage_of(spec, override: str | None = None) -> tuple[StageProfile, dict]:
     if isinstance(ref, StageProfile):
         return ref, {"stage": "inline"}
     loaded = load_profile(ref)
-    return loaded.model, {"stage": ref, "stage_file": loaded.path, "stage_sha256": loaded.sha256}
+    return loaded.model, {"stage": ref, "stage_file": loaded.path, "stage_sha256": loaded.sha256,
+                          "stage_source": "shipped" if is_profile_name(ref) else "file"}
 
 
 def force_value(value: float | str, profile: StageProfile, field: str = "amplitude",

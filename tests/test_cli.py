@@ -1,24 +1,8 @@
 """Every command: --help with an example, --json for scripts, records on disk."""
 import json
-import subprocess
-import sys
 
 import pytest
-
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track", "diagnose",
-            "paper", "bench", "plot"]
-
-
-def nanopos(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
-                          text=True, cwd=cwd)
-
-
-@pytest.mark.parametrize("cmd", COMMANDS)
-def test_help_has_example(cmd):
-    r = nanopos(cmd, "--help")
-    assert r.returncode == 0
-    assert "Example" in r.stdout and "nanopos " + cmd in r.stdout
+from clirun import nanopos
 
 
 def test_version():
@@ -101,13 +85,6 @@ def test_validate_json():
 def test_runs_from_any_directory(tmp_path):
     r = nanopos("pulse", "--json", "--out", str(tmp_path), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-
-
-def test_bench_json_keys():
-    from nanopos_cli.bench import run_bench
-    r = run_bench(repeats=1)
-    assert r["realtime_factor_integrated"] > 0 and r["realtime_factor_macro"] > 0
-    assert r["pulses_per_second_integrated"] > 0
 
 
 def test_paper_reproduction_smoke(tmp_path):

@@ -1,8 +1,6 @@
 """diagnose on simulated records with an undeclared effect (random parameters), on a clean
 record, and on the real EMPS record."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,9 +9,11 @@ import pytest
 from nanopos_cli.diagnose.core import Diagnosis
 from nanopos_cli.specs import UndeclaredSpec, load_profile
 from nanopos_cli.trajectory import emps_reference, record_motion
+from clirun import nanopos
+from nanopos_cli.specs import packaged_experiments
 
 EMPS = Path(__file__).resolve().parent.parent / "data" / "emps" / "emps_estimation.csv"
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
 RNG = np.random.default_rng(2026)
 # each undeclared effect of the simulator, parameters drawn in a realistic range, with the
 # excitation that shows it: the EMPS shape; its low-speed variant for the Stribeck rise; the
@@ -125,8 +125,7 @@ def test_undeclared_effect_is_found(name):
 
 
 def test_emps_record_diagnosis(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "diagnose", "--data", str(EMPS),
-                        "--json", "--out", str(tmp_path)], capture_output=True, text=True)
+    r = nanopos("diagnose", "--data", EMPS, "--json", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     for k in ("rms_before", "rms_after", "effects", "remaining_structure"):
@@ -154,9 +153,8 @@ def test_validate_on_second_record(tmp_path):
         pd.DataFrame({k: log[k] for k in ("time_s", "position_m", "force_N")}).to_csv(p,
                                                                                     index=False)
         paths.append(p)
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "diagnose", "--data", str(paths[0]),
-                        "--validate", str(paths[1]), "--json", "--out", str(tmp_path)],
-                       capture_output=True, text=True)
+    r = nanopos("diagnose", "--data", paths[0], "--validate", paths[1], "--json",
+                "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     v = s["validation"]

@@ -1,26 +1,20 @@
 """The loop closed: a motion record of a stage with an undeclared friction ripple, diagnosed,
 and positioning with the augmented model against the declared one (same seeds)."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import nanopos
+from nanopos_cli.specs import packaged_experiments
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def nanopos(*args):
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
-                       text=True)
-    return r
+EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
 
 
 @pytest.fixture(scope="module")
 def diagnosed(tmp_path_factory):
     out = tmp_path_factory.mktemp("loop")
-    r = nanopos("track", "--spec", str(ROOT / "experiments" / "track-paper-ripple.yaml"),
+    r = nanopos("track", "--spec", str(EXPERIMENTS / "track-paper-ripple.yaml"),
                 "--json", "--out", str(out))
     assert r.returncode == 0, r.stderr
     rec = json.loads(r.stdout)
@@ -59,7 +53,7 @@ def test_augmented_model_positions_better(diagnosed):
 
 def test_model_with_both_declared_and_undeclared_is_refused(tmp_path):
     import yaml
-    prof = yaml.safe_load((ROOT / "experiments" / "stages" / "paper-ripple.yaml").read_text())
+    prof = yaml.safe_load((EXPERIMENTS / "stages" / "paper-ripple.yaml").read_text())
     prof["effects"] = {"position_periodic": prof["undeclared"]["position_periodic"]}
     p = tmp_path / "both.yaml"
     p.write_text(yaml.safe_dump(prof))
@@ -77,7 +71,7 @@ def test_bad_model_file_refused_before_anything_moves(tmp_path):
 
 
 def test_track_beyond_travel_refused(tmp_path):
-    spec = (ROOT / "experiments" / "track-paper-ripple.yaml").read_text().replace(
+    spec = (EXPERIMENTS / "track-paper-ripple.yaml").read_text().replace(
         "span: 8 mm", "span: 20 mm")
     p = tmp_path / "t.yaml"
     p.write_text(spec)

@@ -1,27 +1,22 @@
 """diagnose on the other records nanopos writes: identify's friction points and sweep's pulse
 records, each from a simulated stage with an undeclared effect (random parameters)."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from clirun import nanopos
+from nanopos_cli.specs import packaged_experiments
 
-ROOT = Path(__file__).resolve().parent.parent
+EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
 RNG = np.random.default_rng(7)
 STRIBECK = {"extra": RNG.uniform(15, 40), "velocity": RNG.uniform(10e-6, 40e-6)}
 SPRING = {"stiffness": RNG.uniform(1000, 3000), "rest_position": -RNG.uniform(8e-3, 12e-3)}
 
 
-def nanopos(*args):
-    return subprocess.run([sys.executable, "-m", "nanopos_cli", *args], capture_output=True,
-                          text=True)
-
-
 def _stage(tmp_path, name, undeclared):
-    prof = yaml.safe_load((ROOT / "experiments" / "stages" / "paper-macro.yaml").read_text())
+    prof = yaml.safe_load((EXPERIMENTS / "stages" / "paper-macro.yaml").read_text())
     prof["name"] = name
     prof["undeclared"] = undeclared
     prof["sensor"] = {"resolution": "10 nm", "noise_rms": "3 nm", "sample_rate": "1 kHz"}

@@ -1,8 +1,6 @@
 """Identification: the EMPS reference reproduced from the real record; the simulated paper
 stage identified within the issue's bounds; bad data refused with a clear message."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +9,7 @@ import pytest
 
 from nanopos_cli.errors import DataError
 from nanopos_cli.identify.inverse_dynamics import InverseDynamics, Processing
+from clirun import nanopos
 
 EMPS = Path(__file__).resolve().parent.parent / "data" / "emps" / "emps_estimation.csv"
 PUBLISHED = {"symmetric": {"mass_kg": 95.1089, "viscous_Ns_per_m": 203.5034,
@@ -67,8 +66,7 @@ def test_identify_experiment_on_paper_stage(paper):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "nanopos_cli", "identify", *args],
-                          capture_output=True, text=True)
+    return nanopos("identify", *args)
 
 
 def test_identify_cli_emps_json(tmp_path):

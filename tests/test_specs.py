@@ -1,11 +1,10 @@
 """Bad specs give one clear line naming file, line and field; nothing is written."""
-import subprocess
-import sys
 
 import pytest
 
 from nanopos_cli.errors import SpecError
 from nanopos_cli.specs import load_spec, packaged_experiments, validate_file
+from clirun import nanopos
 
 GOOD = """kind: position
 stage: paper
@@ -61,7 +60,7 @@ def test_unknown_stage_name(tmp_path):
     from nanopos_cli.specs import stage_of
     spec = load_spec(_write(tmp_path, GOOD.replace("stage: paper", "stage: nosuch")),
                      "position").model
-    with pytest.raises(SpecError, match="no stage profile named 'nosuch'"):
+    with pytest.raises(SpecError, match="no shipped stage profile named 'nosuch'"):
         stage_of(spec)
 
 
@@ -83,8 +82,7 @@ def test_si_resolution(tmp_path):
 def test_cli_bad_spec_exits_nonzero_one_line_no_run_dir(tmp_path, text):
     p = _write(tmp_path, text)
     out = tmp_path / "runs"
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "position", "--spec", str(p),
-                        "--out", str(out)], capture_output=True, text=True)
+    r = nanopos("position", "--spec", p, "--out", out)
     assert r.returncode == 2
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and str(p) in lines[0]
@@ -93,6 +91,5 @@ def test_cli_bad_spec_exits_nonzero_one_line_no_run_dir(tmp_path, text):
 
 
 def test_cli_missing_spec_file(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "validate",
-                        str(tmp_path / "missing.yaml")], capture_output=True, text=True)
+    r = nanopos("validate", tmp_path / "missing.yaml")
     assert r.returncode == 2 and "no such file" in r.stderr

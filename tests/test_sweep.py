@@ -1,7 +1,5 @@
 """The pulse-width sweep against the closed forms on paper-macro, and its fits."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -10,6 +8,7 @@ from nanopos_cli.identify.sweep_fit import Eq3Fit, agreement_window, departure_w
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.specs import SweepSpec
 from nanopos_cli.sweep import plan_sweep, run_sweep
+from clirun import nanopos
 
 
 def test_sweep_on_paper_macro_matches_eq3(paper_macro):
@@ -55,9 +54,8 @@ def test_departure_and_window():
 
 
 def test_sweep_cli_json(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "sweep", "--stage", "paper-macro",
-                        "--widths", "10ms,200ms", "--repeats", "2", "--json", "--out",
-                        str(tmp_path), "--workers", "1"], capture_output=True, text=True)
+    r = nanopos("sweep", "--stage", "paper-macro", "--widths", "10ms,200ms", "--repeats", "2",
+                "--json", "--out", tmp_path, "--workers", "1")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     for key in ("widths_s", "mean_displacement_m", "b_fit", "departure_3pct_width_s",
@@ -70,8 +68,7 @@ def test_sweep_cli_json(tmp_path):
 
 
 def test_sweep_bad_widths(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "nanopos_cli", "sweep", "--widths", "1ms:5s:10",
-                        "--out", str(tmp_path / "runs")], capture_output=True, text=True)
+    r = nanopos("sweep", "--widths", "1ms:5s:10", "--out", tmp_path / "runs")
     assert r.returncode == 2 and "outside" in r.stderr
     assert not (tmp_path / "runs").exists()
 

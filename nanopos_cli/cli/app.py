@@ -58,14 +58,18 @@ def _common(spec, stage, seed, backend, out, plot=None):
     return spec.model_copy(update=upd)
 
 
-def _show(summary: dict, run_dir, json_out: bool, report, plot_fn=None) -> None:
-    """The common end of a command: plots (when asked), then JSON on stdout or the report."""
+def _show(summary: dict, run_dir, json_out: bool, report, plot_fn=None, prov=None) -> None:
+    """The common end of a command: plots (when asked), then JSON on stdout or the report;
+    the report names the stage profile file that was used."""
     from nanopos_cli.cli import render
     if plot_fn is not None:
         summary["plots"] = [str(p) for p in plot_fn(run_dir)]
     if json_out:
         render.emit_json(summary)
     else:
+        if prov and prov.get("stage_file"):
+            render.err.print(f"stage: {prov['stage']} ({prov['stage_source']} profile "
+                             f"{prov['stage_file']})")
         report(summary)
         extra = f"  plot: {summary['plots'][0]}" if summary.get("plots") else ""
         render.err.print(f"run: {run_dir}{extra}")
@@ -139,7 +143,7 @@ def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200
         rw.finish(summary)
     from nanopos_cli.plots import plot_pulse
     _show(summary, rw.dir, json_out, render.pulse_report,
-          plot_pulse if spec.output.plot else None)
+          plot_pulse if spec.output.plot else None, prov=prov)
 
 
 # ---- position ---------------------------------------------------------------------------
@@ -226,7 +230,7 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
             rw.finish(summary)
         from nanopos_cli.plots import plot_mc
         _show(summary, rw.dir, json_out, lambda _s: render.mc_report(stats, spec.target),
-              plot_mc if spec.output.plot else None)
+              plot_mc if spec.output.plot else None, prov=prov)
         return
     plan = plan_position(spec, model_of(spec, profile), controllers[0])
     st = open_stage(profile, spec.backend, spec.seed, start_m=plan.start_m)
@@ -240,7 +244,7 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
         rw.finish(summary)
     from nanopos_cli.plots import plot_position
     _show(summary, rw.dir, json_out, render.position_report,
-          plot_position if spec.output.plot else None)
+          plot_position if spec.output.plot else None, prov=prov)
 
 
 # ---- sweep ------------------------------------------------------------------------------
@@ -329,7 +333,7 @@ def sweep(widths: Optional[str] = typer.Option(
         rw.finish(result)
     from nanopos_cli.plots import plot_sweep
     _show(result, rw.dir, json_out, render.sweep_report,
-          plot_sweep if spec.output.plot else None)
+          plot_sweep if spec.output.plot else None, prov=prov)
 
 
 # ---- identify ---------------------------------------------------------------------------
@@ -419,7 +423,7 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
         rw.finish(result)
     from nanopos_cli.plots import plot_friction
     _show(result, rw.dir, json_out, render.identify_report,
-          plot_friction if spec.output.plot else None)
+          plot_friction if spec.output.plot else None, prov=prov)
 
 
 def _identify_data(path, model, processing, cutoff, decimate, spec, stage) -> dict:
@@ -541,7 +545,7 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
         rw.finish(result)
     from nanopos_cli.plots import plot_presliding
     _show(result, rw.dir, json_out, render.presliding_report,
-          plot_presliding if spec.output.plot else None)
+          plot_presliding if spec.output.plot else None, prov=prov)
 
 
 # ---- track ------------------------------------------------------------------------------
@@ -594,7 +598,7 @@ def track(spec_path: Optional[Path] = typer.Option(None, "--spec", help=SPEC_HEL
         rw.finish(summary)
     summary["samples_file"] = str(rw.dir / ("samples.parquet" if "parquet" in spec.output.formats
                                             else "samples.csv"))
-    _show(summary, rw.dir, json_out, render.track_report)
+    _show(summary, rw.dir, json_out, render.track_report, prov=prov)
 
 
 # ---- paper ------------------------------------------------------------------------------

@@ -1,0 +1,211 @@
+"""What users install: the wheel holds every module and shipped YAML, and the installed
+`nanopos` console script runs every command from an empty folder (no checkout in sight)."""
+import json
+import shutil
+import subprocess
+import sys
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+from clirun import nanopos
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
+            "diagnose", "paper", "bench", "plot"]
+
+
+def _tracked(folder: str, pattern: str) -> list[Path]:
+    """Files of the checkout under ``folder`` (git's list when this is a git checkout)."""
+    try:
+        out = subprocess.run(["git", "ls-files", folder], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+        files = [ROOT / f for f in out if Path(f).match(pattern)]
+    except (OSError, subprocess.CalledProcessError):
+        files = []
+    return files or sorted((ROOT / folder).rglob(pattern))
+
+
+def _expected_in_wheel() -> set[str]:
+    """Every tracked module, and every shipped YAML where the package looks for it."""
+    mods = {f.relative_to(ROOT).as_posix() for f in _tracked("nanopos_cli", "*.py")}
+    yamls = {"nanopos_cli/_experiments/" + f.relative_to(ROOT / "experiments").as_posix()
+             for f in _tracked("experiments", "*.yaml")}
+    assert len(mods) > 40 and len(yamls) >= 15
+    return mods | yamls
+
+
+def _clean_copy(dest: Path) -> Path:
+    """The tracked files of the checkout, copied as a clean clone would have them: a stale
+    build/ folder in the checkout (setuptools never empties it) cannot leak into the wheel."""
+    try:
+        files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                               check=True).stdout.splitlines()
+    except (OSError, subprocess.CalledProcessError):
+        files = [p.relative_to(ROOT).as_posix() for p in ROOT.rglob("*") if p.is_file()
+                 and not {"build", ".git", "__pycache__"} & set(p.relative_to(ROOT).parts)]
+    for f in files:
+        if (ROOT / f).is_file():
+            (dest / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / f, dest / f)
+    return dest
+
+
+def test_built_wheel_holds_every_module_and_yaml(tmp_path):
+    src = _clean_copy(tmp_path / "src")
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+                        str(tmp_path / "dist"), str(src)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    (wheel,) = (tmp_path / "dist").glob("nanopos-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    missing = sorted(_expected_in_wheel() - names)
+    assert not missing, f"the wheel lacks {missing}"
+
+
+def test_installed_distribution_holds_every_module_and_yaml():
+    dist = metadata.distribution("nanopos")
+    if json.loads(dist.read_text("direct_url.json") or "{}").get("dir_info", {}).get("editable"):
+        pytest.skip("editable install: the checkout is the installed package")
+    names = {f.as_posix() for f in dist.files}
+    missing = sorted(_expected_in_wheel() - names)
+    assert not missing, f"the installed package lacks {missing}"
+
+
+def test_every_module_imports_from_the_installed_package():
+    import importlib
+    import pkgutil
+    import nanopos_cli
+    assert not Path(nanopos_cli.__file__).resolve().is_relative_to(ROOT) or \
+        "editable" in (metadata.distribution("nanopos").read_text("direct_url.json") or "")
+    names = [m.name for m in pkgutil.walk_packages(nanopos_cli.__path__, "nanopos_cli.")
+             if not m.name.endswith("__main__")]
+    for name in names:
+        importlib.import_module(name)
+    assert len(names) > 40
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_help_from_an_empty_folder(cmd):
+    r = nanopos(cmd, "--help")
+    assert r.returncode == 0, r.stderr
+    assert "Example" in r.stdout and "nanopos " + cmd in r.stdout
+
+
+# each experiment command with its shipped example spec (no --spec), from an empty folder
+EXAMPLES = {
+    "pulse": ["displacement_m", "eq2_m", "eq3_m", "width_s", "amplitude_N", "run_dir"],
+    "position": ["final_error_m", "final_error_true_m", "pulses", "stop_reason", "run_dir"],
+    "sweep": ["widths_s", "mean_displacement_m", "b_fit", "run_dir"],
+    "identify": ["params", "intervals", "scatter", "profile_fragment", "run_dir"],
+    "presliding": ["params", "fit_quality", "profile_fragment", "run_dir"],
+    "track": ["samples", "duration_s", "tracking_error_rms_m", "samples_file", "run_dir"],
+}
+
+
+@pytest.fixture(scope="module")
+def example_runs(tmp_path_factory):
+    """Each shipped example, run once from its own empty folder; results by command."""
+    out = {}
+    for cmd in EXAMPLES:
+        cwd = tmp_path_factory.mktemp(f"empty-{cmd}")
+        out[cmd] = (cwd, nanopos(cmd, "--json", cwd=cwd))
+    return out
+
+
+@pytest.mark.parametrize("cmd", list(EXAMPLES))
+def test_shipped_example_runs_from_an_empty_folder(example_runs, cmd):
+    cwd, r = example_runs[cmd]
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads(r.stdout)
+    for key in EXAMPLES[cmd]:
+        assert key in s, key
+    run = Path(s["run_dir"])
+    run = run if run.is_absolute() else cwd / run
+    assert run.is_relative_to(cwd / "data" / "runs")       # the spec's data/runs, under cwd
+    resolved = json.loads((run / "spec.resolved.json").read_text())
+    prov = resolved["provenance"]
+    assert prov["stage_source"] == "shipped"
+    assert not Path(prov["stage_file"]).resolve().is_relative_to(ROOT) or \
+        "editable" in (metadata.distribution("nanopos").read_text("direct_url.json") or "")
+    assert json.loads((run / "metadata.json").read_text())["status"] == "ok"
+
+
+def test_diagnose_and_plot_a_track_log(example_runs, tmp_path):
+    cwd, r = example_runs["track"]
+    assert r.returncode == 0, r.stderr[-2000:]
+    log = Path(json.loads(r.stdout)["samples_file"])
+    log = log if log.is_absolute() else cwd / log
+    d = nanopos("diagnose", "--data", log, "--json", "--out", tmp_path, "--plot")
+    assert d.returncode == 0, d.stderr[-2000:]
+    s = json.loads(d.stdout)
+    for key in ("rms_before", "rms_after", "effects", "remaining_structure", "run_dir"):
+        assert key in s
+    p = nanopos("plot", s["run_dir"], "--json")
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert all(Path(x).is_file() for x in json.loads(p.stdout)["plots"])
+
+
+def test_validate_every_shipped_yaml():
+    from nanopos_cli.specs import packaged_experiments
+    files = sorted(packaged_experiments().rglob("*.yaml"))
+    assert len(files) >= 15
+    for f in files:
+        r = nanopos("validate", f, "--json")
+        assert r.returncode == 0, (f, r.stderr)
+        assert json.loads(r.stdout)["valid"] is True
+
+
+def test_bench_from_an_empty_folder():
+    r = nanopos("bench", "--repeats", "1", "--json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads(r.stdout)
+    for key in ("realtime_factor_integrated", "realtime_factor_macro",
+                "pulses_per_second_integrated", "pulses_per_second_macro"):
+        assert s[key] > 0
+
+
+def test_a_profile_name_is_never_shadowed_by_the_working_folder(tmp_path):
+    """A bare name is the shipped profile even when ./experiments/stages/NAME.yaml exists; a
+    path is that file; the run record and the human output name the file used."""
+    from nanopos_cli.specs import packaged_experiments
+    shipped = (packaged_experiments() / "stages" / "paper-macro.yaml").read_text()
+    own = tmp_path / "experiments" / "stages"
+    own.mkdir(parents=True)
+    (own / "paper-macro.yaml").write_text(shipped.replace("name: paper-macro",
+                                                          "name: my-macro"))
+    assert "name: my-macro" in (own / "paper-macro.yaml").read_text()
+    for ref, source, name in (("paper-macro", "shipped", "paper-macro"),
+                              ("experiments/stages/paper-macro.yaml", "file", "my-macro")):
+        r = nanopos("pulse", "--stage", ref, "--out", tmp_path / "runs", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        assert f"({source} profile " in r.stderr
+        run = sorted((tmp_path / "runs").iterdir())[-1]
+        resolved = json.loads((run / "spec.resolved.json").read_text())
+        assert resolved["provenance"]["stage_source"] == source
+        assert resolved["stage_profile"]["name"] == name
+        used = Path(resolved["provenance"]["stage_file"])
+        used = used if used.is_absolute() else tmp_path / used
+        assert (used.resolve() == (own / "paper-macro.yaml").resolve()) == (source == "file")
+
+
+def test_unknown_profile_name_says_how_to_give_a_file(tmp_path):
+    r = nanopos("pulse", "--stage", "my-stage", "--out", tmp_path / "runs")
+    assert r.returncode == 2
+    assert "no shipped stage profile named 'my-stage'" in r.stderr and "./my-stage.yaml" in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_stage_path_in_a_spec_is_relative_to_the_spec(tmp_path):
+    from nanopos_cli.specs import packaged_experiments
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / "mine.yaml").write_text(
+        (packaged_experiments() / "stages" / "paper-macro.yaml").read_text())
+    (tmp_path / "lab" / "pulse.yaml").write_text("kind: pulse\nstage: mine.yaml\nwidth: 50 ms\n")
+    r = nanopos("pulse", "--spec", tmp_path / "lab" / "pulse.yaml", "--json",
+                "--out", tmp_path / "runs")
+    assert r.returncode == 0, r.stderr
+    run = Path(json.loads(r.stdout)["run_dir"])
+    prov = json.loads((run / "spec.resolved.json").read_text())["provenance"]
+    assert Path(prov["stage_file"]).resolve() == (tmp_path / "lab" / "mine.yaml").resolve()

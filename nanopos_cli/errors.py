@@ -6,10 +6,7 @@
     │                            carries file, line and field
     ├── LimitError               a target beyond travel or a force beyond limits,
     │                            refused before anything moves
-    ├── DataError                a measured file that cannot be used (columns, NaN, units)
-    ├── BackendError             a stage backend failed (port, protocol, timeout)
-    │   └── ProtocolError        a reply that does not parse or reports an error
-    └── RunError                 a procedure could not complete (e.g. never came to rest)
+    └── DataError                a measured file that cannot be used (columns, NaN, units)
 
 Foreign exceptions (yaml, pydantic, serial, OSError) are mapped at the boundary with
 ``raise ... from exc``.
@@ -46,16 +43,4 @@ class LimitError(NanoposError):
 
 
 class DataError(NanoposError):
-    pass
-
-
-class BackendError(NanoposError):
-    pass
-
-
-class ProtocolError(BackendError):
-    pass
-
-
-class RunError(NanoposError):
     pass

@@ -41,11 +41,11 @@ def pytest_configure(config):
 
 @pytest.fixture(scope="session")
 def paper():
-    from nanopos_cli.specs import load_profile
+    from nanopos_cli.config.loading import load_profile
     return load_profile("paper").model
 
 
 @pytest.fixture(scope="session")
 def paper_macro():
-    from nanopos_cli.specs import load_profile
+    from nanopos_cli.config.loading import load_profile
     return load_profile("paper-macro").model

@@ -2,6 +2,7 @@
 import json
 
 import pytest
+
 from clirun import nanopos
 
 
@@ -74,7 +75,7 @@ def test_bad_option_unit(tmp_path):
 
 
 def test_validate_json():
-    from nanopos_cli.specs import packaged_experiments
+    from nanopos_cli.config.loading import packaged_experiments
     r = nanopos("validate", str(packaged_experiments() / "position.yaml"), "--json")
     assert r.returncode == 0
     s = json.loads(r.stdout)
@@ -87,13 +88,22 @@ def test_runs_from_any_directory(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
+# the paper's claims nanopos does not reproduce, each explained in the README
+KNOWN_DISAGREEMENTS = {"a Stribeck curve is clearly seen (Fig. 3)",
+                       "the quadratic law (eq. 2) fits very well up to 200 ms",
+                       "alpha = 1, c_s = 0.9 (N s/mm, printed kg/s)"}
+
+
+@pytest.mark.slow
 def test_paper_reproduction_smoke(tmp_path):
-    """The whole reproduction runs and every claim row is filled (2 Monte Carlo runs)."""
+    """The whole reproduction runs (2 Monte Carlo runs), every claim row is filled, and
+    exactly the known disagreements disagree (``agrees`` is computed from the numbers)."""
     r = nanopos("paper", "--out", str(tmp_path), "--runs", "2", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert len(s["claims"]) >= 12
     assert all(c["nanopos"] for c in s["claims"])
+    assert {c["claim"] for c in s["claims"] if not c["agrees"]} == KNOWN_DISAGREEMENTS
     for key in ("fig3", "fig7", "fig10_paper", "fig10_paper-macro", "fig11"):
         assert all((tmp_path / p).exists() or __import__("os").path.exists(p)
                    for p in s["figures"][key])

@@ -51,7 +51,8 @@ def test_presliding_difference_is_visible(paper, width, lo, hi):
     """With the pre-sliding model on, short pulses spring back (net move far below eq. 3);
     long ones lose only the slide's elastic range (tens of nm)."""
     from dataclasses import replace
-    from nanopos_cli.backends.factory import plant_params
+
+    from nanopos_cli.config.params import plant_params
     from nanopos_cli.physics.plant import Plant
     pp = replace(plant_params(paper), macro_scatter=0.0, micro_scatter=0.0)
     plant = Plant(pp)

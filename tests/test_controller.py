@@ -3,11 +3,12 @@
 import pytest
 
 from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.runner import plan_position, position_once
-from nanopos_cli.specs import PositionSpec
+from nanopos_cli.procedures.montecarlo import position_once
+from nanopos_cli.procedures.position import plan_position
 
 
 def _plant_eq3(b_true_scale=1.0):

@@ -1,38 +1,45 @@
 """diagnose on simulated records with an undeclared effect (random parameters), on a clean
 record, and on the real EMPS record."""
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from nanopos_cli.diagnose.core import Diagnosis
-from nanopos_cli.specs import UndeclaredSpec, load_profile
-from nanopos_cli.trajectory import emps_reference, record_motion
 from clirun import nanopos
-from nanopos_cli.specs import packaged_experiments
+from nanopos_cli.config.loading import load_profile, packaged_experiments
+from nanopos_cli.config.profile import UndeclaredSpec
+from nanopos_cli.diagnose.core import Diagnosis
+from nanopos_cli.procedures.track import emps_reference, record_motion
+
+pytestmark = pytest.mark.slow
 
 EMPS = Path(__file__).resolve().parent.parent / "data" / "emps" / "emps_estimation.csv"
 EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
-RNG = np.random.default_rng(2026)
-# each undeclared effect of the simulator, parameters drawn in a realistic range, with the
+# each undeclared effect of the simulator, parameters drawn in a realistic range (per test,
+# from a seed named after the test, so no test's values depend on which others run), with the
 # excitation that shows it: the EMPS shape; its low-speed variant for the Stribeck rise; the
 # EMPS shape and a 600 s hold for the reading drift
-CASES = {
-    "position_periodic": ("emps", {"amplitude": RNG.uniform(0.05, 0.2),
-                                   "period": RNG.uniform(3e-3, 20e-3),
-                                   "phase": RNG.uniform(0, 6)}),
-    "cogging": ("emps", {"amplitude": RNG.uniform(1.0, 5.0), "period": RNG.uniform(2e-3, 10e-3),
-                         "phase": RNG.uniform(0, 6)}),
-    "preload_spring": ("emps", {"stiffness": RNG.uniform(20, 100),
-                                "rest_position": RNG.uniform(0, 0.2)}),
-    "stribeck_rise": ("low_speed", {"extra": RNG.uniform(2.0, 8.0),
-                                    "velocity": RNG.uniform(2e-3, 10e-3)}),
-    "thermal_drift": ("hold", {"rate": RNG.uniform(1e-9, 5e-9)}),
-    "thermal_drift_saturating": ("hold", {"rate": RNG.uniform(1e-9, 5e-9),
-                                          "time_constant": RNG.uniform(100, 400)}),
-    "backlash": ("emps", {"gap": RNG.uniform(10e-6, 100e-6)}),
+RANGES = {
+    "position_periodic": ("emps", {"amplitude": (0.05, 0.2), "period": (3e-3, 20e-3),
+                                   "phase": (0, 6)}),
+    "cogging": ("emps", {"amplitude": (1.0, 5.0), "period": (2e-3, 10e-3), "phase": (0, 6)}),
+    "preload_spring": ("emps", {"stiffness": (20, 100), "rest_position": (0, 0.2)}),
+    "stribeck_rise": ("low_speed", {"extra": (2.0, 8.0), "velocity": (2e-3, 10e-3)}),
+    "thermal_drift": ("hold", {"rate": (1e-9, 5e-9)}),
+    "thermal_drift_saturating": ("hold", {"rate": (1e-9, 5e-9), "time_constant": (100, 400)}),
+    "backlash": ("emps", {"gap": (10e-6, 100e-6)}),
 }
+
+
+def draw(name: str, ranges: dict, seed: int = 2026) -> dict:
+    """Uniform draws in ``ranges`` from the seed (seed, crc32(name)): one stream per test."""
+    rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
+    return {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()}
+
+
+CASES = {name: (kind, draw(name, r)) for name, (kind, r) in RANGES.items()}
 FOUND_AS = {"position_periodic": "position_periodic", "cogging": "cogging",
             "preload_spring": "position_linear", "stribeck_rise": "stribeck",
             "thermal_drift": "reading_drift",
@@ -42,8 +49,8 @@ QUANTISER_RMS = 50e-9 / np.sqrt(12)          # the EMPS-like encoder at rest
 
 def _reference(kind):
     if kind == "low_speed":
-        from nanopos_cli.specs import load_spec
-        from nanopos_cli.trajectory import reference_of
+        from nanopos_cli.config.loading import load_spec
+        from nanopos_cli.procedures.track import reference_of
         return reference_of(load_spec(EXPERIMENTS / "track-low-speed.yaml", "track").model)
     return emps_reference(hold_s=600.0 if kind == "hold" else 0.0)
 

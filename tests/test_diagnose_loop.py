@@ -5,8 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from clirun import nanopos
-from nanopos_cli.specs import packaged_experiments
+from nanopos_cli.config.loading import packaged_experiments
+
+pytestmark = pytest.mark.slow
 
 EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
 
@@ -82,6 +85,7 @@ def test_track_beyond_travel_refused(tmp_path):
 
 def test_periodogram_matches_scipy():
     from scipy.signal import lombscargle as reference
+
     from nanopos_cli.diagnose.periodogram import lombscargle
     rng = np.random.default_rng(1)
     x = np.sort(rng.uniform(0, 0.24, 800))
@@ -92,8 +96,9 @@ def test_periodogram_matches_scipy():
 
 
 def test_local_model_uses_declared_effects_only():
+    from nanopos_cli.config.loading import load_profile
+    from nanopos_cli.config.profile import UndeclaredSpec
     from nanopos_cli.control.local_model import local_model
-    from nanopos_cli.specs import UndeclaredSpec, load_profile
     base = load_profile("paper").model
     spring = {"preload_spring": {"stiffness": 2000.0, "rest_position": -0.01}}
     hidden = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(spring)})

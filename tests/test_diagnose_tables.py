@@ -6,13 +6,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
 from clirun import nanopos
-from nanopos_cli.specs import packaged_experiments
+from nanopos_cli.config.loading import packaged_experiments
+from test_diagnose import draw
+
+pytestmark = pytest.mark.slow
 
 EXPERIMENTS = packaged_experiments()          # the shipped specs, as installed
-RNG = np.random.default_rng(7)
-STRIBECK = {"extra": RNG.uniform(15, 40), "velocity": RNG.uniform(10e-6, 40e-6)}
-SPRING = {"stiffness": RNG.uniform(1000, 3000), "rest_position": -RNG.uniform(8e-3, 12e-3)}
+# parameters per test from a seed named after it (test_diagnose.draw)
+STRIBECK = draw("table-stribeck", {"extra": (15, 40), "velocity": (10e-6, 40e-6)}, seed=7)
+SPRING = draw("table-spring", {"stiffness": (1000, 3000), "rest_position": (-12e-3, -8e-3)},
+              seed=7)
 
 
 def _stage(tmp_path, name, undeclared):
@@ -81,6 +86,7 @@ def test_positioning_run_too_short_is_refused(tmp_path):
 
 def test_pulses_of_positioning_run(tmp_path):
     import pandas as pd
+
     from nanopos_cli.diagnose.tables import pulses_of_positioning
     data = _record(tmp_path, "position", "--target", "10um")
     df = pd.read_parquet(data)

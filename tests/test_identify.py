@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nanopos_cli.errors import DataError
-from nanopos_cli.identify.inverse_dynamics import InverseDynamics, Processing
 from clirun import nanopos
+from nanopos_cli.errors import DataError
+from nanopos_cli.estimators.inverse_dynamics import InverseDynamics, Processing
 
 EMPS = Path(__file__).resolve().parent.parent / "data" / "emps" / "emps_estimation.csv"
 PUBLISHED = {"symmetric": {"mass_kg": 95.1089, "viscous_Ns_per_m": 203.5034,
@@ -47,18 +47,28 @@ def test_emps_default_processing_differs_but_agrees(emps):
     assert e.rel_error_pct_ < 4.0834          # the force is filtered with the regressors
 
 
+@pytest.mark.slow
 def test_identify_experiment_on_paper_stage(paper):
-    from nanopos_cli.identify_run import plan_identify, run_identify
-    from nanopos_cli.specs import IdentifySpec
+    from nanopos_cli.config.experiments import IdentifySpec
+    from nanopos_cli.procedures.identify import plan_identify, run_identify
     spec = IdentifySpec(seed=0)
     r = run_identify(spec, paper, plan_identify(spec, paper))
     p = r["params"]
     assert p["static_friction_N"] == pytest.approx(274.0, rel=0.03)
     assert p["coulomb_friction_N"] == pytest.approx(152.0, rel=0.03)
     assert p["viscous_Ns_per_m"] == pytest.approx(967167.0, rel=0.03)
-    sim = r["simulated"]["coulomb_scatter_relative_sd"]
+    # the truth, straight from the simulator (not through the estimator's fit): the relative
+    # spread across positions of the friction multiplier the steps ran with
+    per_position = {}
+    for step in r["steps"]:
+        if step["steady"]:
+            per_position.setdefault(step["position_index"], []).append(
+                step["friction_factor_true"])
+    ff = np.array([np.mean(v) for v in per_position.values()])
+    assert len(ff) == spec.positions
+    truth = float(np.std(ff, ddof=1) / np.mean(ff))
     est = r["scatter"]["coulomb_friction_N"]["relative_sd"]
-    assert est == pytest.approx(sim, rel=0.20)
+    assert est == pytest.approx(truth, rel=0.20)
     for k in ("static_friction_N", "coulomb_friction_N", "viscous_Ns_per_m"):
         lo, hi = r["intervals"][k]
         assert lo < p[k] < hi
@@ -110,7 +120,7 @@ def test_bad_data_refused(tmp_path, mutate, needle):
 
 
 def test_no_steady_state_refused(tmp_path):
-    from nanopos_cli.identify_run import analyse_steps
+    from nanopos_cli.estimators.steps import analyse_steps
     steps = [{"speed_m_per_s": 1e-5, "force_N": 150.0, "position_index": 0, "steady": False}] * 5
     with pytest.raises(DataError, match="reached steady state"):
         analyse_steps(steps, [])
@@ -133,8 +143,8 @@ def test_poorly_determined_parameter_flagged(tmp_path):
 
 def test_element_by_element(tmp_path):
     """Steady points labelled by configuration: each element's share, on the motor axis."""
-    from nanopos_cli.backends.factory import drive_params
-    from nanopos_cli.specs import load_profile
+    from nanopos_cli.config.loading import load_profile
+    from nanopos_cli.config.params import drive_params
     G = drive_params(load_profile("paper").model).G_rad_per_m
     rows = []
     truth = {"motor": (40.0, 2e5), "+ gear": (90.0, 5e5), "+ screw": (152.0, 967167.0)}

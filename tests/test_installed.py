@@ -9,6 +9,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
+
 from clirun import nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,11 +18,13 @@ COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", 
 
 
 def _tracked(folder: str, pattern: str) -> list[Path]:
-    """Files of the checkout under ``folder`` (git's list when this is a git checkout)."""
+    """Files of the checkout under ``folder``: what git tracks or would track (not ignored),
+    as the working tree has them; every file when this is not a git checkout."""
     try:
-        out = subprocess.run(["git", "ls-files", folder], cwd=ROOT, capture_output=True,
-                             text=True, check=True).stdout.split()
-        files = [ROOT / f for f in out if Path(f).match(pattern)]
+        out = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard",
+                              folder], cwd=ROOT, capture_output=True, text=True,
+                             check=True).stdout.split()
+        files = [ROOT / f for f in out if Path(f).match(pattern) and (ROOT / f).is_file()]
     except (OSError, subprocess.CalledProcessError):
         files = []
     return files or sorted((ROOT / folder).rglob(pattern))
@@ -40,7 +43,8 @@ def _clean_copy(dest: Path) -> Path:
     """The tracked files of the checkout, copied as a clean clone would have them: a stale
     build/ folder in the checkout (setuptools never empties it) cannot leak into the wheel."""
     try:
-        files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+        files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                               cwd=ROOT, capture_output=True, text=True,
                                check=True).stdout.splitlines()
     except (OSError, subprocess.CalledProcessError):
         files = [p.relative_to(ROOT).as_posix() for p in ROOT.rglob("*") if p.is_file()
@@ -52,6 +56,7 @@ def _clean_copy(dest: Path) -> Path:
     return dest
 
 
+@pytest.mark.slow
 def test_built_wheel_holds_every_module_and_yaml(tmp_path):
     src = _clean_copy(tmp_path / "src")
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
@@ -76,6 +81,7 @@ def test_installed_distribution_holds_every_module_and_yaml():
 def test_every_module_imports_from_the_installed_package():
     import importlib
     import pkgutil
+
     import nanopos_cli
     assert not Path(nanopos_cli.__file__).resolve().is_relative_to(ROOT) or \
         "editable" in (metadata.distribution("nanopos").read_text("direct_url.json") or "")
@@ -114,6 +120,7 @@ def example_runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cmd", list(EXAMPLES))
 def test_shipped_example_runs_from_an_empty_folder(example_runs, cmd):
     cwd, r = example_runs[cmd]
@@ -132,6 +139,7 @@ def test_shipped_example_runs_from_an_empty_folder(example_runs, cmd):
     assert json.loads((run / "metadata.json").read_text())["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_diagnose_and_plot_a_track_log(example_runs, tmp_path):
     cwd, r = example_runs["track"]
     assert r.returncode == 0, r.stderr[-2000:]
@@ -148,7 +156,7 @@ def test_diagnose_and_plot_a_track_log(example_runs, tmp_path):
 
 
 def test_validate_every_shipped_yaml():
-    from nanopos_cli.specs import packaged_experiments
+    from nanopos_cli.config.loading import packaged_experiments
     files = sorted(packaged_experiments().rglob("*.yaml"))
     assert len(files) >= 15
     for f in files:
@@ -169,7 +177,7 @@ def test_bench_from_an_empty_folder():
 def test_a_profile_name_is_never_shadowed_by_the_working_folder(tmp_path):
     """A bare name is the shipped profile even when ./experiments/stages/NAME.yaml exists; a
     path is that file; the run record and the human output name the file used."""
-    from nanopos_cli.specs import packaged_experiments
+    from nanopos_cli.config.loading import packaged_experiments
     shipped = (packaged_experiments() / "stages" / "paper-macro.yaml").read_text()
     own = tmp_path / "experiments" / "stages"
     own.mkdir(parents=True)
@@ -198,7 +206,7 @@ def test_unknown_profile_name_says_how_to_give_a_file(tmp_path):
 
 
 def test_stage_path_in_a_spec_is_relative_to_the_spec(tmp_path):
-    from nanopos_cli.specs import packaged_experiments
+    from nanopos_cli.config.loading import packaged_experiments
     (tmp_path / "lab").mkdir()
     (tmp_path / "lab" / "mine.yaml").write_text(
         (packaged_experiments() / "stages" / "paper-macro.yaml").read_text())

@@ -1,8 +1,11 @@
 """Pre-sliding load tests: the fitted model reproduces the branches within twice the noise."""
 import pytest
 
-from nanopos_cli.presliding_run import run_presliding
-from nanopos_cli.specs import PreslidingTestSpec, load_profile
+from nanopos_cli.config.experiments import PreslidingTestSpec
+from nanopos_cli.config.loading import load_profile
+from nanopos_cli.procedures.presliding import run_presliding
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from nanopos_cli.results import RunWriter, recover, read_samples
+from nanopos_cli.io.records import RunWriter, read_samples, recover
 
 
 def test_interrupted_run_keeps_journal(tmp_path):

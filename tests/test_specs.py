@@ -2,9 +2,9 @@
 
 import pytest
 
-from nanopos_cli.errors import SpecError
-from nanopos_cli.specs import load_spec, packaged_experiments, validate_file
 from clirun import nanopos
+from nanopos_cli.config.loading import load_spec, packaged_experiments, validate_file
+from nanopos_cli.errors import SpecError
 
 GOOD = """kind: position
 stage: paper
@@ -57,7 +57,7 @@ def test_missing_file(tmp_path):
 
 
 def test_unknown_stage_name(tmp_path):
-    from nanopos_cli.specs import stage_of
+    from nanopos_cli.config.loading import stage_of
     spec = load_spec(_write(tmp_path, GOOD.replace("stage: paper", "stage: nosuch")),
                      "position").model
     with pytest.raises(SpecError, match="no shipped stage profile named 'nosuch'"):

@@ -68,6 +68,6 @@ def test_voltage_mode_gives_current_and_motion(paper_macro):
     assert op.displacement_m > 0
     # at steady speed the motor current balances friction: K_t G eta i = F_c + c v
     v = np.gradient(op.samples["position_true_m"], op.samples["time_s"])[-10:].mean()
-    from nanopos_cli.backends.factory import drive_params
+    from nanopos_cli.config.params import drive_params
     force = drive_params(paper_macro).force_per_amp_N_per_A * i[-1]
     assert force == pytest.approx(152 + 967167 * v, rel=1e-2)

@@ -4,11 +4,11 @@ import json
 import numpy as np
 import pytest
 
-from nanopos_cli.identify.sweep_fit import Eq3Fit, agreement_window, departure_width, fit_b
-from nanopos_cli.physics import pulse as closed
-from nanopos_cli.specs import SweepSpec
-from nanopos_cli.sweep import plan_sweep, run_sweep
 from clirun import nanopos
+from nanopos_cli.config.experiments import SweepSpec
+from nanopos_cli.estimators.sweep_fit import Eq3Fit, agreement_window, departure_width, fit_b
+from nanopos_cli.physics import pulse as closed
+from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
 
 
 def test_sweep_on_paper_macro_matches_eq3(paper_macro):
@@ -74,8 +74,9 @@ def test_sweep_bad_widths(tmp_path):
 
 
 def test_pulse_model_seeds_controller(paper):
-    from nanopos_cli.runner import plan_position
-    from nanopos_cli.specs import PositionSpec, PulseModelSpec
+    from nanopos_cli.config.experiments import PositionSpec
+    from nanopos_cli.config.profile import PulseModelSpec
+    from nanopos_cli.procedures.position import plan_position
     p2 = paper.model_copy(update={"pulse_model": PulseModelSpec(b=1.5e-4, amplitude=342.5)})
     assert plan_position(PositionSpec(), p2).adaptive.b0 == 1.5e-4
     assert plan_position(PositionSpec(), paper).adaptive.b0 == pytest.approx(2.9685e-4, rel=1e-4)

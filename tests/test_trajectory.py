@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from nanopos_cli.identify.inverse_dynamics import InverseDynamics
-from nanopos_cli.specs import load_profile
-from nanopos_cli.trajectory import emps_reference, record_motion
+from nanopos_cli.config.loading import load_profile
+from nanopos_cli.estimators.inverse_dynamics import InverseDynamics
+from nanopos_cli.procedures.track import emps_reference, record_motion
 
 
 def test_emps_like_record_identifies_its_profile():

@@ -8,51 +8,19 @@ names.  Times are the stage's own clock (virtual in the simulator: it never slee
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
-
-SAMPLE_COLUMNS = ("time_s", "position_m", "position_true_m", "force_N", "current_A",
-                  "voltage_V")
-
-
-@dataclass(frozen=True)
-class Limits:
-    travel_min_m: float
-    travel_max_m: float
-    max_force_N: float
-    max_voltage_V: float
-    min_width_s: float = 1e-3
-    max_width_s: float = 2.0
-
-    def check_position(self, x_m: float, what: str = "target") -> None:
-        if not (self.travel_min_m <= x_m <= self.travel_max_m) or not math.isfinite(x_m):
-            raise LimitError(f"{what} {x_m * 1e3:.6g} mm is outside the travel "
-                             f"[{self.travel_min_m * 1e3:g}, {self.travel_max_m * 1e3:g}] mm")
-
-    def check_force(self, f_N: float, what: str = "force") -> None:
-        if not math.isfinite(f_N) or abs(f_N) > self.max_force_N:
-            raise LimitError(f"{what} {f_N:.6g} N is beyond the force limit "
-                             f"+-{self.max_force_N:g} N")
-
-    def check_voltage(self, v: float) -> None:
-        if not math.isfinite(v) or abs(v) > self.max_voltage_V:
-            raise LimitError(f"voltage {v:.6g} V is beyond the limit +-{self.max_voltage_V:g} V")
-
-    def check_width(self, w: float) -> None:
-        if not math.isfinite(w) or not (self.min_width_s <= w <= self.max_width_s):
-            raise LimitError(f"pulse width {w * 1e3:.6g} ms is outside "
-                             f"[{self.min_width_s * 1e3:g}, {self.max_width_s * 1e3:g}] ms")
 
 
 @dataclass(frozen=True)
 class Settle:
-    """Rest detection on the device: the mean position over ``window_s`` moves at most tol_m
-    (means of ``block`` samples compared), or give up after timeout_s."""
+    """Rest detection on the device: the mean position over ``window_s`` moves at most tol_m,
+    or give up after timeout_s."""
     window_s: float = 1.0
     tol_m: float = 5e-9
     timeout_s: float = 30.0
@@ -202,3 +170,33 @@ class Stage(ABC):
 
     def __exit__(self, *exc):
         self.close()
+
+
+class LoadRig(ABC):
+    """A slide under static loads, read by the stage's sensor: what the pre-sliding test drives
+    (the paper's Fig. 6: weights on the slide).  On the simulator a simulated slide; on a real
+    rig the loads come from weights the operator places, or from a sub-breakaway drive force.
+
+    Subclass contract: ``reset`` unloads completely and leaves the contact virgin (on a rig:
+    remove the weights and re-seat the slide); ``load`` applies a load and holds it, returning
+    the averaged readings during the hold, and raises LimitError("breakaway") when the slide
+    slides; ``release`` drops a held load to zero and returns a fast record of the free
+    oscillation (time_s, position_m); ``truth`` is what only a simulator knows (None on
+    hardware)."""
+
+    identity: dict
+    slide_friction_N: float | None = None     # what the rig declares; None when unknown
+
+    @abstractmethod
+    def reset(self) -> None: ...
+
+    @abstractmethod
+    def load(self, force_N: float, hold_s: float, dt_s: float = 0.05
+             ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @abstractmethod
+    def release(self, force_N: float, duration_s: float = 0.03
+                ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def truth(self) -> dict | None:
+        return None

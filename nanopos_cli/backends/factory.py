@@ -1,71 +1,12 @@
-"""Build a Stage from a stage profile and a backend name ("sim", or a serial URL later)."""
+"""Open a Stage for a profile and a backend name ("sim"; a serial URL later)."""
 
 from __future__ import annotations
 
-from nanopos_cli.backends.base import Limits, Stage
+from nanopos_cli.backends.base import LoadRig, Stage
+from nanopos_cli.config.params import drive_params, limits_of, plant_params
+from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import SpecError
-from nanopos_cli.physics import effects as fx
-from nanopos_cli.physics.friction import MacroFriction
-from nanopos_cli.physics.motor import DriveParams
-from nanopos_cli.physics.plant import PlantParams
-from nanopos_cli.physics.presliding import PreslidingParams
 from nanopos_cli.physics.sensor import SensorParams
-from nanopos_cli.specs import StageProfile
-
-
-def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects:
-    """The effects the simulator runs (declared and undeclared), or only those the model
-    declares (what a controller may know)."""
-    from nanopos_cli.specs import UndeclaredSpec
-    merged = {k: getattr(profile.effects, k) if getattr(profile.effects, k) is not None
-              else (None if declared_only else getattr(profile.undeclared, k))
-              for k in UndeclaredSpec.model_fields}
-    u = UndeclaredSpec.model_construct(**merged)
-    return fx.Effects(
-        position_periodic=(fx.PositionPeriodic(u.position_periodic.amplitude,
-                                               u.position_periodic.period,
-                                               u.position_periodic.phase)
-                           if u.position_periodic else None),
-        cogging=(fx.Cogging(u.cogging.amplitude, u.cogging.period, u.cogging.phase)
-                 if u.cogging else None),
-        preload_spring=(fx.PreloadSpring(u.preload_spring.stiffness,
-                                         u.preload_spring.rest_position)
-                        if u.preload_spring else None),
-        backlash=fx.Backlash(u.backlash.gap) if u.backlash else None,
-        stribeck_rise=(fx.StribeckRise(u.stribeck_rise.extra, u.stribeck_rise.velocity)
-                       if u.stribeck_rise else None),
-        thermal_drift=(fx.ThermalDrift(u.thermal_drift.rate, u.thermal_drift.time_constant)
-                       if u.thermal_drift else None),
-    )
-
-
-def plant_params(profile: StageProfile) -> PlantParams:
-    f = profile.friction
-    ps = profile.presliding
-    return PlantParams(
-        mass_kg=profile.mass,
-        friction=MacroFriction(f.static, f.coulomb, f.viscous, f.stribeck_velocity,
-                               f.stribeck_exponent),
-        presliding=(PreslidingParams(ps.k1, ps.k2, ps.beta, ps.n, ps.lambda_, ps.alpha,
-                                     ps.damping, ps.slide_friction, ps.slide_mass, ps.elements)
-                    if ps else None),
-        effects=effects_of(profile),
-        macro_scatter=profile.scatter.macro,
-        micro_scatter=profile.scatter.micro,
-        travel_m=profile.limits.travel_max - profile.limits.travel_min,
-    )
-
-
-def drive_params(profile: StageProfile) -> DriveParams:
-    d = profile.drive
-    return DriveParams(d.resistance, d.inductance, d.torque_constant, d.emf_constant,
-                       d.gear_ratio, d.lead, d.efficiency, d.max_voltage)
-
-
-def limits_of(profile: StageProfile) -> Limits:
-    lim = profile.limits
-    return Limits(lim.travel_min, lim.travel_max, lim.max_force, profile.drive.max_voltage,
-                  lim.min_width, lim.max_width)
 
 
 def open_stage(profile: StageProfile, backend: str = "sim", seed: int = 0,
@@ -77,3 +18,12 @@ def open_stage(profile: StageProfile, backend: str = "sim", seed: int = 0,
                         SensorParams(s.resolution, s.noise_rms, s.sample_rate),
                         limits_of(profile), seed=seed, start_m=start_m, name=profile.name)
     raise SpecError(f"backend {backend!r} is not available yet (only 'sim')", field="backend")
+
+
+def open_load_rig(profile: StageProfile, backend: str = "sim", seed: int = 0) -> LoadRig:
+    """The rig of the static load tests: the slide of ``profile`` under weights."""
+    if backend == "sim":
+        from nanopos_cli.backends.slide import SimSlide
+        return SimSlide(profile, seed)
+    raise SpecError(f"backend {backend!r} is not available for load tests yet (only 'sim')",
+                    field="backend")

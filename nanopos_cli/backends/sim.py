@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import Limits, OpResult, Settle, Stage
+from nanopos_cli.backends.base import OpResult, Settle, Stage
+from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.motor import DriveParams, Motor
 from nanopos_cli.physics.plant import Plant, PlantParams

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from nanopos_cli.results import dumps
+from nanopos_cli.io.records import dumps
 from nanopos_cli.units import format_si
 
 err = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
@@ -272,3 +272,17 @@ def track_report(r: dict) -> None:
         ("at the force limit", f"{r['saturated_fraction'] * 100:.2f} %")],
         ("quantity", "value"))
     err.print(f"diagnose it: nanopos diagnose --data {r['samples_file']} --stage {r['stage']}")
+
+
+def bench_report(r: dict) -> None:
+    rows = []
+    for name in ("integrated", "macro"):
+        w = r[name]
+        rows.append((name, f"{w['realtime_factor']:.0f}", f"{w['realtime_factor_pulses']:.0f}",
+                     f"{w['realtime_factor_position']:.0f}", f"{w['realtime_factor_hold']:.0f}",
+                     f"{w['pulses_per_second']:.1f}", f"{w['simulated_s']:.0f}",
+                     f"{w['wall_s']:.2f}"))
+    table("simulator speed (simulated seconds per wall second)", rows,
+          ("model", "overall", "pulses", "positioning", "hold", "pulses/s", "sim s", "wall s"))
+    if "sweep_wall_s" in r:
+        err.print(f"sweep: {r['sweep_pulses']} pulses in {r['sweep_wall_s']:.1f} s wall")

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from nanopos_cli.backends.factory import effects_of
-from nanopos_cli.specs import StageProfile
+from nanopos_cli.config.params import effects_of
+from nanopos_cli.config.profile import StageProfile
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,3 @@ class PControl:
     max_force_N: float
     rate_Hz: float = 200.0
     timeout_s: float = 60.0
-
-    def stall_band_m(self, static_friction_N: float) -> float:
-        """Largest error at which the P force can no longer break the stage away."""
-        return static_friction_N / self.gain_N_per_m

@@ -1,7 +1,8 @@
-"""Diagnosis (issue 6): residuals of a declared model, candidate effects, selection.
+"""Diagnosis: residuals of a declared model on measured data, candidate effects it lacks, and
+their selection by held-out error.
 
-``core.Diagnosis`` is the estimator behind ``nanopos diagnose``; ``effects`` holds the
-candidate library.  Not done yet: the simulator's Stribeck rise, backlash and reading drift are
-not detected on the EMPS-like excitation, and the control loop (positioning with the augmented
-model) is not closed; see the README's Diagnosis section.
+``core.Diagnosis`` (motion logs) and ``tables`` (friction points, pulse records) are the
+estimators behind ``nanopos diagnose``; ``effects`` holds the candidate library; ``selection``
+the shared least squares, cross-validation and forward selection; ``rest`` and ``reversal`` the
+reading at rest and the starts of motion.
 """

@@ -20,8 +20,9 @@ import numpy as np
 from scipy import stats
 
 from nanopos_cli.diagnose.effects import BASE_NAMES, LIBRARY, Signals, base_columns
+from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
 from nanopos_cli.errors import DataError
-from nanopos_cli.identify.inverse_dynamics import InverseDynamics, Processing
+from nanopos_cli.estimators.inverse_dynamics import InverseDynamics, Processing
 
 
 def prepare(t, q, f, processing: Processing) -> Signals:
@@ -54,104 +55,6 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     f_raw = np.asarray(f, float)
     sig.f_raw_full = f_raw[b:len(f_raw) - b] if b else f_raw
     return sig
-
-
-def _lstsq(X, y):
-    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-    return beta
-
-
-def _blocks(n, k=5, per_fold=5):
-    """K folds, each made of ``per_fold`` contiguous segments spread over the record (segment
-    i goes to fold i mod K).  Contiguous, so the residual's correlation does not leak into
-    the held-out error; spread, so no fold holds one kind of motion alone (a fold of nothing
-    but the fast moves would leave the mass undetermined by the others)."""
-    edges = np.linspace(0, n, k * per_fold + 1).astype(int)
-    segs = [np.arange(edges[i], edges[i + 1]) for i in range(k * per_fold)]
-    return [np.concatenate(segs[f::k]) for f in range(k)]
-
-
-def _refine(cand, s, X, y, shape, rss, Xc, span):
-    """Polish a shape parameter found on a grid: bounded scalar search of the training RSS in
-    log(shape) within a grid step either side."""
-    from scipy.optimize import minimize_scalar
-
-    def f(logp):
-        Xt = np.column_stack([X, cand.columns(s, float(np.exp(logp)))])
-        return float(np.sum((y - Xt @ _lstsq(Xt, y)) ** 2))
-    lo, hi = math.log(shape / span), math.log(shape * span)
-    r = minimize_scalar(f, bounds=(lo, hi), method="bounded",
-                        options={"xatol": 1e-4, "maxiter": 30})
-    if r.fun < rss:
-        shape = float(np.exp(r.x))
-        return r.fun, shape, np.column_stack([X, cand.columns(s, shape)])
-    return rss, shape, Xc
-
-
-def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
-                   floor=0.0):
-    """Forward stepwise selection (the rule in the module docstring).  ``data`` is what the
-    candidates read (their ``shapes(data, residual, hints)`` and ``columns(data, shape)``).
-    Returns the final design, the chosen [(candidate, shape, cv_before, cv_after, bic_before,
-    bic_after)], the best rejected candidate (or None) and the final held-out RMS.  A residual
-    already at ``floor`` (the numbers' own precision) has nothing left to explain."""
-    chosen: list[tuple] = []
-    X = X0
-    r0 = y - X0 @ _lstsq(X0, y)
-    cur_cv, cur_bic = cv_rms(X0, y, folds), bic(float(r0 @ r0), len(y), X0.shape[1])
-    resid, rejected = r0, None
-    remaining = list(library)
-    while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
-        # each candidate's shape by the training fit (RSS), then all scored held out
-        scored = []
-        for cand in remaining:
-            best = None
-            for shape in cand.shapes(data, resid, hints):
-                Xc = np.column_stack([X, cand.columns(data, shape)])
-                rss = float(np.sum((y - Xc @ _lstsq(Xc, y)) ** 2))
-                if best is None or rss < best[0]:
-                    best = (rss, shape, Xc)
-            if best is None:
-                continue
-            rss, shape, Xc = best
-            if shape is not None and cand.refine_span > 1:
-                rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
-            scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))
-        if not scored:
-            break
-        scored.sort(key=lambda x: x[0])
-        cv_new, bic_new, cand, shape, Xc = scored[0]
-        if not (cv_new < cur_cv * (1 - min_gain) and bic_new < cur_bic):
-            # the best of the rest, for the report: what fell below the bar, and by how much
-            beta = _lstsq(Xc, y)
-            rejected = {"name": cand.name,
-                        "params": cand.params(beta[X.shape[1]:], np.eye(cand.n_params), shape,
-                                              dict(zip(base_names, map(float, beta))))[0],
-                        "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
-            break
-        chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
-        X, cur_cv, cur_bic = Xc, cv_new, bic_new
-        resid = y - X @ _lstsq(X, y)
-        remaining = [c for c in remaining if c is not cand]
-    return X, chosen, rejected, cur_cv
-
-
-def cv_rms(X, y, k=5) -> float:
-    n = len(y)
-    sse, m = 0.0, 0
-    mask = np.ones(n, bool)
-    for test in _blocks(n, k):
-        mask[:] = True
-        mask[test] = False
-        b = _lstsq(X[mask], y[mask])
-        e = y[test] - X[test] @ b
-        sse += float(e @ e)
-        m += len(test)
-    return math.sqrt(sse / m)
-
-
-def bic(rss: float, n: int, k: int) -> float:
-    return n * math.log(rss / n) + k * math.log(n)
 
 
 def diagnosis_processing() -> Processing:
@@ -193,7 +96,7 @@ class Diagnosis:
                                    self.min_gain, self.folds)
         Xb = base_columns(s)
         y = s.f
-        beta = _lstsq(Xb, y)
+        beta = lstsq(Xb, y)
         r0 = y - Xb @ beta
         self.base_ = dict(zip(BASE_NAMES, map(float, beta)))
         self.residual_before_ = r0
@@ -203,7 +106,7 @@ class Diagnosis:
         X, chosen, self.rejected_, cur_cv = forward_select(
             s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
         # final fit, parameters with uncertainties
-        beta = _lstsq(X, y)
+        beta = lstsq(X, y)
         r = y - X @ beta
         dof = max(len(y) - X.shape[1], 1)
         s2 = float(r @ r / dof)
@@ -218,7 +121,7 @@ class Diagnosis:
             params, sd = cand.params(coef, cv_sub, shape, self.final_base_)
             # the error this effect alone removes from the final model
             Xminus = np.delete(X, range(col, col + k), axis=1)
-            rm = y - Xminus @ _lstsq(Xminus, y)
+            rm = y - Xminus @ lstsq(Xminus, y)
             self.effects_.append({
                 "name": cand.name, "params": params, "sd": sd,
                 "rms_without_m": float(np.sqrt(np.mean(rm ** 2))),
@@ -238,7 +141,7 @@ class Diagnosis:
         Xcum = Xb
         for e, (cand, shape, *_rest) in zip(self.effects_, chosen):
             Xcum = np.column_stack([Xcum, cand.columns(s, shape)])
-            rc = y - Xcum @ _lstsq(Xcum, y)
+            rc = y - Xcum @ lstsq(Xcum, y)
             e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
         return self
 
@@ -316,7 +219,7 @@ def augmented_profile(profile, fragment: dict) -> dict:
     eff = dict(d.get("effects") or {})
     eff.update(fragment.get("effects", {}))
     d["effects"] = eff
-    from nanopos_cli.specs import StageProfile
+    from nanopos_cli.config.profile import StageProfile
     StageProfile.model_validate(d)          # it must load back
     return d
 

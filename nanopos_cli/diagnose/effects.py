@@ -39,7 +39,7 @@ class Signals:
         self._hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
 
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
-        from nanopos_cli.identify.inverse_dynamics import _filtfilt
+        from nanopos_cli.estimators.inverse_dynamics import zero_phase_filter
         c = np.asarray(cols_full, float)
         if c.ndim == 1:
             c = c[:, None]
@@ -47,7 +47,7 @@ class Signals:
         c = c[lo:hi]
         if filtered and self.ba is not None:
             b, a = self.ba
-            c = np.column_stack([_filtfilt(b, a, c[:, i]) for i in range(c.shape[1])])
+            c = np.column_stack([zero_phase_filter(b, a, c[:, i]) for i in range(c.shape[1])])
         return c[self.idx - lo]
 
 
@@ -79,7 +79,7 @@ class Candidate:
         return None
 
 
-def _periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
+def periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
     """Lomb-Scargle periodogram of y against position q; the top periods (on at most 5000
     samples: enough to place a peak, which the least-squares shape search then refines)."""
     from nanopos_cli.diagnose.periodogram import lombscargle
@@ -110,7 +110,7 @@ class _Periodic(Candidate):
         # constant along each constant-speed move and would only fit per-move offsets
         lo = max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000)
         y = residual * np.sign(s.v) if self.with_sign else residual
-        peaks, _, _ = _periodogram_peaks(s.q, y, lo, span / 3)
+        peaks, _, _ = periodogram_peaks(s.q, y, lo, span / 3)
         known = [p for p in hints.get("periods_m", []) if lo <= p <= span / 3]
         out = []
         for p0 in peaks + known:

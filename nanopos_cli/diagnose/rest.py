@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from nanopos_cli.diagnose.core import _lstsq, bic, cv_rms
+from nanopos_cli.diagnose.selection import bic, cv_rms, lstsq
 
 
 def rest_segments(t, v, v_rest, min_rest_s=2.0, trim_s=0.5) -> list[tuple[int, int]]:
@@ -50,7 +50,7 @@ def diagnose_rest(t, q, segments, min_gain=0.05, folds=5) -> dict | None:
     tt, y = np.asarray(t, float)[idx], np.asarray(q, float)[idx]
     seg = np.concatenate([np.full(b - a, k) for k, (a, b) in enumerate(segments)])
     X0 = (seg[:, None] == np.arange(len(segments))[None, :]).astype(float)
-    r0 = y - X0 @ _lstsq(X0, y)
+    r0 = y - X0 @ lstsq(X0, y)
     rss0 = float(r0 @ r0)
     out = {"quantity": "position_m", "segments": len(segments),
            "rest_time_s": float(sum(t[b - 1] - t[a] for a, b in segments)),
@@ -65,7 +65,7 @@ def diagnose_rest(t, q, segments, min_gain=0.05, folds=5) -> dict | None:
     best = None
     for tau in [None] + list(np.geomspace(span / 50, 10 * span, 40)):
         X = np.column_stack([X0, _drift_column(tt, tau)])
-        rss = float(np.sum((y - X @ _lstsq(X, y)) ** 2))
+        rss = float(np.sum((y - X @ lstsq(X, y)) ** 2))
         if best is None or rss < best[0]:
             best = (rss, tau)
     rss, tau = best
@@ -74,14 +74,14 @@ def diagnose_rest(t, q, segments, min_gain=0.05, folds=5) -> dict | None:
 
         def f(lt):
             X = np.column_stack([X0, _drift_column(tt, math.exp(lt))])
-            return float(np.sum((y - X @ _lstsq(X, y)) ** 2))
+            return float(np.sum((y - X @ lstsq(X, y)) ** 2))
         r = minimize_scalar(f, bounds=(math.log(tau / 1.2), math.log(tau * 1.2)),
                             method="bounded", options={"xatol": 1e-4})
         if r.fun < rss:
             rss, tau = float(r.fun), math.exp(r.x)
     # the saturating form must earn its extra shape parameter against the linear one
     X_lin = np.column_stack([X0, tt])
-    rss_lin = float(np.sum((y - X_lin @ _lstsq(X_lin, y)) ** 2))
+    rss_lin = float(np.sum((y - X_lin @ lstsq(X_lin, y)) ** 2))
     n = len(y)
     if tau is not None and not (bic(rss, n, X0.shape[1] + 2) < bic(rss_lin, n, X0.shape[1] + 1)
                                 and cv_rms(np.column_stack([X0, _drift_column(tt, tau)]), y,
@@ -93,7 +93,7 @@ def diagnose_rest(t, q, segments, min_gain=0.05, folds=5) -> dict | None:
     b0, b1 = bic(rss0, n, X0.shape[1]), bic(rss, n, k)
     if not (cv1 < (1 - min_gain) * cv0 and b1 < b0):
         return out
-    beta = _lstsq(X, y)
+    beta = lstsq(X, y)
     res = y - X @ beta
     cov = float(res @ res) / max(n - k, 1) * np.linalg.pinv(X.T @ X)
     rate, sd = float(beta[-1]), math.sqrt(max(cov[-1, -1], 0.0))

@@ -2,7 +2,7 @@
 ``identify``: speed_m_per_s, force_N, position_m, direction) and pulse records (``sweep``:
 width_s, displacement_m, direction, force_N, start_position_m).
 
-The same selection as for motion logs (``core.forward_select``: interleaved blocked
+The same selection as for motion logs (``selection.forward_select``: interleaved blocked
 cross-validation, at least 5 % held-out gain, BIC must fall), with libraries for each record.
 
 Friction points, quantity N: declared F = F_c sign(v) + F_v v + offset.  Candidates:
@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from nanopos_cli.diagnose.core import _lstsq, cv_rms, forward_select
-from nanopos_cli.diagnose.effects import Candidate, _periodogram_peaks
+from nanopos_cli.diagnose.effects import Candidate, periodogram_peaks
+from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
 from nanopos_cli.errors import DataError
 
 
@@ -50,7 +50,7 @@ def _period_shapes(x, y, hints, min_points=6):
     lo = 2.5 * float(np.median(np.diff(xs)))
     if lo >= span / 1.5:
         return []
-    peaks, _, _ = _periodogram_peaks(x, y, lo, span / 1.5, n=1500)
+    peaks, _, _ = periodogram_peaks(x, y, lo, span / 1.5, n=1500)
     known = [p for p in hints.get("periods_m", []) if lo <= p <= span / 1.5]
     return [p * f for p0 in peaks + known for p in [p0] for f in np.linspace(0.97, 1.03, 13)]
 
@@ -151,7 +151,7 @@ def _report(kind, quantity, X0, y, base_names, X, chosen, rejected, cv_after, da
     """``y_declared``: the record as the declared model sees it, when ``y`` is a working form
     (the pulse record's spring, linearised about its fit)."""
     y_declared = y if y_declared is None else y_declared
-    beta = _lstsq(X, y)
+    beta = lstsq(X, y)
     r = y - X @ beta
     cov = float(r @ r) / max(len(y) - X.shape[1], 1) * np.linalg.pinv(X.T @ X)
     nb = X0.shape[1]
@@ -161,19 +161,19 @@ def _report(kind, quantity, X0, y, base_names, X, chosen, rejected, cv_after, da
         k = cand.n_params
         params, sd = cand.params(beta[col:col + k], cov[col:col + k, col:col + k], shape, base)
         Xcum = np.column_stack([Xcum, cand.columns(data, shape)])
-        rc = y - Xcum @ _lstsq(Xcum, y)
+        rc = y - Xcum @ lstsq(Xcum, y)
         effects.append({"name": cand.name, "quantity": quantity, "params": params, "sd": sd,
                         "rms_after": float(np.sqrt(np.mean(rc ** 2))),
                         "heldout_rms_before": cv_a, "heldout_rms_after": cv_b,
                         "bic_change": bic_b - bic_a})
         col += k
-    r0 = y_declared - X0 @ _lstsq(X0, y_declared)
+    r0 = y_declared - X0 @ lstsq(X0, y_declared)
     out = {"_residual_before": r0, "_residual_after": r, "record": kind, "quantity": quantity, "samples": int(len(y)),
            "rms_before": float(np.sqrt(np.mean(r0 ** 2))),
            "rms_after": float(np.sqrt(np.mean(r ** 2))),
            "heldout_rms_before": cv_rms(X0, y_declared, folds), "heldout_rms_after": cv_after,
            "declared_model": {"params": dict(zip(base_names,
-                                                  map(float, _lstsq(X0, y_declared))))},
+                                                  map(float, lstsq(X0, y_declared))))},
            "final_model": {"params": base}, "effects": effects, "best_rejected": rejected,
            "selection": {"method": "forward stepwise, blocked 5-fold cross-validation "
                                    "(25 contiguous segments, segment i in fold i mod 5)",
@@ -332,8 +332,8 @@ def diagnose_pulses(df, profile, hints=None, min_gain=0.05, folds=5) -> dict:
     X0 = np.ones((len(y), 1))
 
     def in_metres(X0, X, y):
-        p0 = eq3 * np.exp(X0 @ _lstsq(X0, y_declared))
-        p1 = eq3 * np.exp(X @ _lstsq(X, y) + (y_declared - y))
+        p0 = eq3 * np.exp(X0 @ lstsq(X0, y_declared))
+        p1 = eq3 * np.exp(X @ lstsq(X, y) + (y_declared - y))
         return {"rms_before_m": float(np.sqrt(np.mean((np.abs(d) - p0) ** 2))),
                 "rms_after_m": float(np.sqrt(np.mean((np.abs(d) - p1) ** 2)))}
     X, chosen, rejected, cv_after = forward_select(data, X0, y, PR_LIBRARY, hints or {},
@@ -348,7 +348,7 @@ def diagnose_pulses(df, profile, hints=None, min_gain=0.05, folds=5) -> dict:
         col = 1 + sum(c[0].n_params for c in chosen[:names.index("preload_spring")])
         y_eff = y
         for _ in range(30):
-            beta = _lstsq(X, y_eff)
+            beta = lstsq(X, y_eff)
             g0 = dirn * (beta[col] + beta[col + 1] * x) / 1.0
             S = (L(g0 + 1e-3) - L(g0 - 1e-3)) / 2e-3
             data.s_force = S
@@ -359,12 +359,12 @@ def diagnose_pulses(df, profile, hints=None, min_gain=0.05, folds=5) -> dict:
             y_eff = y_new
         # the rest of the selection again, on the exact spring: candidates taken on its
         # first-order form must earn their place anew
-        from nanopos_cli.diagnose.core import bic
+        from nanopos_cli.diagnose.selection import bic
         y = y_eff
         spring = chosen[names.index("preload_spring")]
         Xs = np.column_stack([X0, spring[0].columns(data, None)])
-        rss = [float(np.sum((y - A @ _lstsq(A, y)) ** 2)) for A in (X0, Xs)]
-        rss[0] = float(np.sum((y_declared - X0 @ _lstsq(X0, y_declared)) ** 2))
+        rss = [float(np.sum((y - A @ lstsq(A, y)) ** 2)) for A in (X0, Xs)]
+        rss[0] = float(np.sum((y_declared - X0 @ lstsq(X0, y_declared)) ** 2))
         first = (spring[0], None, cv_rms(X0, y_declared, folds), cv_rms(Xs, y, folds),
                  bic(rss[0], len(y), 1), bic(rss[1], len(y), 3))
         rest_lib = [c for c in PR_LIBRARY if c.name != "preload_spring"]

@@ -59,7 +59,7 @@ class PreslidingParams:
         return s * np.minimum(y, self.slide_friction_N)
 
 
-def _elements(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
+def element_bank(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements.
 
     A Maxwell-slip bank's virgin curve is sigma(x) = sum_j k_j min(x, d_j), so its tangent
@@ -108,7 +108,7 @@ class PreSliding:
     excursion_sign: float = 0.0
 
     def __post_init__(self) -> None:
-        self.k, self.d = _elements(self.params)
+        self.k, self.d = element_bank(self.params)
         self.z = np.zeros_like(self.k)
         self._d_in = self.d * (1 - 1e-9)
         self._neg_d = -self.d

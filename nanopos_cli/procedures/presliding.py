@@ -4,85 +4,50 @@ The load comes from weights on the slide: on the simulator, a simulated slide on
 paper mounted it on an optical bench); on a real stage, the operator places each load at a
 prompt (``load_source: weights``), or the motor applies it (``load_source: motor``, for stages
 whose drive passes a sub-breakaway force to the slide; the paper-model simulator's drive
-stiction holds such a force, so the simulator supports weights only).
-"""
+stiction holds such a force, so the simulator supports weights only)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.errors import LimitError, SpecError
-from nanopos_cli.identify import presliding_fit as pf
+from nanopos_cli.backends.base import LoadRig
+from nanopos_cli.backends.factory import open_load_rig
+from nanopos_cli.config.experiments import PreslidingTestSpec
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.errors import DataError, LimitError, SpecError
+from nanopos_cli.estimators import presliding_fit as pf
 from nanopos_cli.physics.presliding import PreslidingParams, SlideRig
-from nanopos_cli.physics.sensor import Interferometer, SensorParams
-from nanopos_cli.physics.variability import Variability
-from nanopos_cli.specs import PreslidingTestSpec, StageProfile
+
+MIN_LOAD_STEPS = 10        # load steps to breakaway: fewer cannot resolve the virgin curve
 
 
-class SimSlide:
-    """The simulated slide under weights, read by the interferometer (averaged readings)."""
-
-    def __init__(self, profile: StageProfile, seed: int):
-        ps = profile.presliding
-        if ps is None:
-            raise SpecError(f"stage profile {profile.name!r} has no presliding section: "
-                            "nothing to test", field="stage")
-        self.params = PreslidingParams(ps.k1, ps.k2, ps.beta, ps.n, ps.lambda_, ps.alpha,
-                                       ps.damping, ps.slide_friction, ps.slide_mass, ps.elements)
-        var = Variability(seed, profile.scatter.macro, profile.scatter.micro,
-                          profile.limits.travel_max - profile.limits.travel_min)
-        self.mult = var.micro(0.0, 0.0)
-        s = profile.sensor
-        self.sensor = Interferometer(SensorParams(s.resolution, s.noise_rms, s.sample_rate),
-                                     np.random.default_rng([seed, 0x51DE]))
-        self.seed = seed
-        self.reset()
-
-    def reset(self):
-        self.rig = SlideRig(self.params, self.mult)
-
-    @property
-    def friction_N(self) -> float:
-        return self.params.slide_friction_N * self.mult
-
-    def load(self, F: float, hold_s: float, dt_s: float = 0.05):
-        """Apply F and hold; returns (t, x_measured) during the hold; raises on breakaway."""
-        try:
-            t, x = self.rig.quasi_static(F, hold_s=hold_s, dt_s=dt_s)
-        except ValueError:
-            raise LimitError("breakaway") from None
-        xm = np.array([self.sensor.block(xi, ti, 50)[0] for ti, xi in zip(t, x)])
-        return t, xm
-
-    def read(self, n: int = 50) -> float:
-        return self.sensor.block(self.rig.x, self.rig.t, n)[0]
-
-    def release(self, F: float, duration_s: float = 0.03, dt_s: float = 2e-6):
-        self.rig.quasi_static(F)
-        t, x = self.rig.dynamic(lambda _t: 0.0, duration_s, dt_s)
-        q = self.sensor.p.resolution_m
-        # a fast analogue channel: the interferometer's noise, not its averaged reading
-        noise = self.sensor.rng.normal(0, self.sensor.p.noise_rms_m, len(x))
-        xm = x + noise
-        if q > 0:
-            xm = np.round(xm / q) * q
-        return t, xm, x
+def plan_presliding(spec: PreslidingTestSpec, profile: StageProfile) -> dict:
+    """The test's plan, refused before anything is loaded: the load step against the slide
+    friction the profile declares (at least 10 steps to breakaway), the load source."""
+    if spec.load_source != "weights" and spec.backend == "sim":
+        raise SpecError("the simulator's drive stiction holds a sub-breakaway motor force, so "
+                        "it supports load_source: weights only", field="load_source")
+    expected = (profile.presliding.slide_friction if profile.presliding is not None
+                else profile.friction.static)
+    if expected / spec.load_step < MIN_LOAD_STEPS:
+        raise SpecError(f"load_step {spec.load_step:g} N is too coarse for a slide that breaks "
+                        f"away near {expected:.3g} N (fewer than {MIN_LOAD_STEPS} steps)",
+                        field="load_step")
+    return {"expected_breakaway_N": expected, "max_steps": int(spec.max_load / spec.load_step)}
 
 
 def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
-                   progress=None) -> dict:
-    if spec.backend != "sim":
-        raise SpecError("only the simulator is available for presliding tests yet",
-                        field="backend")
-    if spec.load_source != "weights":
-        raise SpecError("the simulator's drive stiction holds a sub-breakaway motor force, so "
-                        "it supports load_source: weights only", field="load_source")
-    slide = SimSlide(profile, spec.seed)
+                   progress=None, rig: LoadRig | None = None) -> dict:
+    """The four load tests on ``rig`` (opened from the spec when not given), then the fit."""
+    plan_presliding(spec, profile)
+    slide = rig if rig is not None else open_load_rig(profile, spec.backend, spec.seed)
     rows = []
     dF = spec.load_step
-    if slide.friction_N / dF < 10:
+    truth = slide.truth()
+    if truth is not None and truth["slide_friction_N"] / dF < MIN_LOAD_STEPS:
         raise SpecError(f"load_step {dF:g} N is too coarse for a slide that breaks away near "
-                        f"{slide.friction_N:.3g} N (fewer than 10 steps)", field="load_step")
+                        f"{truth['slide_friction_N']:.3g} N (fewer than {MIN_LOAD_STEPS} "
+                        f"steps)", field="load_step")
 
     def record(test, level, F, x, t):
         rows.append({"test": test, "level": level, "load_N": F, "position_m": x, "time_s": t})
@@ -144,7 +109,7 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
             record("creep", ci, F, float(xi), float(ti))
         try:
             a, alpha, x0 = pf.fit_creep(t, xm)
-        except Exception:
+        except (DataError, ValueError, RuntimeError):   # no creep resolved, or no convergence
             a, alpha = 0.0, float("nan")
         creep.append({"load_N": F, "amplitude_m": a, "alpha_per_s": alpha})
     if progress:
@@ -152,7 +117,7 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
     # 4. release test
     slide.reset()
     F_rel = spec.release_level * breakaway
-    tr, xr, xr_true = slide.release(F_rel)
+    tr, xr = slide.release(F_rel)
     for ti, xi in zip(tr[::10], xr[::10]):
         record("release", 0, 0.0, float(xi), float(ti))
     if progress:
@@ -201,7 +166,7 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
                 not 0.005 < zeta < 0.95:
             raise ValueError("not resolved")
         cs = 2 * zeta * w * m        # c_s = 2 zeta w_n m
-    except Exception:
+    except (DataError, ValueError, RuntimeError):       # not resolved, or no convergence
         zeta, cs = float("nan"), float("nan")
         notes.append("release test: the oscillation is not resolved above the sensor noise; "
                      "damping not determined (the fit keeps the profile's c_s)")
@@ -235,7 +200,7 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
             "lambda": f"{lam * 1e6:.6g} um", "alpha": f"{alpha:.6g} /s" if creep_ok else "0 /s",
             "damping": f"{cs_fit / 1e3:.6g} N s/mm", "slide_friction": f"{breakaway:.6g} N",
             "slide_mass": f"{m:g} kg"}},
-        "simulated": {"micro_factor": slide.mult, "slide_friction_N": slide.friction_N},
+        "simulated": slide.truth(),
     }
     return out
 

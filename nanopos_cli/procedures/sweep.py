@@ -6,17 +6,24 @@ independent simulated stage (seed + index), so start positions run in parallel o
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from nanopos_cli.backends.base import Settle
-from nanopos_cli.backends.factory import limits_of, open_stage
-from nanopos_cli.errors import LimitError
-from nanopos_cli.identify.sweep_fit import (Eq3Fit, agreement_window, departure_width, fit_b,
-                                            width_statistics)
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import SweepSpec
+from nanopos_cli.config.loading import force_value
+from nanopos_cli.config.params import limits_of
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.errors import DataError, LimitError
+from nanopos_cli.estimators.sweep_fit import (
+    Eq3Fit,
+    agreement_window,
+    departure_width,
+    fit_b,
+    width_statistics,
+)
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.specs import StageProfile, SweepSpec, force_value
+from nanopos_cli.procedures.parallel import parallel_map
 
 PULSE_COLUMNS = ("time_s", "start_index", "start_position_m", "repeat", "width_s", "direction",
                  "force_N", "displacement_m", "displacement_true_m", "rested")
@@ -51,8 +58,8 @@ def _repeats_for(spec: SweepSpec, index: int) -> list[int]:
     return [r for r in range(spec.repeats) if r % spec.start_positions == index]
 
 
-def _sweep_worker(args) -> list[dict]:
-    spec, profile, plan, index, queue = args
+def _sweep_worker(args, tick=None) -> list[dict]:
+    spec, profile, plan, index = args
     repeats = _repeats_for(spec, index)
     rows: list[dict] = []
     if not repeats:
@@ -76,57 +83,31 @@ def _sweep_worker(args) -> list[dict]:
                        if t0 is not None else float("nan"),
                        "rested": op.rested}
                 rows.append(row)
-                if queue is not None:
-                    queue.put(1)
+                if tick is not None:
+                    tick(1)
     return rows
 
 
 def run_sweep(spec: SweepSpec, profile: StageProfile, plan: dict, sink=None, progress=None,
               workers: int | None = None) -> dict:
-    total = plan["pulses"]
-    done = 0
-    jobs = [i for i in range(spec.start_positions) if _repeats_for(spec, i)]
-    workers = min(workers or (os.cpu_count() or 1), len(jobs)) if spec.backend == "sim" else 1
-    results: dict[int, list[dict]] = {}
-    if workers <= 1:
-        class _Q:
-            def put(self, n):
-                nonlocal done
-                done += n
-                if progress:
-                    progress({"done": done, "total": total})
-        for i in jobs:
-            results[i] = _sweep_worker((spec, profile, plan, i, _Q()))
-            if sink:
-                sink(_frame(results[i]))
-    else:
-        import multiprocessing as mp
-        ctx = mp.get_context("fork")
-        with ctx.Manager() as mgr:
-            q = mgr.Queue()
-            with ctx.Pool(workers) as pool:
-                asyncs = {i: pool.apply_async(_sweep_worker, ((spec, profile, plan, i, q),))
-                          for i in jobs}
-                pending = set(asyncs)
-                while pending:
-                    try:
-                        done += q.get(timeout=0.2)
-                        if progress:
-                            progress({"done": done, "total": total})
-                    except Exception:
-                        pass
-                    for i in list(pending):
-                        if asyncs[i].ready():
-                            results[i] = asyncs[i].get()
-                            pending.discard(i)
-                            if sink:
-                                sink(_frame(results[i]))
-                while not q.empty():
-                    done += q.get()
-                if progress:
-                    progress({"done": done, "total": total})
-    rows = [r for i in sorted(results) for r in results[i]]
-    return analyse(rows, spec, profile, plan)
+    """Every start position's pulses (in parallel on the simulator, where each start position is
+    its own simulated stage), rows streamed to ``sink`` as each finishes, then the analysis."""
+    total, done = plan["pulses"], 0
+    jobs = [(spec, profile, plan, i) for i in range(spec.start_positions) if _repeats_for(spec, i)]
+
+    def tick(n):
+        nonlocal done
+        done += n
+        if progress:
+            progress({"done": done, "total": total})
+
+    def finished(_i, rows):
+        if sink:
+            sink(_frame(rows))
+
+    results = parallel_map(_sweep_worker, jobs, workers if spec.backend == "sim" else 1,
+                           on_result=finished, on_tick=tick)
+    return analyse([r for rows in results for r in rows], spec, profile, plan)
 
 
 def _frame(rows: list[dict]) -> dict:
@@ -172,14 +153,14 @@ def analyse(rows: list[dict], spec: SweepSpec, profile: StageProfile, plan: dict
         scatter = float(np.std(per / b)) if per.size > 1 else 0.0
         out.update(b_fit=b, b_fit_se=se, b_fit_widths=n, b_fit_max_width_s=spec.fit_max_width,
                    b_scatter=scatter)
-    except Exception as exc:            # reported, not hidden
+    except DataError as exc:            # too few resolved widths: reported, not hidden
         out.update(b_fit=None, b_fit_error=str(exc))
     try:
         e3 = Eq3Fit(amp).fit(wf, mf)
         out["eq3_fit"] = {"mass_kg": e3.mass_kg_, "coulomb_friction_N": e3.coulomb_N_,
                           "viscous_Ns_per_m": e3.viscous_Ns_per_m_, "intervals": e3.intervals_,
                           "rms_relative": e3.rms_rel_, "b": e3.b_}
-    except Exception as exc:
+    except DataError as exc:
         out["eq3_fit"] = {"error": str(exc)}
     for frac, key in ((0.03, "3pct"), (0.10, "10pct")):
         out[f"departure_{key}_width_s"] = departure_width(wf, mf, b_stage, frac)

@@ -116,6 +116,15 @@ class RunWriter:
         if "parquet" in self.formats:
             df.to_parquet(self.dir / f"{name}.parquet", index=False)
 
+    def fragment(self, name: str, comment: str, data: dict) -> Path:
+        """A YAML file in the run directory (a stage-profile fragment or a whole profile),
+        headed by ``comment`` lines."""
+        import yaml
+        path = self.dir / name
+        head = "".join(f"# {line}\n" for line in comment.splitlines())
+        _write_atomic(path, head + yaml.safe_dump(data, sort_keys=False))
+        return path
+
     def finish(self, summary: dict, status: str = "ok") -> None:
         self._journal.close()
         _to_parquet(self.dir, self.formats)
@@ -142,6 +151,15 @@ class RunWriter:
         elif self.meta["status"] == "running":
             self.abort("error", str(exc))
         return False
+
+
+def sha256_of(path: str | Path) -> str:
+    """The SHA-256 of a data file, for the provenance of an analysis."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _cell(v):
@@ -193,5 +211,5 @@ def read_samples(path: str | Path):
         if p.suffix == ".parquet":
             return pd.read_parquet(p)
         return pd.read_csv(p)
-    except Exception as exc:  # pandas raises many kinds
+    except (OSError, ValueError) as exc:  # parser, Arrow (ArrowInvalid is a ValueError), I/O
         raise DataError(f"{p}: cannot read: {exc}") from exc

@@ -27,7 +27,7 @@ from scipy import signal
 from nanopos_cli.errors import DataError
 
 
-def _filtfilt(b, a, x):
+def zero_phase_filter(b, a, x):
     # MATLAB-compatible padding: odd extension of 3 (order) samples
     return signal.filtfilt(b, a, x, padtype="odd", padlen=3 * (max(len(a), len(b)) - 1))
 
@@ -38,7 +38,7 @@ def decimate_matlab(x: np.ndarray, r: int) -> np.ndarray:
     if r == 1:
         return np.asarray(x, float)
     b, a = signal.cheby1(8, 0.05, 0.8 / r)
-    y = _filtfilt(b, a, np.asarray(x, float))
+    y = zero_phase_filter(b, a, np.asarray(x, float))
     nd = len(x)
     nout = int(math.ceil(nd / r))
     nbeg = r - (r * nout - nd)
@@ -100,10 +100,10 @@ class InverseDynamics:
         if not 0 < p.cutoff_Hz < fs / 2:
             raise DataError(f"filter cut-off {p.cutoff_Hz} Hz must be below Nyquist {fs / 2:g} Hz")
         b, a = signal.butter(p.order, p.cutoff_Hz / (fs / 2))
-        qf = _filtfilt(b, a, q)
+        qf = zero_phase_filter(b, a, q)
         v = np.gradient(qf, h)
         acc = np.gradient(v, h)
-        ff = _filtfilt(b, a, f) if p.filter_force else f
+        ff = zero_phase_filter(b, a, f) if p.filter_force else f
         s = slice(p.border, len(q) - (0 if p.name == "published" else p.border))
         return t[s], qf[s], v[s], acc[s], ff[s], h
 

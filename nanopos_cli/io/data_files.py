@@ -11,20 +11,29 @@ from nanopos_cli.errors import DataError
 MOTION = ("time_s", "position_m", "force_N")
 STEADY = ("time_s", "voltage_V", "current_A")
 STEPS = ("speed_m_per_s", "force_N", "position_index")
-KNOWN = {"time_s", "position_m", "force_N", "reference_m", "command_V", "voltage_V",
-         "current_A", "position_true_m", "phase", "pulse_index", "width_s", "b_estimate",
-         "position_index", "direction", "speed_m_per_s", "omega_rad_per_s", "steady",
-         "friction_factor_true", "configuration", "velocity_m_per_s", "residual_before_N",
-         "residual_after_N", "start_index", "start_position_m", "repeat", "displacement_m",
-         "displacement_true_m", "rested"}
+# A column is known by its name, not by a list of every column some command writes: an SI
+# quantity ends in its unit (position_m, speed_m_per_s, current_A, ...); the few columns without
+# a unit are labels, indices and ratios.
+SI_SUFFIXES = ("_s", "_m", "_N", "_V", "_A", "_kg", "_Hz", "_m_per_s", "_rad_per_s", "_N_per_m",
+               "_m_per_s2", "_Ns_per_m")
+LABELS = {"phase", "direction", "steady", "configuration", "repeat", "rested", "test", "level",
+          "b_estimate", "controller", "seed"}
+
+
+def is_known_column(name) -> bool:
+    name = str(name)
+    return (name in LABELS or name.endswith(SI_SUFFIXES) or name.endswith("_index")
+            or name.endswith(("_factor", "_factor_true", "_fraction")))
+
+
 PULSES = ("width_s", "displacement_m", "force_N")
 _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(_([A-Za-z]+))?$")
 
 
 def read_table(path: str):
-    from nanopos_cli.results import read_samples
+    from nanopos_cli.io.records import read_samples
     df = read_samples(path)
-    unknown = [c for c in df.columns if c not in KNOWN]
+    unknown = [c for c in df.columns if not is_known_column(c)]
     for c in unknown:
         m = _UNIT_HINT.match(str(c))
         if m:
@@ -35,7 +44,9 @@ def read_table(path: str):
                             f"suffixes; convert it to {want!r}")
     if unknown:
         raise DataError(f"{path}: unknown column{'s' if len(unknown) > 1 else ''} "
-                        f"{', '.join(map(repr, unknown))} (known: {', '.join(sorted(KNOWN))})")
+                        f"{', '.join(map(repr, unknown))} (nanopos reads SI columns named with "
+                        f"their unit, e.g. position_m, force_N, current_A, and the labels "
+                        f"{', '.join(sorted(LABELS))})")
     return df
 
 

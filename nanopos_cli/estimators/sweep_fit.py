@@ -51,6 +51,9 @@ def fit_b(width_s, mean_m, max_width_s: float | None = 0.2, min_width_s: float |
     return b, se, int(sel.sum())
 
 
+MAX_LOG_HALF_WIDTH = 700.0      # exp() of more overflows a float
+
+
 @dataclass
 class Eq3Fit:
     """Fit eq. (3) to mean displacement vs width with the amplitude known: M, F_c, c."""
@@ -109,7 +112,11 @@ class Eq3Fit:
         z = 1.96
         names = ("mass_kg", "coulomb_friction_N", "viscous_Ns_per_m")
         for name, val, s in zip(names, (m, fc, c), sd):
-            self.intervals_[name] = [float(val * math.exp(-z * s)), float(val * math.exp(z * s))]
+            # a log-parameter so poorly determined that exp(z s) overflows: unbounded above
+            half = z * s if np.isfinite(s) else math.inf
+            hi = float(val * math.exp(half)) if half < MAX_LOG_HALF_WIDTH else math.inf
+            lo = float(val * math.exp(-half)) if half < MAX_LOG_HALF_WIDTH else 0.0
+            self.intervals_[name] = [lo, hi]
         return self
 
     @property

@@ -11,8 +11,9 @@ import time
 
 from nanopos_cli.backends.base import Settle
 from nanopos_cli.backends.factory import open_stage
-from nanopos_cli.runner import plan_position, run_position
-from nanopos_cli.specs import PositionSpec, load_profile
+from nanopos_cli.config.experiments import PositionSpec
+from nanopos_cli.config.loading import load_profile
+from nanopos_cli.procedures.position import plan_position, run_position
 
 WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
 
@@ -49,8 +50,8 @@ def _workload(profile_name: str, repeats: int, seed: int) -> dict:
 
 def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
     """Wall time of a 50-width x 15-repeat sweep in both directions on the paper stage."""
-    from nanopos_cli.specs import SweepSpec
-    from nanopos_cli.sweep import plan_sweep, run_sweep
+    from nanopos_cli.config.experiments import SweepSpec
+    from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
     profile = load_profile("paper").model
     spec = SweepSpec(seed=seed)
     plan = plan_sweep(spec, profile)

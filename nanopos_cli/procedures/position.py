@@ -1,73 +1,24 @@
-"""Procedures: build objects from a spec and couple controllers to a stage.
-
-Each procedure takes a Stage (or builds one), a sink for sample frames (the run journal) and an
-optional progress callback, and returns a plain-dict summary (SI values, unit-suffixed keys).
-"""
+"""Closed-loop positioning: the plan (checked against the limits before anything moves), then P
+control until the stage rests and adaptive pulse width until the reading is within tolerance."""
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from nanopos_cli.backends.base import OpResult, Settle, Stage
-from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import PositionSpec
+from nanopos_cli.config.loading import force_value
+from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.control.pcontrol import PControl
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.specs import PositionSpec, PulseSpec, StageProfile, force_value
-
-Sink = Callable[[dict], None]
-Progress = Callable[[dict], None]
+from nanopos_cli.procedures.frames import Progress, Sink, frame_of, noop
 
 
-def _noop(*_a, **_k):
-    return None
-
-
-def frame_of(op: OpResult, **extra) -> dict:
-    """An operation's samples with constant extra columns (phase, pulse index, ...)."""
-    n = len(op.samples["time_s"])
-    out = dict(op.samples)
-    for k, v in extra.items():
-        out[k] = np.full(n, v, dtype=object if isinstance(v, str) else float)
-    return out
-
-
-# ---- pulse ---------------------------------------------------------------------------
-def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = _noop,
-              stage: Stage | None = None) -> dict:
-    amp = force_value(spec.amplitude, profile)
-    stage = stage or open_stage(profile, spec.backend, spec.seed)
-    stage.limits.check_force(amp, "pulse amplitude")
-    stage.limits.check_width(spec.width)
-    true0 = stage.true_position()
-    op = stage.pulse(amp, spec.width, Settle(window_s=1.0, tol_m=2e-9,
-                                             timeout_s=spec.settle_timeout))
-    sink(frame_of(op, phase="pulse"))
-    M, f = profile.mass, profile.friction
-    eq2 = closed.eq2_displacement(amp, spec.width, M, f.coulomb)
-    eq3 = closed.eq3_displacement(amp, spec.width, M, f.coulomb, f.viscous)
-    out = {
-        "width_s": spec.width, "amplitude_N": amp,
-        "displacement_m": op.displacement_m,
-        "eq2_m": eq2, "eq3_m": eq3,
-        "diff_from_eq3": op.displacement_m / eq3 - 1.0 if eq3 else None,
-        "rested": op.rested,
-        "settle_time_s": float(op.samples["time_s"][-1]) if len(op.samples["time_s"]) else 0.0,
-        "stage": profile.name,
-    }
-    tp = stage.true_position()
-    if tp is not None:
-        out["displacement_true_m"] = tp - true0
-    return out
-
-
-# ---- position ------------------------------------------------------------------------
 @dataclass
 class PositionPlan:
     target_m: float
@@ -115,7 +66,7 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     local friction at the target (amplitudes given as "k Fs" scale with it, and so does the
     first b) and a feed-forward force that cancels the declared cogging and spring there,
     added to each pulse (not to the P phase, nor while the stage slows down)."""
-    from nanopos_cli.backends.factory import limits_of
+    from nanopos_cli.config.params import limits_of
     from nanopos_cli.control.local_model import local_model
     lim = limits_of(profile)
     lim.check_position(spec.start, "start")
@@ -150,8 +101,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                         PControl(pc.gain, pc.max_force, pc.rate, pc.timeout), adaptive)
 
 
-def run_position(plan: PositionPlan, stage: Stage, sink: Sink = _noop,
-                 progress: Progress = _noop) -> dict:
+def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
+                 progress: Progress = noop) -> dict:
     t_start = stage.now()
     target = plan.target_m
     x = stage.read_position(plan.average_samples)
@@ -236,71 +187,5 @@ def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:
         return profile
     if isinstance(spec.model, StageProfile):
         return spec.model
-    from nanopos_cli.specs import load_profile
+    from nanopos_cli.config.loading import load_profile
     return load_profile(spec.model).model
-
-
-def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
-                  controller: str | None = None, sink: Sink = _noop,
-                  progress: Progress = _noop) -> dict:
-    plan = plan_position(spec, model_of(spec, profile), controller)
-    stage = open_stage(profile, spec.backend, seed, start_m=plan.start_m)
-    wall = time.perf_counter()
-    out = run_position(plan, stage, sink, progress)
-    out["seed"] = seed
-    out["wall_s"] = time.perf_counter() - wall
-    return out
-
-
-def _mc_worker(args):
-    spec, profile, seed, controller = args
-    return position_once(spec, profile, seed, controller)
-
-
-def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str],
-                runs: int, seed0: int, workers: int | None = None,
-                progress: Progress = _noop) -> list[dict]:
-    """Seeded runs of each controller on the same seeds, in parallel over the cores."""
-    import multiprocessing as mp
-    import os
-    for c in controllers:
-        plan_position(spec, model_of(spec, profile), c)   # refuse bad plans before anything runs
-    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)]
-    workers = workers or min(len(jobs), os.cpu_count() or 1)
-    results = []
-    if workers <= 1:
-        for j in jobs:
-            results.append(_mc_worker(j))
-            progress({"done": len(results), "total": len(jobs)})
-    else:
-        ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
-        with ctx.Pool(workers) as pool:
-            for r in pool.imap_unordered(_mc_worker, jobs, chunksize=2):
-                results.append(r)
-                progress({"done": len(results), "total": len(jobs)})
-    results.sort(key=lambda r: (controllers.index(r["controller"]), r["seed"]))
-    return results
-
-
-def mc_statistics(results: list[dict]) -> dict:
-    out = {}
-    for c in dict.fromkeys(r["controller"] for r in results):
-        rs = [r for r in results if r["controller"] == c]
-        err = np.array([abs(r.get("final_error_true_m", r["final_error_m"])) for r in rs])
-        pulses = np.array([r["pulses"] for r in rs], dtype=float)
-        settle = np.array([r["settle_time_s"] for r in rs])
-        out[c] = {
-            "runs": len(rs),
-            "success_rate_10nm": float(np.mean(err <= 10e-9)),
-            "success_rate_20nm": float(np.mean(err <= 20e-9)),
-            "error_p50_m": float(np.percentile(err, 50)),
-            "error_p95_m": float(np.percentile(err, 95)),
-            "error_max_m": float(err.max()),
-            "pulses_median": float(np.median(pulses)),
-            "pulses_p95": float(np.percentile(pulses, 95)),
-            "settle_time_median_s": float(np.median(settle)),
-            "settle_time_p95_s": float(np.percentile(settle, 95)),
-            "stop_reasons": {k: int(sum(1 for r in rs if r["stop_reason"] == k))
-                             for k in sorted({r["stop_reason"] for r in rs})},
-        }
-    return out

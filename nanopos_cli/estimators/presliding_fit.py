@@ -63,8 +63,8 @@ def plastic_history(loads: np.ndarray, durations: np.ndarray, lam: float, n: flo
 
 def bank_virgin(k1, k2, beta, slide_friction, elements, x):
     """The virgin loading curve of the simulator's Maxwell-slip bank for these parameters."""
-    from nanopos_cli.physics.presliding import PreslidingParams, _elements
-    k, d = _elements(PreslidingParams(k1, k2, beta, slide_friction_N=slide_friction,
+    from nanopos_cli.physics.presliding import PreslidingParams, element_bank
+    k, d = element_bank(PreslidingParams(k1, k2, beta, slide_friction_N=slide_friction,
                                       elements=elements))
     xx = np.asarray(x, float)[:, None]
     return (k[None, :] * np.minimum(xx, d[None, :])).sum(axis=1)

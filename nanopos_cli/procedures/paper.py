@@ -3,11 +3,12 @@ paper beside nanopos's number.  ``reproduce(out_dir)`` runs everything from expe
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
-from nanopos_cli.results import RunWriter, dumps
-from nanopos_cli.specs import load_spec, packaged_experiments, stage_of
+from nanopos_cli.config.loading import load_spec, packaged_experiments, stage_of
+from nanopos_cli.io.records import RunWriter, dumps
 
 
 def _spec(name: str, kind: str):
@@ -22,11 +23,11 @@ def _writer(out, command, loaded, profile, identity, seed):
 
 
 def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
-    from nanopos_cli import plots
-    from nanopos_cli.identify_run import plan_identify, run_identify
-    from nanopos_cli.presliding_run import run_presliding
-    from nanopos_cli.runner import mc_statistics, monte_carlo, position_once
-    from nanopos_cli.sweep import plan_sweep, run_sweep
+    from nanopos_cli.io import plots
+    from nanopos_cli.procedures.identify import plan_identify, run_identify
+    from nanopos_cli.procedures.montecarlo import mc_statistics, monte_carlo, position_once
+    from nanopos_cli.procedures.presliding import run_presliding
+    from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figs: dict[str, list[str]] = {}
@@ -97,7 +98,18 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     return summary
 
 
+PARAM_TOL = 0.03     # identified friction against the paper's values (its Fig. 3 fit)
+FIT_TOL = 0.10       # pre-sliding parameters: the paper gives two or three digits
+
+
+def near(value, reference: float, rel: float) -> bool:
+    """Whether ``value`` is within ``rel`` of ``reference`` (False for a missing value)."""
+    return value is not None and math.isfinite(value) and abs(value / reference - 1) <= rel
+
+
 def claims_table(res: dict) -> list[dict]:
+    """Each claim of the paper beside nanopos's number; ``agrees`` is computed from the
+    number (the tolerances above), never written in."""
     f3, f7 = res["fig3"], res["fig7"]
     sw, swm = res["fig10_paper"], res["fig10_paper-macro"]
     m10, m1 = res["fig11-10um"], res["fig11-1mm"]
@@ -111,51 +123,62 @@ def claims_table(res: dict) -> list[dict]:
     rows = [
         {"claim": "static friction F_s = 274 N (Fig. 3)",
          "nanopos": f"{f3['params']['static_friction_N']:.1f} N identified (breakaway ramps, "
-                    "10 positions)", "agrees": True},
+                    "10 positions)", "agrees": near(f3["params"]["static_friction_N"], 274.0, PARAM_TOL)},
         {"claim": "Coulomb friction F_c = 152 N",
-         "nanopos": f"{f3['params']['coulomb_friction_N']:.1f} N", "agrees": True},
+         "nanopos": f"{f3['params']['coulomb_friction_N']:.1f} N",
+         "agrees": near(f3["params"]["coulomb_friction_N"], 152.0, PARAM_TOL)},
         {"claim": "viscous c = 967 167 N s/m",
-         "nanopos": f"{f3['params']['viscous_Ns_per_m']:.0f} N s/m", "agrees": True},
+         "nanopos": f"{f3['params']['viscous_Ns_per_m']:.0f} N s/m",
+         "agrees": near(f3["params"]["viscous_Ns_per_m"], 967167.0, PARAM_TOL)},
         {"claim": "friction scatter up to +-15 % with position and time",
          "nanopos": f"Coulomb scatter across 10 positions: sd "
                     f"{f3['scatter']['coulomb_friction_N']['relative_sd'] * 100:.1f} %, max "
                     f"{f3['scatter']['coulomb_friction_N']['max_relative_deviation'] * 100:.1f} "
-                    "% (the simulated scatter is bounded by +-15 %)", "agrees": True},
+                    "% (the simulated scatter is bounded by +-15 %)",
+         "agrees": f3["scatter"]["coulomb_friction_N"]["max_relative_deviation"] <= 0.15},
         {"claim": "a Stribeck curve is clearly seen (Fig. 3)",
          "nanopos": "no Stribeck rise: the paper's own eq. (1) model (used by nanopos) has "
                     "none, and adding one would break eq. (3) agreement for pulses",
-         "agrees": False},
+         "agrees": any(d.get("stribeck") for d in f3.get("directions", {}).values())},
         {"claim": "pre-sliding n = 2.81, lambda = 0.09 (Fig. 7)",
          "nanopos": f"n = {f7['params']['n']:.3g}, lambda = "
                     f"{f7['params']['lambda_m'] * 1e6:.3g} um/N^n fitted on the bench slide "
-                    "(1 N); not measurable on the coupled 0.1 N slide", "agrees": True},
+                    "(1 N); not measurable on the coupled 0.1 N slide",
+         "agrees": near(f7["params"]["n"], 2.81, FIT_TOL)
+         and near(f7["params"]["lambda_m"] * 1e6, 0.09, FIT_TOL)},
         {"claim": "k1 = 0.13, k2 = 2.13 (N/um, printed N/m)",
          "nanopos": f"k1 = {f7['params']['k1_N_per_m'] / 1e6:.3g}, k2 = "
-                    f"{f7['params']['k2_N_per_m'] / 1e6:.3g} N/um", "agrees": True},
+                    f"{f7['params']['k2_N_per_m'] / 1e6:.3g} N/um",
+         "agrees": near(f7["params"]["k1_N_per_m"] / 1e6, 0.13, FIT_TOL)
+         and near(f7["params"]["k2_N_per_m"] / 1e6, 2.13, FIT_TOL)},
         {"claim": "alpha = 1, c_s = 0.9 (N s/mm, printed kg/s)",
          "nanopos": f"alpha = {f7['params']['alpha_per_s']:.3g} /s, c_s = "
                     f"{(f7['params']['damping_Ns_per_m'] or float('nan')) / 1e3:.3g} N s/mm "
                     "(the release test also sees the hysteresis of slipping elements)",
-         "agrees": True},
+         "agrees": near(f7["params"]["alpha_per_s"], 1.0, FIT_TOL)
+         and near((f7["params"]["damping_Ns_per_m"] or float("nan")) / 1e3, 0.9, FIT_TOL)},
         {"claim": "displacement about 10 um at 200 ms (Fig. 10)",
          "nanopos": f"{sw['mean_displacement_m'][i200] * 1e6:.2f} um (paper stage, sd "
                     f"{sw['std_displacement_m'][i200] * 1e6:.2f} um); eq. (3) 9.095 um, "
-                    "eq. (2) 11.87 um", "agrees": True},
+                    "eq. (2) 11.87 um",
+         "agrees": near(sw["mean_displacement_m"][i200], 10e-6, 0.10)},
         {"claim": "simulation in perfect agreement with eq. (3)",
          "nanopos": f"pure macro model: 200 ms within "
                     f"{abs(swm['mean_displacement_m'][list(swm['widths_s']).index(0.2)] / 9.0951e-6 - 1) * 100:.2g} % "
-                    "of eq. (3); with pre-sliding, pulses under ~20 ms spring back", "agrees": True},
+                    "of eq. (3); with pre-sliding, pulses under ~20 ms spring back",
+         "agrees": near(swm["mean_displacement_m"][list(swm["widths_s"]).index(0.2)],
+                        9.0951e-6, 1e-3)},
         {"claim": "the quadratic law (eq. 2) fits very well up to 200 ms",
          "nanopos": f"it departs from the data by 3 % at {ms(swm['departure_3pct_width_s'])} "
                     f"and 10 % at {ms(swm['departure_10pct_width_s'])} on the macro model "
                     "(23 % at 200 ms, from the paper's own eqs. 2 and 3); on the paper stage "
                     f"it agrees within 10 % over {win(sw.get('agreement_10pct_window_s'))} "
                     "(pre-sliding spring-back below, viscous loss above)",
-         "agrees": False},
+         "agrees": (swm["departure_10pct_width_s"] or 0.0) >= 0.2},
         {"claim": "experimental dispersion of a few percent (Fig. 10)",
          "nanopos": f"relative sd at 200 ms: "
                     f"{sw['std_displacement_m'][i200] / sw['mean_displacement_m'][i200] * 100:.1f} %",
-         "agrees": True},
+         "agrees": sw["std_displacement_m"][i200] / sw["mean_displacement_m"][i200] <= 0.05},
         {"claim": "10 um: final error within +-20 nm (Fig. 11)",
          "nanopos": f"adaptive: {m10['adaptive']['success_rate_20nm'] * 100:.1f} % of runs "
                     f"within 20 nm, {m10['adaptive']['success_rate_10nm'] * 100:.1f} % within "

@@ -4,18 +4,19 @@ Per position and direction: a force ramp at ``ramp_rate`` until the stage moves 
 friction), then constant-voltage steps from fast to slow (speeds log-spaced, denser at low
 speed where a Stribeck dip lives).  Each step's voltage is set from the previous step's current
 and the target speed; the last ``average_fraction`` of each step is averaged; a step whose speed
-still changes by more than ``steady_tol`` between the halves of that window is rejected.
-"""
+still changes by more than ``steady_tol`` between the halves of that window is rejected."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from nanopos_cli.backends.base import Settle
-from nanopos_cli.backends.factory import drive_params, limits_of, open_stage
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import IdentifySpec
+from nanopos_cli.config.params import drive_params, limits_of
+from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import LimitError
-from nanopos_cli.identify.friction import SteadyStateFriction
-from nanopos_cli.specs import IdentifySpec, StageProfile
+from nanopos_cli.estimators.steps import analyse_steps, poorly_determined
 
 STEP_COLUMNS = ("time_s", "position_index", "position_m", "direction", "voltage_V",
                 "current_A", "speed_m_per_s", "omega_rad_per_s", "force_N", "steady",
@@ -36,6 +37,7 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
         for s in (1, -1):
             lim.check_position(x + s * excursion, "a speed sweep from an identification position")
     lim.check_force(spec.ramp_max_force, "ramp_max_force")
+    lim.check_force(spec.approach.max_force, "approach.max_force")
     d = drive_params(profile)
     v_needed = d.resistance_ohm * spec.ramp_max_force / d.force_per_amp_N_per_A + \
         d.emf_constant_Vs_per_rad * d.G_rad_per_m * spec.speed_max
@@ -56,11 +58,13 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
     done = 0
     truth_ff = []
     for pi, x_p in enumerate(plan["positions_m"]):
-        stage.p_move(x_p, 1e8, 600.0, Settle(window_s=0.5, tol_m=20e-9), 60.0)
+        a = spec.approach
+        stage.p_move(x_p, a.gain, a.max_force, Settle(window_s=spec.approach_settle_window,
+                                                      tol_m=spec.approach_settle_tol), a.timeout)
         # away from the centre first, so the sweep stays inside the travel
         dirs = (-1.0, 1.0) if x_p > 0 else (1.0, -1.0)
         for direction in dirs:
-            stage.settle(Settle(window_s=1.0, tol_m=4e-9, timeout_s=30.0))
+            stage.settle(Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout))
             tr = stage.truth()
             ramp = stage.ramp_force(direction * spec.ramp_rate, spec.ramp_max_force,
                                     spec.motion_tol)
@@ -112,7 +116,7 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
     if stage.is_simulated:
         # what a perfect estimator would report: the same per-position fit applied to the
         # simulator's true friction at the same points (F_c(x, t) + c v)
-        from nanopos_cli.identify.friction import fit_direction
+        from nanopos_cli.estimators.friction import fit_direction
         fc0, c0 = profile.friction.coulomb, profile.friction.viscous
         per_pos = []
         for p in range(len(plan["positions_m"])):
@@ -138,26 +142,5 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
             "profile": {"static_friction_N": profile.friction.static,
                         "coulomb_friction_N": profile.friction.coulomb,
                         "viscous_Ns_per_m": profile.friction.viscous}}
+    result["poorly_determined"] = poorly_determined(result["params"], result["intervals"])
     return result
-
-
-def analyse_steps(steps: list[dict], breaks: list[dict], stribeck: str = "auto") -> dict:
-    ok = [r for r in steps if r["steady"]]
-    rejected = len(steps) - len(ok)
-    if len(ok) < 3:
-        from nanopos_cli.errors import DataError
-        raise DataError(f"only {len(ok)} of {len(steps)} steps reached steady state")
-    est = SteadyStateFriction(stribeck=stribeck).fit(
-        {"speed_m_per_s": [r["speed_m_per_s"] for r in ok],
-         "force_N": [r["force_N"] for r in ok],
-         "position_index": [r["position_index"] for r in ok]},
-        {"force_N": [b["force_N"] for b in breaks],
-         "position_index": [b["position_index"] for b in breaks]} if breaks else None)
-    return {"method": "steady-state", "params": est.params_, "intervals": est.intervals_,
-            "scatter": est.scatter_, "directions": est.directions_,
-            "per_position": est.per_position_, "notes": est.notes_,
-            "steps_used": len(ok), "steps_rejected": rejected,
-            "profile_fragment": {"friction": {
-                "static": f"{est.params_.get('static_friction_N', float('nan')):.6g} N",
-                "coulomb": f"{est.params_['coulomb_friction_N']:.6g} N",
-                "viscous": f"{est.params_['viscous_Ns_per_m']:.6g} N s/m"}}}

@@ -1,0 +1,101 @@
+"""What every command's options share: help texts, option aliases, and turning option strings
+into a validated spec (units parsed once, here at the boundary)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from pydantic import ValidationError
+
+from nanopos_cli.config.loading import Loaded, load_spec, stage_of
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.errors import SpecError, UnitError
+from nanopos_cli.units import parse
+
+SPEC_HELP = "Experiment spec (YAML). Default: the shipped example for this command."
+STAGE_HELP = ("Stage profile: a shipped name (paper, paper-macro, paper-slide, paper-ripple, "
+              "emps-like) or a path to a YAML file (./my-stage.yaml).")
+JSON_HELP = "Print the summary as JSON on stdout (human output goes to stderr)."
+OUT_HELP = "Directory under which the run directory is written (default: the spec's, data/runs)."
+
+Spec = Annotated[Optional[Path], typer.Option("--spec", help=SPEC_HELP)]
+Stage = Annotated[Optional[str], typer.Option("--stage", help=STAGE_HELP)]
+Seed = Annotated[Optional[int], typer.Option("--seed", help="Random seed of the simulator.")]
+Backend = Annotated[Optional[str], typer.Option("--backend", help="sim (default).")]
+Out = Annotated[Optional[str], typer.Option("--out", help=OUT_HELP)]
+Json = Annotated[bool, typer.Option("--json", help=JSON_HELP)]
+Workers = Annotated[Optional[int], typer.Option("--workers",
+                                                help="Processes (default: all cores).")]
+
+
+def plot_option(what: str):
+    return Annotated[Optional[bool], typer.Option("--plot/--no-plot", help=f"Write {what}.")]
+
+
+def quantity(value: str | None, dimension: str, option: str) -> float | None:
+    """An option's quantity in SI ("10um" -> 1e-05), or None when not given."""
+    if value is None:
+        return None
+    try:
+        return parse(value, dimension)
+    except UnitError as exc:
+        raise SpecError(str(exc), field=option) from None
+
+
+def at_least(value: int | None, minimum: int, option: str) -> int | None:
+    if value is not None and value < minimum:
+        raise SpecError(f"must be at least {minimum}", field=option)
+    return value
+
+
+@dataclass
+class Prepared:
+    """A command's spec with its options applied, and the stage profile it runs on."""
+    loaded: Loaded
+    spec: Any
+    profile: StageProfile
+    provenance: dict
+    from_file: bool
+
+    @property
+    def spec_text(self) -> str | None:
+        return self.loaded.text if self.from_file else None
+
+    def resolved(self, **extra) -> dict:
+        return {"spec": self.spec.model_dump(mode="json", by_alias=True),
+                "stage_profile": self.profile.model_dump(mode="json", by_alias=True),
+                "provenance": self.provenance, **extra}
+
+
+def prepare(kind: str, spec_path: Path | None, stage: str | None, seed: int | None,
+            backend: str | None, out: str | None, plot: bool | None = None,
+            **options: tuple[Any, str]) -> Prepared:
+    """Load the spec of ``kind`` (the shipped example without ``--spec``), apply the common
+    options and ``options`` (field -> (value, option name); None values are not given), and
+    validate the result as a whole."""
+    loaded = load_spec(spec_path, kind)
+    spec = loaded.model
+    data = spec.model_dump(by_alias=True)
+    given = {"seed": (seed, "--seed"), "backend": (backend, "--backend"), **options}
+    if stage is not None:
+        given["stage"] = (stage, "--stage")
+    for field, (value, _opt) in given.items():
+        if value is not None:
+            data[field] = value
+    output = dict(data["output"])
+    for field, value in (("dir", out), ("plot", plot)):
+        if value is not None:
+            output[field] = value
+    data["output"] = output
+    try:
+        spec = type(spec).model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        top = str(err["loc"][0]) if err["loc"] else ""
+        opt = given.get(top, (None, f"--{top.replace('_', '-')}"))[1]
+        raise SpecError(err["msg"].removeprefix("Value error, "), field=opt) from None
+    profile, prov = stage_of(spec)
+    return Prepared(loaded, spec, profile, prov, spec_path is not None)

@@ -1,0 +1,53 @@
+"""The one place a command's results are recorded and shown: the run directory (spec, resolved
+spec, journal, tables, profile fragments, summary), then JSON on stdout or the report on
+stderr, with the stage profile file that was used."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+from nanopos_cli.cli import render
+from nanopos_cli.io.records import RunWriter
+
+
+@contextmanager
+def recording(command: str, prep, identity: dict, **resolved):
+    """A RunWriter for a prepared experiment (created only once the plan has passed)."""
+    spec = prep.spec
+    with RunWriter(spec.output.dir, command, spec_text=prep.spec_text,
+                   resolved=prep.resolved(**resolved), identity=identity, seed=spec.seed,
+                   formats=tuple(spec.output.formats)) as rw:
+        yield rw
+
+
+def finish(rw: RunWriter, summary: dict, fragment: tuple[str, str] | None = None,
+           tables: tuple[str, ...] = (), drop: tuple[str, ...] = ()) -> dict:
+    """Write the summary's tables and its profile fragment (``fragment``: file name and
+    comment), drop bulky keys, and close the run."""
+    for name in tables:
+        rw.table(name, summary.pop(name))
+    for name in drop:
+        summary.pop(name, None)
+    summary["run_dir"] = str(rw.dir)
+    if fragment is not None and summary.get("profile_fragment"):
+        path = rw.fragment(fragment[0], fragment[1], summary["profile_fragment"])
+        summary["profile_fragment_file"] = str(path)
+    rw.finish(summary)
+    return summary
+
+
+def show(summary: dict, json_out: bool, report, plot_fn=None, provenance: dict | None = None):
+    """Plots (when asked), then JSON on stdout, or the report on stderr."""
+    run_dir = summary.get("run_dir")
+    if plot_fn is not None:
+        summary["plots"] = [str(p) for p in plot_fn(run_dir)]
+    if json_out:
+        render.emit_json(summary)
+        return
+    if provenance and provenance.get("stage_file"):
+        render.err.print(f"stage: {provenance['stage']} ({provenance['stage_source']} profile "
+                         f"{provenance['stage_file']})")
+    report(summary)
+    if run_dir:
+        extra = f"  plot: {summary['plots'][0]}" if summary.get("plots") else ""
+        render.err.print(f"run: {run_dir}{extra}")

@@ -1,0 +1,155 @@
+"""Stage profiles: what a stage is (mass, friction, pre-sliding, drive, sensor, limits, declared
+and undeclared effects), as closed pydantic models in SI units."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import Field, model_validator
+
+from nanopos_cli.config.quantities import (
+    Closed,
+    Damping,
+    Drift,
+    EmfConstant,
+    Force,
+    Fraction,
+    Frequency,
+    Inductance,
+    Length,
+    Mass,
+    PerLength,
+    Rate,
+    Resistance,
+    Stiffness,
+    Time,
+    TorqueConstant,
+    Velocity,
+    Voltage,
+    quantity,
+)
+
+
+class FrictionSpec(Closed):
+    static: Force = Field(gt=0)
+    coulomb: Force = Field(gt=0)
+    viscous: Damping = Field(ge=0)
+    stribeck_velocity: Velocity | None = Field(default=None, gt=0)
+    stribeck_exponent: float = Field(default=2.0, gt=0)
+
+
+class PreslidingSpec(Closed):
+    k1: Stiffness = Field(gt=0)
+    k2: Stiffness = Field(ge=0)
+    beta: PerLength = Field(gt=0)
+    n: float = Field(gt=0)
+    lambda_: Length = Field(alias="lambda", ge=0)
+    alpha: Rate = Field(ge=0)
+    damping: Damping = Field(ge=0)
+    slide_friction: Force = Field(gt=0)
+    slide_mass: Mass = Field(default=1.0, gt=0)
+    elements: int = Field(default=24, ge=4, le=400)
+
+
+class ScatterSpec(Closed):
+    macro: Fraction = Field(default=0.0, ge=0, lt=1)
+    micro: Fraction = Field(default=0.0, ge=0, lt=1)
+
+
+class DriveSpec(Closed):
+    resistance: Resistance = Field(gt=0)
+    inductance: Inductance = Field(ge=0)
+    torque_constant: TorqueConstant = Field(gt=0)
+    emf_constant: EmfConstant = Field(gt=0)
+    gear_ratio: float = Field(gt=0)
+    lead: Length = Field(gt=0)
+    efficiency: Fraction = Field(default=1.0, gt=0, le=1)
+    max_voltage: Voltage = Field(default=24.0, gt=0)
+
+
+class SensorSpec(Closed):
+    resolution: Length = Field(default=10e-9, ge=0)
+    noise_rms: Length = Field(default=3e-9, ge=0)
+    sample_rate: Frequency = Field(default=1000.0, gt=0)
+
+
+class LimitsSpec(Closed):
+    travel_min: Length
+    travel_max: Length
+    max_force: Force = Field(gt=0)
+    min_width: Time = Field(default=1e-3, gt=0)
+    max_width: Time = Field(default=2.0, gt=0)
+
+
+class PositionPeriodicSpec(Closed):
+    amplitude: Fraction = Field(gt=0, lt=1)
+    period: Length = Field(gt=0)
+    phase: float = 0.0
+
+
+class CoggingSpec(Closed):
+    amplitude: Force = Field(gt=0)
+    period: Length = Field(gt=0)
+    phase: float = 0.0
+
+
+class PreloadSpringSpec(Closed):
+    stiffness: Stiffness = Field(gt=0)
+    rest_position: Length = 0.0
+
+
+class BacklashSpec(Closed):
+    gap: Length = Field(gt=0)
+
+
+class StribeckRiseSpec(Closed):
+    extra: Force = Field(gt=0)
+    velocity: Velocity = Field(gt=0)
+
+
+class ThermalDriftSpec(Closed):
+    rate: Drift
+    time_constant: Time | None = Field(default=None, gt=0)
+
+
+class UndeclaredSpec(Closed):
+    position_periodic: PositionPeriodicSpec | None = None
+    cogging: CoggingSpec | None = None
+    preload_spring: PreloadSpringSpec | None = None
+    backlash: BacklashSpec | None = None
+    stribeck_rise: StribeckRiseSpec | None = None
+    thermal_drift: ThermalDriftSpec | None = None
+
+
+class PulseModelSpec(Closed):
+    """What a sweep (or identify) learned about single pulses; seeds the positioning controller."""
+    b: Annotated[float, quantity("acceleration")] = Field(gt=0)
+    b_scatter: Fraction = Field(default=0.0, ge=0)
+    amplitude: Force = Field(gt=0)
+    fit_max_width: Time | None = Field(default=None, gt=0)
+
+
+class StageProfile(Closed):
+    name: str = "inline"
+    description: str = ""
+    mass: Mass = Field(gt=0)
+    friction: FrictionSpec
+    presliding: PreslidingSpec | None = None
+    scatter: ScatterSpec = ScatterSpec()
+    drive: DriveSpec
+    sensor: SensorSpec = SensorSpec()
+    limits: LimitsSpec
+    # effects the simulator has and the model does not know (diagnose must find them) ...
+    undeclared: UndeclaredSpec = UndeclaredSpec()
+    # ... and effects that are part of the model: simulated, and used by the controllers
+    # (diagnose writes what it found here)
+    effects: UndeclaredSpec = UndeclaredSpec()
+    pulse_model: PulseModelSpec | None = None
+
+    @model_validator(mode="after")
+    def _effects_once(self):
+        both = [k for k in UndeclaredSpec.model_fields
+                if getattr(self.undeclared, k) is not None and getattr(self.effects, k) is not None]
+        if both:
+            raise ValueError(f"{both[0]} is both declared (effects) and undeclared; keep one")
+        return self

@@ -1,0 +1,43 @@
+"""Quantities with units in YAML: pydantic types that parse "10um", "200 ms" once, to SI floats,
+and the closed base model every spec and profile derives from (unknown keys are errors)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict
+
+from nanopos_cli.errors import UnitError
+from nanopos_cli.units import parse
+
+
+def quantity(dimension: str):
+    def conv(v: Any) -> float:
+        try:
+            return parse(v, dimension)
+        except UnitError as exc:
+            raise ValueError(str(exc)) from exc
+    return BeforeValidator(conv)
+
+
+Length = Annotated[float, quantity("length")]
+Time = Annotated[float, quantity("time")]
+Force = Annotated[float, quantity("force")]
+Mass = Annotated[float, quantity("mass")]
+Stiffness = Annotated[float, quantity("stiffness")]
+Damping = Annotated[float, quantity("damping")]
+Rate = Annotated[float, quantity("rate")]
+PerLength = Annotated[float, quantity("per_length")]
+Voltage = Annotated[float, quantity("voltage")]
+Resistance = Annotated[float, quantity("resistance")]
+Inductance = Annotated[float, quantity("inductance")]
+TorqueConstant = Annotated[float, quantity("torque_constant")]
+EmfConstant = Annotated[float, quantity("emf_constant")]
+Frequency = Annotated[float, quantity("frequency")]
+Velocity = Annotated[float, quantity("velocity")]
+Drift = Annotated[float, quantity("velocity_drift")]
+Fraction = Annotated[float, quantity("dimensionless")]
+
+
+class Closed(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)

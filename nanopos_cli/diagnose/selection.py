@@ -1,0 +1,107 @@
+"""What every diagnosis shares: least squares, interleaved blocked cross-validation (honest
+under coloured noise: folds are contiguous segments, not samples), BIC, and forward selection of
+candidate effects that must each lower the held-out error."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def lstsq(X, y):
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return beta
+
+
+def _blocks(n, k=5, per_fold=5):
+    """K folds, each made of ``per_fold`` contiguous segments spread over the record (segment
+    i goes to fold i mod K).  Contiguous, so the residual's correlation does not leak into
+    the held-out error; spread, so no fold holds one kind of motion alone (a fold of nothing
+    but the fast moves would leave the mass undetermined by the others)."""
+    edges = np.linspace(0, n, k * per_fold + 1).astype(int)
+    segs = [np.arange(edges[i], edges[i + 1]) for i in range(k * per_fold)]
+    return [np.concatenate(segs[f::k]) for f in range(k)]
+
+
+def _refine(cand, s, X, y, shape, rss, Xc, span):
+    """Polish a shape parameter found on a grid: bounded scalar search of the training RSS in
+    log(shape) within a grid step either side."""
+    from scipy.optimize import minimize_scalar
+
+    def f(logp):
+        Xt = np.column_stack([X, cand.columns(s, float(np.exp(logp)))])
+        return float(np.sum((y - Xt @ lstsq(Xt, y)) ** 2))
+    lo, hi = math.log(shape / span), math.log(shape * span)
+    r = minimize_scalar(f, bounds=(lo, hi), method="bounded",
+                        options={"xatol": 1e-4, "maxiter": 30})
+    if r.fun < rss:
+        shape = float(np.exp(r.x))
+        return r.fun, shape, np.column_stack([X, cand.columns(s, shape)])
+    return rss, shape, Xc
+
+
+def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
+                   floor=0.0):
+    """Forward stepwise selection (the rule in the module docstring).  ``data`` is what the
+    candidates read (their ``shapes(data, residual, hints)`` and ``columns(data, shape)``).
+    Returns the final design, the chosen [(candidate, shape, cv_before, cv_after, bic_before,
+    bic_after)], the best rejected candidate (or None) and the final held-out RMS.  A residual
+    already at ``floor`` (the numbers' own precision) has nothing left to explain."""
+    chosen: list[tuple] = []
+    X = X0
+    r0 = y - X0 @ lstsq(X0, y)
+    cur_cv, cur_bic = cv_rms(X0, y, folds), bic(float(r0 @ r0), len(y), X0.shape[1])
+    resid, rejected = r0, None
+    remaining = list(library)
+    while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
+        # each candidate's shape by the training fit (RSS), then all scored held out
+        scored = []
+        for cand in remaining:
+            best = None
+            for shape in cand.shapes(data, resid, hints):
+                Xc = np.column_stack([X, cand.columns(data, shape)])
+                rss = float(np.sum((y - Xc @ lstsq(Xc, y)) ** 2))
+                if best is None or rss < best[0]:
+                    best = (rss, shape, Xc)
+            if best is None:
+                continue
+            rss, shape, Xc = best
+            if shape is not None and cand.refine_span > 1:
+                rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
+            scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))
+        if not scored:
+            break
+        scored.sort(key=lambda x: x[0])
+        cv_new, bic_new, cand, shape, Xc = scored[0]
+        if not (cv_new < cur_cv * (1 - min_gain) and bic_new < cur_bic):
+            # the best of the rest, for the report: what fell below the bar, and by how much
+            beta = lstsq(Xc, y)
+            rejected = {"name": cand.name,
+                        "params": cand.params(beta[X.shape[1]:], np.eye(cand.n_params), shape,
+                                              dict(zip(base_names, map(float, beta))))[0],
+                        "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
+            break
+        chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
+        X, cur_cv, cur_bic = Xc, cv_new, bic_new
+        resid = y - X @ lstsq(X, y)
+        remaining = [c for c in remaining if c is not cand]
+    return X, chosen, rejected, cur_cv
+
+
+def cv_rms(X, y, k=5) -> float:
+    n = len(y)
+    sse, m = 0.0, 0
+    mask = np.ones(n, bool)
+    for test in _blocks(n, k):
+        mask[:] = True
+        mask[test] = False
+        b = lstsq(X[mask], y[mask])
+        e = y[test] - X[test] @ b
+        sse += float(e @ e)
+        m += len(test)
+    return math.sqrt(sse / m)
+
+
+def bic(rss: float, n: int, k: int) -> float:
+    return n * math.log(rss / n) + k * math.log(n)

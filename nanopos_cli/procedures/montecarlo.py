@@ -1,0 +1,89 @@
+"""Positioning over many seeds (and controllers) in parallel, and its statistics."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import PositionSpec
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.procedures.frames import Progress, Sink, noop
+from nanopos_cli.procedures.parallel import parallel_map
+from nanopos_cli.procedures.position import model_of, plan_position, run_position
+
+
+def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
+                  controller: str | None = None, sink: Sink = noop,
+                  progress: Progress = noop) -> dict:
+    plan = plan_position(spec, model_of(spec, profile), controller)
+    stage = open_stage(profile, spec.backend, seed, start_m=plan.start_m)
+    wall = time.perf_counter()
+    out = run_position(plan, stage, sink, progress)
+    out["seed"] = seed
+    out["wall_s"] = time.perf_counter() - wall
+    return out
+
+
+def _mc_worker(args, _tick=None):
+    spec, profile, seed, controller = args
+    return position_once(spec, profile, seed, controller)
+
+
+def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str],
+                runs: int, seed0: int, workers: int | None = None,
+                progress: Progress = noop) -> list[dict]:
+    """Seeded runs of each controller on the same seeds, in parallel over the cores; results
+    ordered by controller, then seed."""
+    model = model_of(spec, profile)
+    if spec.model is not None:                        # read once, not in every run
+        spec = spec.model_copy(update={"model": model})
+    for c in controllers:
+        plan_position(spec, model, c)                 # refuse bad plans before anything runs
+    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)]
+    done = 0
+
+    def finished(_i, _r):
+        nonlocal done
+        done += 1
+        progress({"done": done, "total": len(jobs)})
+
+    return parallel_map(_mc_worker, jobs, workers, on_result=finished)
+
+
+def mc_statistics(results: list[dict]) -> dict:
+    out = {}
+    for c in dict.fromkeys(r["controller"] for r in results):
+        rs = [r for r in results if r["controller"] == c]
+        err = np.array([abs(r.get("final_error_true_m", r["final_error_m"])) for r in rs])
+        pulses = np.array([r["pulses"] for r in rs], dtype=float)
+        settle = np.array([r["settle_time_s"] for r in rs])
+        out[c] = {
+            "runs": len(rs),
+            "success_rate_10nm": float(np.mean(err <= 10e-9)),
+            "success_rate_20nm": float(np.mean(err <= 20e-9)),
+            "error_p50_m": float(np.percentile(err, 50)),
+            "error_p95_m": float(np.percentile(err, 95)),
+            "error_max_m": float(err.max()),
+            "pulses_median": float(np.median(pulses)),
+            "pulses_p95": float(np.percentile(pulses, 95)),
+            "settle_time_median_s": float(np.median(settle)),
+            "settle_time_p95_s": float(np.percentile(settle, 95)),
+            "stop_reasons": {k: int(sum(1 for r in rs if r["stop_reason"] == k))
+                             for k in sorted({r["stop_reason"] for r in rs})},
+        }
+    return out
+
+
+def run_study(spec: PositionSpec, profile: StageProfile, controllers: list[str],
+              workers: int | None = None, progress: Progress = noop) -> tuple[list[dict], dict]:
+    """``spec.runs`` seeded runs of each controller: every run's figures, and the summary
+    (statistics per controller, also under ``controllers``)."""
+    t0 = time.perf_counter()
+    results = monte_carlo(spec, profile, controllers, spec.runs, spec.seed, workers, progress)
+    stats = mc_statistics(results)
+    summary = {"target_m": spec.target, "runs": spec.runs, "seed0": spec.seed,
+               "controllers": stats, "wall_s": time.perf_counter() - t0}
+    summary.update(stats)
+    return results, summary

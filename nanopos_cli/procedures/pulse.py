@@ -1,0 +1,49 @@
+"""One force pulse from rest, beside the closed forms of eqs. (2) and (3)."""
+
+from __future__ import annotations
+
+from nanopos_cli.backends.base import Settle, Stage
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.experiments import PulseSpec
+from nanopos_cli.config.loading import force_value
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.physics import pulse as closed
+from nanopos_cli.procedures.frames import Sink, frame_of, noop
+
+
+def plan_pulse(spec: PulseSpec, profile: StageProfile) -> dict:
+    """The pulse, refused before anything moves: amplitude and width against the limits."""
+    from nanopos_cli.config.params import limits_of
+    amp = force_value(spec.amplitude, profile)
+    lim = limits_of(profile)
+    lim.check_force(amp, "pulse amplitude")
+    lim.check_width(spec.width)
+    return {"amplitude_N": amp, "width_s": spec.width}
+
+
+def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = noop,
+              stage: Stage | None = None) -> dict:
+    amp = force_value(spec.amplitude, profile)
+    stage = stage or open_stage(profile, spec.backend, spec.seed)
+    stage.limits.check_force(amp, "pulse amplitude")
+    stage.limits.check_width(spec.width)
+    true0 = stage.true_position()
+    op = stage.pulse(amp, spec.width, Settle(window_s=1.0, tol_m=2e-9,
+                                             timeout_s=spec.settle_timeout))
+    sink(frame_of(op, phase="pulse"))
+    M, f = profile.mass, profile.friction
+    eq2 = closed.eq2_displacement(amp, spec.width, M, f.coulomb)
+    eq3 = closed.eq3_displacement(amp, spec.width, M, f.coulomb, f.viscous)
+    out = {
+        "width_s": spec.width, "amplitude_N": amp,
+        "displacement_m": op.displacement_m,
+        "eq2_m": eq2, "eq3_m": eq3,
+        "diff_from_eq3": op.displacement_m / eq3 - 1.0 if eq3 else None,
+        "rested": op.rested,
+        "settle_time_s": float(op.samples["time_s"][-1]) if len(op.samples["time_s"]) else 0.0,
+        "stage": profile.name,
+    }
+    tp = stage.true_position()
+    if tp is not None:
+        out["displacement_true_m"] = tp - true0
+    return out

@@ -1,0 +1,98 @@
+"""Reference trajectories and recorded motion logs (for identification and diagnosis).
+
+``emps_reference``: the shape of the EMPS excitation (0 to 0.24 m and back, velocity plateaus
+of 0.042, 0.083 and 0.125 m/s, smooth accelerations).  ``record_motion`` runs a reference on a
+stage with the device's cascaded P-P loop and returns the log: time_s, position_m, force_N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config.params import limits_of
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.procedures.frames import Sink, frame_of, noop
+
+
+def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
+                   speeds=(0.042, 0.083, 0.125), accel: float = 1.0, dwell_s: float = 0.3,
+                   repeats: int = 1, hold_s: float = 0.0) -> np.ndarray:
+    """Back-and-forth moves over span_m at each plateau speed, trapezoidal velocity; then an
+    optional hold at the start position."""
+    dt = 1.0 / rate_Hz
+    v_profile = []
+    for _ in range(repeats):
+        for vmax in speeds:
+            for direction in (1.0, -1.0):
+                t_acc = vmax / accel
+                d_acc = 0.5 * accel * t_acc ** 2
+                t_flat = max(span_m - 2 * d_acc, 0.0) / vmax
+                n_acc, n_flat = int(round(t_acc / dt)), int(round(t_flat / dt))
+                ramp = np.linspace(0, vmax, n_acc, endpoint=False)
+                seg = np.concatenate([ramp, np.full(n_flat, vmax), ramp[::-1],
+                                      np.zeros(int(round(dwell_s / dt)))])
+                v_profile.append(direction * seg)
+    v = np.concatenate([np.zeros(int(round(dwell_s / dt)))] + v_profile)
+    x = np.cumsum(v) * dt
+    # correct the small drift of the discrete integration so every cycle returns to zero
+    x = x - np.linspace(0, x[-1], len(x))
+    return np.concatenate([x, np.full(int(round(hold_s / dt)), x[-1])])
+
+
+def reference_of(spec) -> np.ndarray:
+    """The sampled reference of a TrackSpec's excitation."""
+    e = spec.excitation
+    return e.start + emps_reference(spec.rate, e.span, tuple(e.speeds), e.acceleration, e.dwell,
+                                    e.repeats, e.hold)
+
+
+def plan_track(spec, profile: StageProfile) -> dict:
+    """The excitation of a TrackSpec, refused before anything moves: travel and force."""
+    ref = reference_of(spec)
+    lim = limits_of(profile)
+    max_force = spec.max_force if spec.max_force is not None else profile.limits.max_force
+    lim.check_position(float(ref.min()), "excitation minimum")
+    lim.check_position(float(ref.max()), "excitation maximum")
+    lim.check_force(max_force, "max_force")
+    return {"reference_m": ref, "max_force_N": max_force, "start_m": float(ref[0]),
+            "duration_s": len(ref) / spec.rate}
+
+
+def track(stage, reference: np.ndarray, rate_Hz: float, kp_per_s: float,
+          kv_N_per_m_per_s: float, max_force_N: float, sink: Sink = noop) -> dict:
+    """Follow ``reference`` on ``stage`` with the device's P-P loop; the motion log goes to
+    ``sink`` (with the reference beside it) and is returned with the summary figures."""
+    op = stage.track(reference, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
+    smp = op.samples
+    n = len(smp["time_s"])
+    frame = frame_of(op, phase="track")
+    frame["reference_m"] = reference[:n]
+    sink(frame)
+    f = np.asarray(smp["force_N"])
+    summary = {"samples": n, "duration_s": float(smp["time_s"][-1] - smp["time_s"][0]),
+               "tracking_error_rms_m": float(np.sqrt(np.mean((reference[:n] - smp["position_m"])
+                                                             ** 2))),
+               "peak_force_N": float(np.max(np.abs(f))),
+               "saturated_fraction": float(np.mean(np.abs(f) >= max_force_N * (1 - 1e-9)))}
+    return {"summary": summary, "log": {"time_s": smp["time_s"] - smp["time_s"][0],
+                                        "position_m": smp["position_m"], "force_N": f,
+                                        "reference_m": reference[:n]}}
+
+
+def run_track(spec, profile: StageProfile, plan: dict, stage=None, sink: Sink = noop) -> dict:
+    """The track experiment of a TrackSpec: its excitation on ``stage`` (opened at the
+    excitation's start when not given)."""
+    stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"])
+    return track(stage, plan["reference_m"], spec.rate, spec.kp, spec.kv, plan["max_force_N"],
+                 sink)["summary"]
+
+
+def record_motion(profile: StageProfile, reference: np.ndarray, seed: int = 0,
+                  rate_Hz: float = 1000.0, kp_per_s: float = 160.18,
+                  kv_N_per_m_per_s: float = 243.45 * 35.15065, max_force_N: float | None = None,
+                  backend: str = "sim") -> dict:
+    """Track the reference (EMPS's loop gains by default) and return the motion log."""
+    stage = open_stage(profile, backend, seed, start_m=float(reference[0]))
+    return track(stage, reference, rate_Hz, kp_per_s, kv_N_per_m_per_s,
+                 max_force_N if max_force_N is not None else profile.limits.max_force)["log"]

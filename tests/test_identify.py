@@ -57,18 +57,26 @@ def test_identify_experiment_on_paper_stage(paper):
     assert p["static_friction_N"] == pytest.approx(274.0, rel=0.03)
     assert p["coulomb_friction_N"] == pytest.approx(152.0, rel=0.03)
     assert p["viscous_Ns_per_m"] == pytest.approx(967167.0, rel=0.03)
-    # the truth, straight from the simulator (not through the estimator's fit): the relative
-    # spread across positions of the friction multiplier the steps ran with
+    # the truth, straight from the simulator (not through the estimator's fit): the Coulomb
+    # friction each position's steps ran with, the profile's value times the multiplier
     per_position = {}
     for step in r["steps"]:
         if step["steady"]:
             per_position.setdefault(step["position_index"], []).append(
                 step["friction_factor_true"])
-    ff = np.array([np.mean(v) for v in per_position.values()])
-    assert len(ff) == spec.positions
-    truth = float(np.std(ff, ddof=1) / np.mean(ff))
+    truth_i = np.array([152.0 * np.mean(per_position[i]) for i in sorted(per_position)])
+    est_i = np.array([np.mean([row[k] for k in ("coulomb_pos_N", "coulomb_neg_N") if k in row])
+                      for row in r["per_position"]])
+    assert len(truth_i) == len(est_i) == spec.positions
+    err = est_i / truth_i - 1
+    assert np.max(np.abs(err)) <= 0.03                  # each position's friction within 3 %
+    # the reported scatter is that of the per-position estimates: the friction's own scatter
+    # plus the estimation error, independent of each other
+    truth = float(np.std(truth_i, ddof=1) / np.mean(truth_i))
+    expected = float(np.hypot(truth, np.std(err, ddof=1)))
     est = r["scatter"]["coulomb_friction_N"]["relative_sd"]
-    assert est == pytest.approx(truth, rel=0.20)
+    assert est > truth
+    assert est == pytest.approx(expected, rel=0.20)
     for k in ("static_friction_N", "coulomb_friction_N", "viscous_Ns_per_m"):
         lo, hi = r["intervals"][k]
         assert lo < p[k] < hi

@@ -1,12 +1,16 @@
 """Every exception nanopos raises on purpose, in one tree.
 
-    NanoposError                 base: the CLI prints str(exc) on one line, exits 2
+    NanoposError                 base: the CLI prints str(exc) on one line and exits 2 for
+                                 input errors, 1 for BackendError (a runtime failure)
     ├── UnitError                a quantity string that cannot be read ("10 furlongs")
     ├── SpecError                a spec or profile file that is malformed or invalid;
     │                            carries file, line and field
     ├── LimitError               a target beyond travel or a force beyond limits,
     │                            refused before anything moves
-    └── DataError                a measured file that cannot be used (columns, NaN, units)
+    ├── DataError                a measured file that cannot be used (columns, NaN, units)
+    └── BackendError             the stage cannot be reached or does not answer as it must
+        ├── ProtocolError        a frame that does not parse (framing, checksum, fields)
+        └── StageFault           the device stopped on a fault (its flags say which)
 
 Foreign exceptions (yaml, pydantic, serial, OSError) are mapped at the boundary with
 ``raise ... from exc``.
@@ -43,4 +47,16 @@ class LimitError(NanoposError):
 
 
 class DataError(NanoposError):
+    pass
+
+
+class BackendError(NanoposError):
+    """A runtime failure of the stage connection: exit code 1, not 2."""
+
+
+class ProtocolError(BackendError):
+    pass
+
+
+class StageFault(BackendError):
     pass

@@ -14,7 +14,7 @@ from clirun import nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
-            "diagnose", "paper", "bench", "plot"]
+            "diagnose", "paper", "bench", "plot", "emulate"]
 
 
 def _tracked(folder: str, pattern: str) -> list[Path]:

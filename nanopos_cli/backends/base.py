@@ -2,8 +2,14 @@
 
 Subclass contract (scipy OdeSolver style): public methods validate arguments against the
 stage's limits and record; the subclass implements the ``_impl`` methods and nothing else.
+What a device must do for each operation (the rest criterion, the reasons an operation ends
+with, the flags, the capture, the stage-time bound the host's timeouts follow, the confirmed
+stop) is docs/protocol.md; the simulator (sim.py) and the serial stage (serial_stage.py)
+implement it, and the emulator (emulator.py) puts the first behind the protocol for the second.
 Every operation returns an ``OpResult`` whose samples are plain numpy arrays with unit-suffixed
-names.  Times are the stage's own clock (virtual in the simulator: it never sleeps).
+names (SAMPLE_COLUMNS; a simulator adds position_true_m).  Times are the stage's own clock
+(virtual in the simulator: it never sleeps).  ``truth()`` and ``true_position()`` are the
+simulator channel: empty on a real stage.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.config.limits import Limits
-from nanopos_cli.errors import LimitError
+from nanopos_cli.errors import BackendError, LimitError
 
 
 @dataclass(frozen=True)
@@ -26,17 +32,44 @@ class Settle:
     timeout_s: float = 30.0
 
 
+REASONS = ("rested", "done", "timeout", "limit", "fault", "aborted")
+# device flags, as in every reply of the serial protocol (docs/protocol.md)
+FLAGS = {"WL": "travel limit reached", "FO": "overcurrent", "FS": "drive saturated",
+         "FW": "watchdog: the host went silent", "FF": "device fault", "NI": "interrupted"}
+SAMPLE_COLUMNS = ("time_s", "position_m", "force_N", "current_A", "voltage_V")
+
+
 @dataclass
 class OpResult:
+    """How an operation ended.  ``reason``: rested (rest criterion met), done (a timed
+    operation ran its duration), timeout (no rest within the timeout), limit (a soft limit
+    stopped the drive), fault (the device stopped on a fault), aborted (stopped by the host or
+    the watchdog).  ``flags``: the device's flags at the end (FLAGS).  ``samples``: the
+    device's capture, columns SAMPLE_COLUMNS (a simulator adds position_true_m)."""
     samples: dict[str, np.ndarray]
     rested: bool = True
     start_position_m: float = float("nan")
     end_position_m: float = float("nan")
     info: dict = field(default_factory=dict)
+    reason: str = ""
+    flags: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if not self.reason:
+            self.reason = "rested" if self.rested else "timeout"
 
     @property
     def displacement_m(self) -> float:
         return self.end_position_m - self.start_position_m
+
+
+@dataclass(frozen=True)
+class StopResult:
+    """A confirmed stop: the drive is off (force_N is what the device applies now, 0), the
+    stage is at rest (or not, within the device's stop timeout) at position_m."""
+    force_N: float
+    rested: bool
+    position_m: float
 
 
 class Stage(ABC):
@@ -122,6 +155,16 @@ class Stage(ABC):
         self.limits.check_force(max_force_N, "tracking force limit")
         return self._track_impl(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
 
+    def track_excitation(self, excitation, rate_Hz: float, kp_per_s: float,
+                         kv_N_per_m_per_s: float, max_force_N: float) -> OpResult:
+        """Follow an excitation given by its parameters (start, span, speeds, acceleration,
+        dwell, repeats, hold: config ExcitationSpec); a device generates the samples itself."""
+        from nanopos_cli.physics.excitation import emps_reference
+        e = excitation
+        ref = e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration,
+                                       e.dwell, e.repeats, e.hold)
+        return self.track(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
+
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
         raise NotImplementedError(f"{type(self).__name__} cannot track a reference")
 
@@ -133,9 +176,9 @@ class Stage(ABC):
         """No drive; wait until the stage rests."""
         return self._settle_impl(settle)
 
-    def stop(self) -> None:
-        """Remove the drive at once."""
-        self._stop_impl()
+    def stop(self) -> "StopResult":
+        """Remove the drive at once and confirm: the stage at rest, and where."""
+        return self._stop_impl()
 
     # ---- subclass contract -------------------------------------------------------
     @abstractmethod
@@ -160,16 +203,23 @@ class Stage(ABC):
     def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult: ...
 
     @abstractmethod
-    def _stop_impl(self) -> None: ...
+    def _stop_impl(self) -> "StopResult": ...
 
     def close(self) -> None:
+        """Stop the stage (confirmed) and release it; every exit path of a run calls this."""
         self.stop()
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, etype, exc, tb):
+        try:
+            self.close()
+        except BackendError:
+            if etype is None:
+                raise
+            # already failing: that failure is the one to report (the stop could not be
+            # confirmed either; the device's watchdog stops the drive)
 
 
 class LoadRig(ABC):
@@ -200,3 +250,6 @@ class LoadRig(ABC):
 
     def truth(self) -> dict | None:
         return None
+
+    def close(self) -> None:
+        """Release the rig (a serial one closes its port)."""

@@ -7,15 +7,20 @@ to far below the resolution at these speeds).  Samples are recorded in blocks of
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import OpResult, Settle, Stage
+from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.motor import DriveParams, Motor
 from nanopos_cli.physics.plant import Plant, PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
+
+RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
+STOP_TIMEOUT_S = 2.0      # a stop waits at most this long (stage time) for the slide to stick
 
 
 class _Recorder:
@@ -49,6 +54,10 @@ class SimStage(Stage):
         self.seed = seed
         self.name = name
         self._force = 0.0
+        # an emulated device aborts an operation at this stage time (the host's stop or the
+        # watchdog); the operation then ends with reason "aborted" and the drive off
+        self.deadline_s = math.inf
+        self._aborted = False
 
     @property
     def identity(self) -> dict:
@@ -84,6 +93,9 @@ class SimStage(Stage):
         rested = False
         last_mean = float("nan")
         while t_end - plant.t > 1e-12:
+            if plant.t >= self.deadline_s:
+                self._abort()
+                break
             t_tick = min(t_end, plant.t + tick_s)
             while t_tick - plant.t > 1e-12:
                 dt = t_tick - plant.t
@@ -115,25 +127,39 @@ class SimStage(Stage):
         x = self.plant.xs
         lim = self.limits
         if x < lim.travel_min_m or x > lim.travel_max_m:
-            self._stop_impl()
+            self._drive_off()
             raise LimitError(f"stage reached the travel limit at {x * 1e3:.6g} mm; drive stopped")
 
     # ---- operations -----------------------------------------------------------------
+    def _abort(self) -> None:
+        self._aborted = True
+        self._drive_off()
+
+    def _reason(self, rested: bool | None) -> str:
+        if self._aborted:
+            return "aborted"
+        return "done" if rested is None else ("rested" if rested else "timeout")
+
+    def _start_op(self) -> _Recorder:
+        self._aborted = False
+        return _Recorder()
+
     def _pulse_impl(self, force_N, width_s, settle) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         x0 = self._read_position_impl(20)
         self._advance(width_s, force_N, None, rec, tick_s=min(5e-3, width_s))
         self._force = 0.0
         self.motor.force_mode(0.0, self.plant.v)
-        rested = True
-        if settle is not None:
+        rested = None
+        if settle is not None and not self._aborted:
             rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.2,
                                       settle=settle)
         x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), rested, x0, x1, {"force_N": force_N, "width_s": width_s})
+        return OpResult(rec.arrays(), rested is not False, x0, x1,
+                        {"force_N": force_N, "width_s": width_s}, self._reason(rested))
 
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         plant, motor = self.plant, self.motor
         x0 = self._read_position_impl(20)
         dt = 1.0 / rate_Hz
@@ -145,6 +171,9 @@ class SimStage(Stage):
         record_every = max(1, int(round(0.01 / dt)))
         k = 0
         while plant.t < t_end:
+            if plant.t >= self.deadline_s:
+                self._abort()
+                break
             xm = self.sensor.scalar(plant.xs, plant.t)
             f = max(-max_force, min(max_force, gain * (target_m - xm)))
             motor.force_mode(f, plant.v)
@@ -167,26 +196,27 @@ class SimStage(Stage):
                     settle.tol_m + 8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m:
                 rested = True
                 break
-        self._stop_impl()
+        self._drive_off()
         x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), rested, x0, x1, {"target_m": target_m})
+        return OpResult(rec.arrays(), rested, x0, x1, {"target_m": target_m},
+                        self._reason(rested))
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         x0 = self._read_position_impl(20)
         self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
         x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), True, x0, x1)
+        return OpResult(rec.arrays(), True, x0, x1, reason=self._reason(None))
 
     def _settle_impl(self, settle) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         x0 = self._read_position_impl(20)
         rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.2, settle=settle)
         x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), rested, x0, x1)
+        return OpResult(rec.arrays(), rested, x0, x1, reason=self._reason(rested))
 
     def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         plant, motor = self.plant, self.motor
         x0 = self._read_position_impl(20)
         dt = 1e-3                      # the device updates the force every ms
@@ -195,6 +225,9 @@ class SimStage(Stage):
         k = 0
         every = max(1, int(round(record_dt_s / dt)))
         while abs(f) < max_force:
+            if plant.t >= self.deadline_s:
+                self._abort()
+                break
             f = min(max_force, abs(f) + abs(rate) * dt) * (1 if rate > 0 else -1)
             motor.force_mode(f, plant.v)
             plant.advance(f, dt)
@@ -206,18 +239,24 @@ class SimStage(Stage):
             if (xm - x0) * (1 if rate > 0 else -1) >= motion_tol:
                 broke = f
                 break
-        self._stop_impl()
-        self._advance(2.0, 0.0, None, rec, tick_s=0.05)     # let it stop
+        aborted = self._aborted
+        self._drive_off()
+        self._advance(RAMP_COAST_S, 0.0, None, rec, tick_s=0.05)     # let it stop
+        self._aborted = self._aborted or aborted
         x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke})
+        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke},
+                        self._reason(None))
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
-        rec = _Recorder()
+        rec = self._start_op()
         plant, motor = self.plant, self.motor
         dt = 1.0 / rate_Hz
         x0 = self._read_position_impl(1)
         x_prev = self.sensor.scalar(plant.xs, plant.t)
         for r in ref:
+            if plant.t >= self.deadline_s:
+                self._abort()
+                break
             xm = self.sensor.scalar(plant.xs, plant.t)
             v_est = (xm - x_prev) / dt
             x_prev = xm
@@ -226,14 +265,24 @@ class SimStage(Stage):
             rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
             plant.advance(f, dt)
             self._check_travel()
-        self._stop_impl()
-        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1))
+        self._drive_off()
+        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1),
+                        reason=self._reason(None))
 
     def truth(self) -> dict:
         p = self.plant
         return {"friction_factor": p.friction_factor(p.x, p.t),
                 "micro_factor": p.var.micro(p.xs, p.t), "position_m": p.xs}
 
-    def _stop_impl(self) -> None:
+    def _drive_off(self) -> None:
         self._force = 0.0
         self.motor.force_mode(0.0, self.plant.v)
+
+    def _stop_impl(self) -> StopResult:
+        """Drive off; if the slide still slides, let it come to a stop (at most
+        STOP_TIMEOUT_S of stage time); then report where it is."""
+        self._drive_off()
+        t_end = self.plant.t + STOP_TIMEOUT_S
+        while self.plant.mode != "stick" and self.plant.t < t_end:
+            self.plant.step(0.0, 1e-3)
+        return StopResult(self._force, self.plant.mode == "stick", self.plant.xs)

@@ -132,11 +132,16 @@ def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the
 def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
           sweep: bool = typer.Option(False, "--sweep", help="Also time a 50 x 15 sweep in both "
                                                             "directions on the paper stage."),
+          serial: bool = typer.Option(True, "--serial/--no-serial",
+                                      help="Also time the serial path over a pseudo-terminal "
+                                           "(round trips per second, positioning overhead)."),
           json_out: o.Json = False):
-    from nanopos_cli.procedures.bench import run_bench, sweep_timing
+    from nanopos_cli.procedures.bench import run_bench, serial_timing, sweep_timing
     r = run_bench(o.at_least(repeats, 1, "--repeats"))
     if sweep:
         r.update(sweep_timing())
+    if serial:
+        r.update(serial_timing())
     if json_out:
         return render.emit_json(r)
     render.bench_report(r)

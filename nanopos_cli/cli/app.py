@@ -9,14 +9,15 @@ import sys
 import typer
 
 from nanopos_cli import __version__
-from nanopos_cli.cli import analysis, experiments
-from nanopos_cli.errors import NanoposError
+from nanopos_cli.cli import analysis, emulate, experiments
+from nanopos_cli.errors import BackendError, NanoposError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode="markdown",
                   help="nanopos: nanometre positioning of friction-limited stages.\n\n"
                        "Example: `nanopos position --target 10um`")
 
+EXIT_RUNTIME = 1        # the stage failed: a fault, a lost connection (stopped first)
 EXIT_INPUT = 2          # usage and input errors: nothing moved, nothing written
 EXIT_INTERRUPTED = 130  # Ctrl-C: the run directory keeps what was measured
 
@@ -47,7 +48,7 @@ def _interruptible(fn):
     return command
 
 
-for group in (experiments.app, analysis.app):
+for group in (experiments.app, analysis.app, emulate.app):
     for command in group.registered_commands:
         command.callback = _interruptible(command.callback)
         app.registered_commands.append(command)
@@ -55,9 +56,14 @@ for group in (experiments.app, analysis.app):
 
 def main() -> None:
     """Run the CLI: exit 0 on success, 2 for bad input (one line on stderr, nothing written),
-    130 on Ctrl-C (the run directory keeps what was measured, marked interrupted)."""
+    1 when the stage fails (one line; the stage was stopped), 130 on Ctrl-C (the stage
+    stopped, the run directory keeps what was measured, marked interrupted)."""
     try:
         app()
+    except BackendError as exc:
+        from nanopos_cli.cli.render import error_line
+        error_line(str(exc))
+        sys.exit(EXIT_RUNTIME)
     except NanoposError as exc:
         from nanopos_cli.cli.render import error_line
         error_line(str(exc))

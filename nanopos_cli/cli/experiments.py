@@ -3,6 +3,7 @@ its options, plans (refused before anything moves or is written), runs one proce
 
 from __future__ import annotations
 
+from contextlib import closing
 from pathlib import Path
 from typing import Optional
 
@@ -10,7 +11,7 @@ import typer
 
 from nanopos_cli.cli import options as o
 from nanopos_cli.cli import render
-from nanopos_cli.cli.output import finish, recording, show
+from nanopos_cli.cli.output import finish, recording, show, show_plan
 from nanopos_cli.errors import SpecError
 
 app = typer.Typer()
@@ -35,16 +36,18 @@ def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200
               None, help='Amplitude: a force ("342.5N") or a multiple of F_s ("1.25Fs").'),
           spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, out: o.Out = None,
-          plot: PLOT_PULSE = None, json_out: o.Json = False):
+          plot: PLOT_PULSE = None, dry_run: o.DryRun = False, json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.pulse import plan_pulse, run_pulse
     prep = o.prepare("pulse", spec_path, stage, seed, backend, out, plot,
                      width=(o.quantity(width, "time", "--width"), "--width"),
                      amplitude=(amplitude, "--amplitude"))
     spec, profile = prep.spec, prep.profile
-    plan_pulse(spec, profile)
-    st = open_stage(profile, spec.backend, spec.seed)
-    with recording("pulse", prep, st.identity) as rw:
+    plan = plan_pulse(spec, profile)             # refused here, before anything moves
+    if dry_run:
+        return show_plan(plan, json_out)
+    with open_stage(profile, spec.backend, spec.seed) as st, \
+            recording("pulse", prep, st.identity) as rw:
         summary = finish(rw, run_pulse(spec, profile, rw.append, st))
     show(summary, json_out, render.pulse_report, _plot(spec.output.plot, "plot_pulse"),
          prep.provenance)
@@ -65,7 +68,8 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
              spec_path: o.Spec = None, stage: o.Stage = None,
              seed: Optional[int] = typer.Option(None, help="Seed (first seed with --runs)."),
              backend: o.Backend = None, workers: o.Workers = None, out: o.Out = None,
-             plot: PLOT_POSITION = None, json_out: o.Json = False):
+             plot: PLOT_POSITION = None, dry_run: o.DryRun = False,
+             json_out: o.Json = False):
     from nanopos_cli.config.loading import load_profile
     from nanopos_cli.procedures.position import model_of, plan_position
     controllers = ["adaptive", "p", "fixed-pulse"] if controller == "all" else None
@@ -80,6 +84,8 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
     controllers = controllers or [spec.controller]
     model_profile = model_of(spec, profile)
     plans = [plan_position(spec, model_profile, c) for c in controllers]   # refused here
+    if dry_run:
+        return show_plan({c: p for c, p in zip(controllers, plans)}, json_out)
     resolved = {"controllers": controllers}
     if spec.model is not None:
         resolved["model_profile"] = model_profile.model_dump(mode="json", by_alias=True)
@@ -94,8 +100,8 @@ def _position_once(prep, plan, resolved, json_out):
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.position import run_position
     spec = prep.spec
-    st = open_stage(prep.profile, spec.backend, spec.seed, start_m=plan.start_m)
-    with recording("position", prep, st.identity, **resolved) as rw:
+    with open_stage(prep.profile, spec.backend, spec.seed, start_m=plan.start_m) as st, \
+            recording("position", prep, st.identity, **resolved) as rw:
         t0 = time.perf_counter()
         with render.live_status(enabled=not json_out) as status:
             summary = run_position(plan, st, rw.append, status)
@@ -153,7 +159,7 @@ def sweep(widths: Optional[str] = typer.Option(
                                                            "(n_s, default 15)."),
           spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, workers: o.Workers = None, out: o.Out = None,
-          plot: PLOT_SWEEP = None, json_out: o.Json = False):
+          plot: PLOT_SWEEP = None, dry_run: o.DryRun = False, json_out: o.Json = False):
     import time
 
     from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
@@ -163,6 +169,8 @@ def sweep(widths: Optional[str] = typer.Option(
                      repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"))
     spec, profile = prep.spec, prep.profile
     plan = plan_sweep(spec, profile)             # refused here, before anything moves
+    if dry_run:
+        return show_plan(plan, json_out)
     identity = {"backend": spec.backend, "stage": profile.name, "seed": spec.seed}
     with recording("sweep", prep, identity, widths_s=plan["widths_s"]) as rw:
         t0 = time.perf_counter()
@@ -192,7 +200,7 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
              stribeck: Optional[str] = typer.Option(None, help="auto (AICc), on, off."),
              spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
              backend: o.Backend = None, out: o.Out = None,
-             plot: PLOT_FRICTION = None,
+             plot: PLOT_FRICTION = None, dry_run: o.DryRun = False,
              json_out: o.Json = False):
     prep = o.prepare("identify", spec_path, stage, seed, backend, out, plot,
                      positions=(o.at_least(positions, 1, "--positions"), "--positions"),
@@ -201,7 +209,7 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
         from nanopos_cli.procedures.identify_file import processing_of
         proc = processing_of(processing, o.quantity(cutoff, "frequency", "--cutoff"), decimate)
         return _identify_file(prep, data, model, proc, json_out)
-    _identify_experiment(prep, json_out)
+    _identify_experiment(prep, dry_run, json_out)
 
 
 def _identify_file(prep, data, model, proc, json_out):
@@ -214,15 +222,17 @@ def _identify_file(prep, data, model, proc, json_out):
     show(summary, json_out, render.identify_report)
 
 
-def _identify_experiment(prep, json_out):
+def _identify_experiment(prep, dry_run, json_out):
     import time
 
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.identify import plan_identify, run_identify
     spec, profile = prep.spec, prep.profile
     plan = plan_identify(spec, profile)          # refused here, before anything moves
-    st = open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0])
-    with recording("identify", prep, st.identity, plan=plan) as rw:
+    if dry_run:
+        return show_plan(plan, json_out)
+    with open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0]) as st, \
+            recording("identify", prep, st.identity, plan=plan) as rw:
         t0 = time.perf_counter()
         with render.progress_bar("positions x directions", 2 * len(plan["positions_m"])) as p:
             result = run_identify(spec, profile, plan, rw.append, p, stage=st)
@@ -239,15 +249,18 @@ def _identify_experiment(prep, json_out):
 def presliding(load_step: Optional[str] = typer.Option(None, help='Load increment, e.g. "4mN".'),
                spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
                backend: o.Backend = None, out: o.Out = None,
-               plot: PLOT_PRESLIDING = None, json_out: o.Json = False):
+               plot: PLOT_PRESLIDING = None, dry_run: o.DryRun = False,
+               json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_load_rig
     from nanopos_cli.procedures.presliding import plan_presliding, run_presliding
     prep = o.prepare("presliding", spec_path, stage, seed, backend, out, plot,
                      load_step=(o.quantity(load_step, "force", "--load-step"), "--load-step"))
     spec, profile = prep.spec, prep.profile
-    plan_presliding(spec, profile)               # refused here, before anything is loaded
+    plan = plan_presliding(spec, profile)        # refused here, before anything is loaded
+    if dry_run:
+        return show_plan(plan, json_out)
     rig = open_load_rig(profile, spec.backend, spec.seed)
-    with recording("presliding", prep, rig.identity) as rw:
+    with closing(rig), recording("presliding", prep, rig.identity) as rw:
         with render.progress_bar("load tests", 4) as prog:
             result = run_presliding(spec, profile, rw.append, prog, rig=rig)
         finish(rw, result, ("presliding.yaml", "Identified by nanopos presliding; a "
@@ -261,14 +274,17 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
                   "`diagnose` and `identify --data` read.\n\n"
                   "Example: `nanopos track --spec experiments/track-paper-ripple.yaml`")
 def track(spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
-          backend: o.Backend = None, out: o.Out = None, json_out: o.Json = False):
+          backend: o.Backend = None, out: o.Out = None, dry_run: o.DryRun = False,
+          json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.track import plan_track, run_track
     prep = o.prepare("track", spec_path, stage, seed, backend, out)
     spec, profile = prep.spec, prep.profile
     plan = plan_track(spec, profile)             # refused here, before anything moves
-    st = open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"])
-    with recording("track", prep, st.identity) as rw:
+    if dry_run:
+        return show_plan({k: v for k, v in plan.items() if k != "reference_m"}, json_out)
+    with open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"]) as st, \
+            recording("track", prep, st.identity) as rw:
         with render.err.status(f"tracking {plan['duration_s']:.0f} s of excitation"):
             summary = run_track(spec, profile, plan, st, rw.append)
         summary["stage"] = prep.provenance.get("stage", "inline")

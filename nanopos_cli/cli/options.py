@@ -24,9 +24,13 @@ OUT_HELP = "Directory under which the run directory is written (default: the spe
 Spec = Annotated[Optional[Path], typer.Option("--spec", help=SPEC_HELP)]
 Stage = Annotated[Optional[str], typer.Option("--stage", help=STAGE_HELP)]
 Seed = Annotated[Optional[int], typer.Option("--seed", help="Random seed of the simulator.")]
-Backend = Annotated[Optional[str], typer.Option("--backend", help="sim (default).")]
+Backend = Annotated[Optional[str], typer.Option(
+    "--backend", help="sim (default), or the stage's serial address: /dev/ttyUSB0, "
+                      "socket://127.0.0.1:PORT, or what `nanopos emulate` prints.")]
 Out = Annotated[Optional[str], typer.Option("--out", help=OUT_HELP)]
 Json = Annotated[bool, typer.Option("--json", help=JSON_HELP)]
+DryRun = Annotated[bool, typer.Option("--dry-run", help="Print the plan (checked against the "
+                                     "limits) and exit; nothing moves, nothing is written.")]
 Workers = Annotated[Optional[int], typer.Option("--workers",
                                                 help="Processes (default: all cores).")]
 

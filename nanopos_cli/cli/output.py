@@ -51,3 +51,17 @@ def show(summary: dict, json_out: bool, report, plot_fn=None, provenance: dict |
     if run_dir:
         extra = f"  plot: {summary['plots'][0]}" if summary.get("plots") else ""
         render.err.print(f"run: {run_dir}{extra}")
+
+
+def show_plan(plan, json_out: bool) -> None:
+    """--dry-run: the plan, checked against the limits; nothing moved, nothing written."""
+    import dataclasses
+    if dataclasses.is_dataclass(plan):
+        plan = dataclasses.asdict(plan)
+    plan = {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+            for k, v in plan.items()}
+    if json_out:
+        return render.emit_json({"dry_run": True, "plan": plan})
+    render.err.print("dry run: the plan passed every limit check; nothing moved")
+    for k, v in plan.items():
+        render.err.print(f"  {k}: {v}")

@@ -286,3 +286,8 @@ def bench_report(r: dict) -> None:
           ("model", "overall", "pulses", "positioning", "hold", "pulses/s", "sim s", "wall s"))
     if "sweep_wall_s" in r:
         err.print(f"sweep: {r['sweep_pulses']} pulses in {r['sweep_wall_s']:.1f} s wall")
+    if "serial_round_trips_per_second" in r:
+        err.print(f"serial (pseudo-terminal): {r['serial_round_trips_per_second']:.0f} round "
+                  f"trips/s; a 10 um positioning run {r['position_wall_s_serial']:.2f} s over "
+                  f"the wire ({r['serial_position_round_trips']} requests) vs "
+                  f"{r['position_wall_s_sim']:.2f} s in process")

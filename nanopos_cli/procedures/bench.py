@@ -70,3 +70,38 @@ def run_bench(repeats: int = 5, seed: int = 0) -> dict:
         "pulses_per_second_macro": macro["pulses_per_second"],
         "integrated": integ, "macro": macro, "repeats": repeats,
     }
+
+
+def serial_timing(round_trips: int = 1000, seed: int = 0) -> dict:
+    """The serial path's cost: protocol round trips per second over a pseudo-terminal (to an
+    emulator served from a thread of this process), and the wall time of the same 10 um
+    positioning run in process and over the wire."""
+    import threading
+
+    from nanopos_cli.backends.emulator import Device
+    from nanopos_cli.backends.emulator_server import PtyEndpoint, serve
+    from nanopos_cli.backends.serial_stage import Link, open_port
+    from nanopos_cli.procedures.montecarlo import position_once
+    profile = load_profile("paper").model
+    device, endpoint, stop = Device(profile, seed), PtyEndpoint(), threading.Event()
+    thread = threading.Thread(target=serve, args=(device, endpoint, stop), daemon=True)
+    thread.start()
+    try:
+        link = Link(open_port(endpoint.address), endpoint.address)
+        t0 = time.perf_counter()
+        for _ in range(round_trips):
+            link.transact("ping")
+        rt = round_trips / (time.perf_counter() - t0)
+        link.close()
+        spec = PositionSpec(target=10e-6, seed=seed)
+        local = position_once(spec, profile, seed)["wall_s"]
+        wire_spec = spec.model_copy(update={"backend": endpoint.address})
+        wire = position_once(wire_spec, profile, seed)
+    finally:
+        stop.set()
+        thread.join(5)
+        endpoint.close()
+    return {"serial_round_trips_per_second": rt, "position_wall_s_sim": local,
+            "position_wall_s_serial": wire["wall_s"],
+            "serial_overhead_fraction": wire["wall_s"] / local - 1,
+            "serial_position_round_trips": device.requests}

@@ -102,7 +102,7 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
                               "force_N": kf * im, "steady": steady,
                               "friction_factor_true": tr.get("friction_factor", float("nan"))})
                 truth_ff.append(tr.get("friction_factor", float("nan")))
-            stage.stop()
+            # settle: no drive, until rest (the device removes the step's voltage)
             stage.settle(Settle(window_s=0.5, tol_m=20e-9, timeout_s=20.0))
             done += 1
             if progress:

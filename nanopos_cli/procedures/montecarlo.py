@@ -18,9 +18,9 @@ def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
                   controller: str | None = None, sink: Sink = noop,
                   progress: Progress = noop) -> dict:
     plan = plan_position(spec, model_of(spec, profile), controller)
-    stage = open_stage(profile, spec.backend, seed, start_m=plan.start_m)
     wall = time.perf_counter()
-    out = run_position(plan, stage, sink, progress)
+    with open_stage(profile, spec.backend, seed, start_m=plan.start_m) as stage:
+        out = run_position(plan, stage, sink, progress)
     out["seed"] = seed
     out["wall_s"] = time.perf_counter() - wall
     return out
@@ -49,6 +49,8 @@ def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str
         done += 1
         progress({"done": done, "total": len(jobs)})
 
+    if spec.backend != "sim":                 # one stage on the line: runs in sequence
+        workers = 1
     return parallel_map(_mc_worker, jobs, workers, on_result=finished)
 
 

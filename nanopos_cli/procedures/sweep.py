@@ -23,6 +23,7 @@ from nanopos_cli.estimators.sweep_fit import (
     width_statistics,
 )
 from nanopos_cli.physics import pulse as closed
+from nanopos_cli.procedures.frames import approach
 from nanopos_cli.procedures.parallel import parallel_map
 
 PULSE_COLUMNS = ("time_s", "start_index", "start_position_m", "repeat", "width_s", "direction",
@@ -65,7 +66,14 @@ def _sweep_worker(args, tick=None) -> list[dict]:
     if not repeats:
         return rows
     start = plan["starts_m"][index]
-    stage = open_stage(profile, spec.backend, spec.seed + index, start_m=start)
+    with open_stage(profile, spec.backend, spec.seed + index, start_m=start) as stage:
+        _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick)
+    return rows
+
+
+def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick) -> None:
+    if not stage.is_simulated:                 # a real stage: move there first
+        approach(stage, profile, start)
     settle = Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout)
     amp = plan["amplitude_N"]
     for r in repeats:
@@ -85,7 +93,6 @@ def _sweep_worker(args, tick=None) -> list[dict]:
                 rows.append(row)
                 if tick is not None:
                     tick(1)
-    return rows
 
 
 def run_sweep(spec: SweepSpec, profile: StageProfile, plan: dict, sink=None, progress=None,

@@ -12,32 +12,8 @@ import numpy as np
 from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.procedures.frames import Sink, frame_of, noop
-
-
-def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
-                   speeds=(0.042, 0.083, 0.125), accel: float = 1.0, dwell_s: float = 0.3,
-                   repeats: int = 1, hold_s: float = 0.0) -> np.ndarray:
-    """Back-and-forth moves over span_m at each plateau speed, trapezoidal velocity; then an
-    optional hold at the start position."""
-    dt = 1.0 / rate_Hz
-    v_profile = []
-    for _ in range(repeats):
-        for vmax in speeds:
-            for direction in (1.0, -1.0):
-                t_acc = vmax / accel
-                d_acc = 0.5 * accel * t_acc ** 2
-                t_flat = max(span_m - 2 * d_acc, 0.0) / vmax
-                n_acc, n_flat = int(round(t_acc / dt)), int(round(t_flat / dt))
-                ramp = np.linspace(0, vmax, n_acc, endpoint=False)
-                seg = np.concatenate([ramp, np.full(n_flat, vmax), ramp[::-1],
-                                      np.zeros(int(round(dwell_s / dt)))])
-                v_profile.append(direction * seg)
-    v = np.concatenate([np.zeros(int(round(dwell_s / dt)))] + v_profile)
-    x = np.cumsum(v) * dt
-    # correct the small drift of the discrete integration so every cycle returns to zero
-    x = x - np.linspace(0, x[-1], len(x))
-    return np.concatenate([x, np.full(int(round(hold_s / dt)), x[-1])])
+from nanopos_cli.physics.excitation import emps_reference
+from nanopos_cli.procedures.frames import Sink, approach, frame_of, noop
 
 
 def reference_of(spec) -> np.ndarray:
@@ -64,6 +40,10 @@ def track(stage, reference: np.ndarray, rate_Hz: float, kp_per_s: float,
     """Follow ``reference`` on ``stage`` with the device's P-P loop; the motion log goes to
     ``sink`` (with the reference beside it) and is returned with the summary figures."""
     op = stage.track(reference, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
+    return _summary(op, reference, max_force_N, sink)
+
+
+def _summary(op, reference: np.ndarray, max_force_N: float, sink: Sink) -> dict:
     smp = op.samples
     n = len(smp["time_s"])
     frame = frame_of(op, phase="track")
@@ -82,10 +62,15 @@ def track(stage, reference: np.ndarray, rate_Hz: float, kp_per_s: float,
 
 def run_track(spec, profile: StageProfile, plan: dict, stage=None, sink: Sink = noop) -> dict:
     """The track experiment of a TrackSpec: its excitation on ``stage`` (opened at the
-    excitation's start when not given)."""
+    excitation's start when not given; a real stage is first moved there), described to the
+    device by its parameters."""
     stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"])
-    return track(stage, plan["reference_m"], spec.rate, spec.kp, spec.kv, plan["max_force_N"],
-                 sink)["summary"]
+    if not stage.is_simulated:
+        approach(stage, profile, plan["start_m"], gain_N_per_m=spec.kp * spec.kv,
+                 max_force_N=plan["max_force_N"])
+    op = stage.track_excitation(spec.excitation, spec.rate, spec.kp, spec.kv,
+                                plan["max_force_N"])
+    return _summary(op, plan["reference_m"], plan["max_force_N"], sink)["summary"]
 
 
 def record_motion(profile: StageProfile, reference: np.ndarray, seed: int = 0,

@@ -1,0 +1,377 @@
+"""A virtual stage controller: the simulator behind the serial protocol (docs/protocol.md).
+
+``Device.handle(line, wall_s)`` takes one request line and returns the reply bytes (or None
+when an injected fault drops it); the server (emulator_server.py) only moves bytes.  The device
+keeps the last replies of the host's session by request id, so a request repeated with the
+same id (a host retrying after a lost reply) is answered again without being executed again: no
+pulse is ever applied twice.  A session begins with ``open <token>`` (a new token forgets the
+previous session's replies).  Operations run on the simulator's virtual clock; the device reports BUSY for the
+operation's stage-time duration divided by ``speed`` (inf: done at once), and a stop or the
+watchdog inside that window aborts it where it had got to (re-run from a snapshot up to that
+stage time).  A simulator channel (``sim ...``) lets a host re-seed the simulated world and read
+its truth; a real device answers it with RJ NOSIM.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nanopos_cli import __version__
+from nanopos_cli.backends.base import OpResult, Settle
+from nanopos_cli.backends.protocol import Reply, number, parse_request, reply, to_float
+from nanopos_cli.config.limits import Limits
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.errors import LimitError, NanoposError, ProtocolError
+from nanopos_cli.physics.excitation import emps_reference
+
+PROTOCOL_VERSION = 1
+CACHE = 50                   # replies kept by id (ids cycle through 100)
+CHUNK_ROWS = 40              # sample rows per readback reply
+OPS = ("pulse", "pmove", "holdf", "holdv", "settle", "ramp", "track")
+
+
+@dataclass
+class Faults:
+    """Faults the emulator injects, for tests (all off by default; random ones seeded)."""
+    drop: float = 0.0             # probability that a reply is not sent
+    corrupt: float = 0.0          # probability that a reply has one character changed
+    delay_s: float = 0.0          # every reply sent this late (wall time)
+    fault_after: int = 0          # the Nth motion operation ends half-way on a device fault
+    stuck: bool = False           # the axis does not move whatever the drive
+    disconnect_after: int = 0     # stop answering after N requests (an unplugged cable)
+    seed: int = 0
+    rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.rng = np.random.default_rng([self.seed, 0xFA17])
+
+
+@dataclass
+class _Op:
+    kind: str
+    args: tuple
+    snapshot: object
+    t0: float
+    wall0: float
+    result: OpResult | None = None
+    duration_s: float = 0.0
+
+
+class Device:
+    def __init__(self, profile: StageProfile, seed: int = 0, start_m: float = 0.0,
+                 speed: float = math.inf, sim_channel: bool = True,
+                 faults: Faults | None = None):
+        self.profile, self.speed, self.sim_channel = profile, speed, sim_channel
+        self.faults = faults or Faults()
+        self.cache: OrderedDict[int, bytes] = OrderedDict()    # this session's replies by id
+        self.session = ""
+        self.flags: set[str] = set()
+        self.watchdog_s = 0.0
+        self.last_rx = 0.0
+        self.requests = 0
+        self.executed: dict[str, int] = {k: 0 for k in OPS + ("rig_load",)}
+        self.motion_ops = 0
+        self.op: _Op | None = None          # the operation running or last run
+        self.samples: dict[str, np.ndarray] = {}
+        self.rig = None
+        self.reset_world(seed, start_m)
+
+    # ---- the world ------------------------------------------------------------------
+    def reset_world(self, seed: int, start_m: float) -> None:
+        from nanopos_cli.backends.factory import open_stage
+        self.seed = seed
+        self.stage = open_stage(self.profile, "sim", seed, start_m=start_m)
+        self.hard_limits = self.stage.limits
+        self.op, self.samples = None, {}
+        self._apply_limits()
+
+    def _apply_limits(self) -> None:
+        """The host's soft limits, within the device's own (the world's travel and drive)."""
+        h, d = getattr(self, "host_limits", None), self.hard_limits
+        if h is None:
+            return
+        self.stage.limits = Limits(max(h.travel_min_m, d.travel_min_m),
+                                   min(h.travel_max_m, d.travel_max_m),
+                                   min(h.max_force_N, d.max_force_N),
+                                   min(h.max_voltage_V, d.max_voltage_V),
+                                   max(h.min_width_s, d.min_width_s),
+                                   min(h.max_width_s, d.max_width_s))
+
+    @property
+    def force_N(self) -> float:
+        """The force the drive applies now (the emulator's confirmation of a stop)."""
+        return float(self.stage._force)
+
+    def busy(self, wall_s: float) -> bool:
+        op = self.op
+        return op is not None and op.result is not None and \
+            wall_s < op.wall0 + op.duration_s / self.speed
+
+    # ---- one request ----------------------------------------------------------------
+    def handle(self, line: bytes, wall_s: float) -> bytes | None:
+        """The reply to one request line (terminator stripped), or None (dropped)."""
+        self.tick(wall_s)
+        f = self.faults
+        if f.disconnect_after and self.requests >= f.disconnect_after:
+            return None
+        try:
+            req = parse_request(line)
+        except ProtocolError as exc:
+            word = "BADCRC" if "checksum" in str(exc) else "BADFRAME"
+            return reply(None, False, self.busy(wall_s), self._flags(), word).encode()
+        self.requests += 1
+        self.last_rx = wall_s
+        if req.command == "open" and req.args and req.args[0] != self.session:
+            self.session = req.args[0]                 # a new host session: ids start anew
+            self.cache.clear()
+        if req.id in self.cache:                      # a retry: answer, do not execute again
+            return self._inject(self.cache[req.id])
+        try:
+            rep = self._dispatch(req.command, req.args, wall_s)
+        except LimitError as exc:
+            rep = reply(req.id, False, False, self._flags(), "LIMIT", msg=_word(exc))
+        except (NanoposError, ValueError, IndexError) as exc:
+            rep = reply(req.id, False, self.busy(wall_s), self._flags(), "BADDATA",
+                        msg=_word(exc))
+        out = Reply(req.id, rep.ok, rep.busy, rep.flags, rep.data).encode()
+        self.cache[req.id] = out
+        while len(self.cache) > CACHE:
+            self.cache.popitem(last=False)
+        return self._inject(out)
+
+    def tick(self, wall_s: float) -> None:
+        """The device's own clock: the watchdog stops a running operation when the host has
+        been silent longer than watchdog_s."""
+        if self.watchdog_s and self.busy(wall_s) and wall_s - self.last_rx > self.watchdog_s:
+            self._abort(wall_s, "FW")
+
+    def _inject(self, out: bytes) -> bytes | None:
+        f = self.faults
+        if f.drop and f.rng.random() < f.drop:
+            return None
+        if f.corrupt and f.rng.random() < f.corrupt:
+            i = int(f.rng.integers(1, max(2, len(out) - 5)))
+            out = out[:i] + bytes([(out[i] + 1 - 32) % 94 + 32 + (out[i] == 125)]) + out[i + 1:]
+        return out
+
+    def _flags(self) -> tuple[str, ...]:
+        return tuple(sorted(self.flags))
+
+    def _ok(self, rid_busy=False, *data, **kv) -> Reply:
+        return reply(0, True, rid_busy, self._flags(), *data, **kv)
+
+    # ---- commands -------------------------------------------------------------------
+    def _dispatch(self, cmd: str, a: tuple, wall: float) -> Reply:
+        if cmd in ("ping", "open"):
+            return self._ok(self.busy(wall))
+        if cmd == "id":
+            return self._ok(False, name="nanopos-emulator", version=__version__,
+                            protocol=str(PROTOCOL_VERSION), stage=self.profile.name,
+                            seed=str(self.seed), simulated="1" if self.sim_channel else "0")
+        if cmd == "status":
+            op = self.op
+            busy = self.busy(wall)
+            reason = op.result.reason if (op and op.result and not busy) else "none"
+            return self._ok(busy, reason=reason)
+        if cmd == "stop":
+            return self._stop(wall)
+        if self.busy(wall) and cmd not in ("pos", "now", "elec", "watchdog"):
+            return reply(0, False, True, self._flags(), "BUSY")
+        if cmd == "watchdog":
+            self.watchdog_s = max(0.0, to_float(a[0]))
+            return self._ok()
+        if cmd == "clear":
+            self.flags.clear()
+            return self._ok()
+        if cmd == "limits":
+            self.host_limits = Limits(*[to_float(x) for x in a[:6]])
+            self._apply_limits()
+            return self._ok()
+        if cmd == "pos":
+            return self._ok(self.busy(wall), x=self.stage.read_position(int(a[0]) if a else 1))
+        if cmd == "now":
+            return self._ok(self.busy(wall), t=self.stage.now())
+        if cmd == "elec":
+            return self._ok(self.busy(wall), i=self.stage.read_current(),
+                            v=self.stage.read_voltage())
+        if cmd in OPS:
+            return self._start(cmd, a, wall)
+        if cmd == "result":
+            return self._result()
+        if cmd == "samples":
+            return self._samples(int(a[0]), int(a[1]), ("time_s", "position_m", "force_N",
+                                                          "current_A", "voltage_V"))
+        if cmd == "sim":
+            return self._sim(a)
+        if cmd == "rig":
+            return self._rig(a)
+        return reply(0, False, False, self._flags(), "BADCOMMAND")
+
+    def _start(self, cmd: str, a: tuple, wall: float) -> Reply:
+        args = tuple(to_float(x) for x in a)
+        motion = cmd != "settle"
+        op = _Op(cmd, args, copy.deepcopy(self.stage) if math.isfinite(self.speed) else None,
+                 self.stage.now(), wall)
+        fault = motion and self.faults.fault_after and \
+            self.motion_ops + 1 == self.faults.fault_after
+        if fault:                        # a device fault half-way through the operation
+            snap = copy.deepcopy(self.stage)
+            probe = self._run(cmd, args)
+            self.stage = snap
+            self.stage.deadline_s = op.t0 + 0.5 * (probe.samples["time_s"][-1] - op.t0
+                                                   if len(probe.samples["time_s"]) else 0.0)
+        op.result = self._run(cmd, args)        # a refusal (LimitError) leaves no trace
+        self.op = op
+        self.executed[cmd] += 1
+        self.motion_ops += motion
+        self.stage.deadline_s = math.inf
+        if fault:
+            self.stage.stop()
+            op.result.reason = "fault"
+            self.flags.add("FF")
+        op.duration_s = self.stage.now() - op.t0
+        self.samples = op.result.samples
+        return self._ok(self.busy(wall), accepted=cmd)
+
+    def _run(self, cmd: str, a: tuple) -> OpResult:
+        st = self.stage
+        if self.faults.stuck:
+            return self._stuck(cmd, a)
+        t_before = st.now()
+        try:
+            if cmd == "pulse":
+                settle = Settle(a[2], a[3], a[4]) if a[2] > 0 else None
+                return st.pulse(a[0], a[1], settle)
+            if cmd == "pmove":
+                return st.p_move(a[0], a[1], a[2], Settle(a[3], a[4]), a[5], a[6])
+            if cmd == "holdf":
+                return st.hold_force(a[0], a[1], a[2])
+            if cmd == "holdv":
+                return st.hold_voltage(a[0], a[1], a[2])
+            if cmd == "settle":
+                return st.settle(Settle(a[0], a[1], a[2]))
+            if cmd == "ramp":
+                return st.ramp_force(a[0], a[1], a[2], a[3])
+            rate, kp, kv, fmax, start, span, acc, dwell, repeats, hold = a[:10]
+            ref = start + emps_reference(rate, span, tuple(a[10:]), acc, dwell, int(repeats),
+                                         hold)
+            return st.track(ref, rate, kp, kv, fmax)
+        except LimitError as exc:
+            if st.now() == t_before:        # refused before anything moved: a rejection
+                raise
+            self.flags.add("WL")            # the device's soft limits stopped the drive
+            st.stop()
+            return OpResult({}, False, reason="limit", info={"message": _word(exc)})
+
+    def _stuck(self, cmd: str, a: tuple) -> OpResult:
+        """A jammed axis: time passes, nothing moves (the encoder reads where it is)."""
+        st = self.stage
+        duration = {"pulse": lambda: a[1] + (a[4] if a[2] > 0 else 0.0),
+                    "pmove": lambda: a[5], "holdf": lambda: a[1], "holdv": lambda: a[1],
+                    "settle": lambda: 0.0, "ramp": lambda: a[1] / abs(a[0]),
+                    "track": lambda: 1.0}[cmd]()
+        t = st.now() + np.linspace(0.0, duration, 11)
+        x = st.read_position(20)
+        st.plant.t = float(t[-1])
+        samples = {"time_s": t, "position_m": np.full(11, x), "force_N": np.zeros(11),
+                   "current_A": np.zeros(11), "voltage_V": np.zeros(11),
+                   "position_true_m": np.full(11, st.true_position())}
+        reason = {"pmove": "timeout", "settle": "rested"}.get(cmd, "done")
+        return OpResult(samples, cmd != "pmove", x, x, {"breakaway_force_N": None}, reason)
+
+    def _abort(self, wall: float, flag: str) -> None:
+        """Stop the running operation at the stage time it had reached at ``wall``."""
+        op = self.op
+        t_abort = op.t0 + (wall - op.wall0) * self.speed
+        self.stage = op.snapshot
+        self.stage.deadline_s = t_abort
+        op.result = self._run(op.kind, op.args)
+        self.stage.deadline_s = math.inf
+        op.result.reason = "aborted"
+        op.duration_s = self.stage.now() - op.t0
+        op.wall0 = wall - op.duration_s / self.speed      # it is over now
+        self.samples = op.result.samples
+        self.flags.add(flag)
+
+    def _stop(self, wall: float) -> Reply:
+        if self.busy(wall):
+            self._abort(wall, "NI")
+        if self.rig is not None and self.op is not None and self.op.kind.startswith("rig"):
+            return self._ok(False, force=0.0, rested="1", x=float("nan"))
+        s = self.stage.stop()
+        return self._ok(False, force=s.force_N, rested="1" if s.rested else "0",
+                        x=self.stage.read_position(20))
+
+    def _result(self) -> Reply:
+        op = self.op
+        if op is None or op.result is None:
+            return reply(0, False, False, self._flags(), "NORESULT")
+        r = op.result
+        rows = len(r.samples.get("time_s", ()))
+        info = {f"info.{k}": (v if isinstance(v, str) else number(v)) for k, v in r.info.items()
+                if v is not None}
+        return self._ok(False, op=op.kind, reason=r.reason, rested="1" if r.rested else "0",
+                        x0=r.start_position_m, x1=r.end_position_m, rows=str(rows), **info)
+
+    def _samples(self, offset: int, count: int, cols: tuple[str, ...]) -> Reply:
+        n = len(self.samples.get("time_s", ()))
+        count = max(0, min(count, CHUNK_ROWS, n - offset))
+        have = [c for c in cols if c in self.samples]
+        vals = [number(float(self.samples[c][i])) for i in range(offset, offset + count)
+                for c in have]
+        return self._ok(False, f"cols={','.join(have)}", f"rows={count}", *vals)
+
+    def _sim(self, a: tuple) -> Reply:
+        if not self.sim_channel:
+            return reply(0, False, False, self._flags(), "NOSIM")
+        sub = a[0]
+        if sub == "reset":
+            self.reset_world(int(a[1]), to_float(a[2]))
+            return self._ok()
+        if sub == "pos":
+            return self._ok(False, x=self.stage.true_position())
+        if sub == "truth":
+            return self._ok(False, **{k: float(v) for k, v in self.stage.truth().items()})
+        if sub == "samples":
+            return self._samples(int(a[1]), int(a[2]), ("position_true_m",))
+        if sub == "rig":
+            from nanopos_cli.backends.slide import SimSlide
+            self.rig = SimSlide(self.profile, int(a[1]))
+            return self._ok(False, slide_friction_N=self.rig.slide_friction_N)
+        if sub == "rigtruth":
+            return self._ok(False, **self.rig.truth())
+        return reply(0, False, False, self._flags(), "BADCOMMAND")
+
+    def _rig(self, a: tuple) -> Reply:
+        if self.rig is None:
+            return reply(0, False, False, self._flags(), "NORESULT", msg="no_rig")
+        sub, v = a[0], [to_float(x) for x in a[1:]]
+        self.op = _Op("rig_" + sub, tuple(v), None, 0.0, 0.0)
+        if sub == "reset":
+            self.rig.reset()
+            self.op.result = OpResult({}, True, reason="done")
+            return self._ok()
+        try:
+            if sub == "load":
+                self.executed["rig_load"] += 1
+                t, x = self.rig.load(v[0], v[1], v[2])
+            elif sub == "release":
+                t, x = self.rig.release(v[0], v[1])
+            else:
+                return reply(0, False, False, self._flags(), "BADCOMMAND")
+            reason = "done"
+        except LimitError:
+            t, x, reason = np.zeros(0), np.zeros(0), "limit"
+        self.samples = {"time_s": np.asarray(t), "position_m": np.asarray(x)}
+        self.op.result = OpResult(self.samples, True, reason=reason)
+        return self._ok(False, reason=reason, rows=str(len(t)))
+
+
+def _word(exc: Exception) -> str:
+    """An error message as one token (spaces become underscores)."""
+    return "_".join(str(exc).split())[:200] or type(exc).__name__

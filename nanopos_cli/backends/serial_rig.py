@@ -1,0 +1,68 @@
+"""The pre-sliding load rig over the serial line (``rig ...`` commands of docs/protocol.md).
+
+On an emulator the simulator channel creates the simulated slide for a seed; a real rig
+declares its slide (``rig info``) and applies the loads its way (weights placed by the operator
+at the device's prompt, or a sub-breakaway drive force)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.backends.base import LoadRig
+from nanopos_cli.backends.protocol import number, to_float
+from nanopos_cli.backends.serial_stage import Link, checked, open_port
+from nanopos_cli.errors import LimitError
+
+LOAD_TIMEOUT_FACTOR = 1.5
+
+
+class SerialLoadRig(LoadRig):
+    def __init__(self, url: str, seed: int = 0, port=None):
+        self.url = url
+        self.link = Link(port if port is not None else open_port(url), url)
+        try:
+            ident = checked(self.link.transact("id"), "id")
+            self.simulated = ident.get("simulated") == "1"
+            self.identity = {"backend": "serial", "url": url, "rig": "slide under loads",
+                             **ident.values}
+            if self.simulated:
+                r = checked(self.link.transact("sim", "rig", seed), "sim rig")
+            else:
+                r = checked(self.link.transact("rig", "info"), "rig info")
+            self.slide_friction_N = to_float(r.get("slide_friction_N", "nan"))
+        except BaseException:
+            self.link.close()
+            raise
+
+    def reset(self) -> None:
+        checked(self.link.transact("rig", "reset"), "rig reset")
+
+    def _samples(self, rows: int):
+        vals: list[float] = []
+        for off in range(0, rows, 40):
+            rep = checked(self.link.transact("samples", off, 40), "samples")
+            vals += [to_float(v) for v in rep.data if "=" not in v]
+        a = np.asarray(vals, float).reshape(-1, 2) if vals else np.zeros((0, 2))
+        return a[:, 0], a[:, 1]
+
+    def load(self, force_N: float, hold_s: float, dt_s: float = 0.05):
+        r = checked(self.link.transact("rig", "load", number(force_N), number(hold_s),
+                                      number(dt_s), timeout_s=2.0 + hold_s *
+                                      LOAD_TIMEOUT_FACTOR), "rig load")
+        if r.get("reason") == "limit":
+            raise LimitError("breakaway")
+        return self._samples(int(r.number("rows")))
+
+    def release(self, force_N: float, duration_s: float = 0.03):
+        r = checked(self.link.transact("rig", "release", number(force_N), number(duration_s),
+                                      timeout_s=10.0), "rig release")
+        return self._samples(int(r.number("rows")))
+
+    def truth(self) -> dict | None:
+        if not self.simulated:
+            return None
+        r = checked(self.link.transact("sim", "rigtruth"), "sim rigtruth")
+        return {k: to_float(v) for k, v in r.values.items()}
+
+    def close(self) -> None:
+        self.link.close()

@@ -1,0 +1,288 @@
+"""The real stage over a serial line: a Stage that speaks docs/protocol.md through pyserial.
+
+Opened by URL (pyserial's ``serial_for_url``): a device path (/dev/ttyUSB0, /dev/pts/3, COM3),
+``socket://127.0.0.1:PORT``, ``loop://`` or ``spy://PORT?file=trace.txt`` for a wire trace.
+Every request carries an id and a checksum; a reply that is lost, late or garbled is asked for
+again with the *same* id, which the device answers from its cache without executing the request
+a second time, so a retry never moves the stage twice.  Operations are accepted at once and
+polled until the device is idle; the polls are the heartbeat the device's watchdog waits for.
+Reads use finite timeouts in a loop, so Ctrl-C gets through: the first stops the stage (and
+confirms the stop) before the interrupt goes on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+
+from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
+from nanopos_cli.backends.protocol import Reply, Request, number, parse_reply, split_lines, to_float
+from nanopos_cli.config.limits import Limits
+from nanopos_cli.errors import BackendError, LimitError, ProtocolError, StageFault
+
+BAUDRATE = 115200
+QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when accepted)
+RETRIES = 3                  # further tries of one request (same id) before giving up
+POLL_S = 0.02                # status polls while an operation runs (the heartbeat)
+WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
+OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
+OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
+CHUNK_ROWS = 40              # sample rows per readback request
+
+
+def open_port(url: str, timeout_s: float = 0.05):
+    """A pyserial port for ``url``; device paths are opened exclusively (flock)."""
+    import serial
+    kwargs = {"baudrate": BAUDRATE, "timeout": timeout_s, "write_timeout": 2.0}
+    if "://" not in url:
+        kwargs["exclusive"] = True
+    try:
+        return serial.serial_for_url(url, **kwargs)
+    except (serial.SerialException, ValueError, OSError) as exc:
+        raise BackendError(f"{url}: cannot open the serial port: {exc}") from exc
+
+
+class Link:
+    """Requests and replies on one port: ids 00-99, checksums, timeouts, safe retries."""
+
+    def __init__(self, port, url: str, timeout_s: float = QUERY_TIMEOUT_S,
+                 retries: int = RETRIES):
+        self.port, self.url, self.timeout_s, self.retries = port, url, timeout_s, retries
+        self._id = -1
+        self._buf = b""
+        self._lines: list[bytes] = []
+        self.round_trips = 0
+        self.garbage = 0
+        self.session = os.urandom(4).hex()
+        checked(self.transact("open", self.session), "open")    # ids are this session's
+
+    def _next_id(self) -> int:
+        self._id = (self._id + 1) % 100
+        return self._id
+
+    def transact(self, command: str, *args, timeout_s: float | None = None) -> Reply:
+        req = Request(self._next_id(), command, tuple(str(a) for a in args))
+        frame = req.encode()
+        for _attempt in range(self.retries + 1):
+            self._write(frame)
+            rep = self._read_reply(req.id, time.monotonic() + (timeout_s or self.timeout_s))
+            if rep is None or (rep.id is None and rep.rejection in ("BADCRC", "BADFRAME")):
+                self._buf, self._lines = b"", []  # resynchronise: forget what came so far
+                continue                         # the same id again: never executed twice
+            self.round_trips += 1
+            return rep
+        raise BackendError(f"{self.url}: no valid reply to {command!r} after "
+                           f"{self.retries + 1} tries (is the stage connected and on?)")
+
+    def _write(self, data: bytes) -> None:
+        import serial
+        try:
+            self.port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise BackendError(f"{self.url}: cannot write: {exc}") from exc
+
+    def _read_reply(self, rid: int, deadline: float) -> Reply | None:
+        """The reply with id ``rid`` (or one the device sent without an id), None by the
+        deadline.  Garbled lines are counted and never acted upon; replies to earlier
+        requests (late ones) are dropped."""
+        import serial
+        while True:
+            while self._lines:
+                try:
+                    rep = parse_reply(self._lines.pop(0))
+                except ProtocolError:
+                    self.garbage += 1
+                    continue
+                if rep.id == rid or rep.id is None:
+                    return rep
+            if time.monotonic() >= deadline:
+                return None
+            try:
+                chunk = self.port.read(max(1, getattr(self.port, "in_waiting", 0) or 1))
+            except (serial.SerialException, OSError) as exc:
+                raise BackendError(f"{self.url}: connection lost: {exc}") from exc
+            lines, self._buf = split_lines(self._buf + chunk)
+            self._lines += lines
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001 - closing a port that is already gone
+            pass
+
+
+def checked(rep: Reply, what: str) -> Reply:
+    if rep.ok:
+        return rep
+    word, msg = rep.rejection, rep.get("msg", "").replace("_", " ")
+    if word == "LIMIT":
+        raise LimitError(msg or f"the stage refused {what}: beyond its limits")
+    if word == "FAULT":
+        raise StageFault(f"the stage reports a fault ({''.join(rep.flags) or '--'}): {what}")
+    raise ProtocolError(f"the stage rejected {what}: {word}{': ' + msg if msg else ''}")
+
+
+class SerialStage(Stage):
+    """A Stage on the other end of a serial line (or of ``nanopos emulate``)."""
+
+    def __init__(self, url: str, limits: Limits, resolution_m: float, port=None,
+                 poll_s: float = POLL_S):
+        self.url, self.limits, self.resolution_m, self.poll_s = url, limits, resolution_m, poll_s
+        self.link = Link(port if port is not None else open_port(url), url)
+        try:
+            ident = checked(self.link.transact("id"), "id")
+            self._identity = {"backend": "serial", "url": url, **ident.values}
+            self.simulated = ident.get("simulated") == "1"
+            for cmd, args in (("clear", ()), ("watchdog", (number(WATCHDOG_S),)),
+                              ("limits", tuple(number(v) for v in (
+                                  limits.travel_min_m, limits.travel_max_m, limits.max_force_N,
+                                  limits.max_voltage_V, limits.min_width_s,
+                                  limits.max_width_s)))):
+                checked(self.link.transact(cmd, *args), cmd)
+        except BaseException:
+            self.link.close()
+            raise
+
+    @property
+    def identity(self) -> dict:
+        return dict(self._identity)
+
+    @property
+    def is_simulated(self) -> bool:
+        return self.simulated
+
+    def reset_world(self, seed: int, start_m: float) -> None:
+        """Simulated devices only: begin a new simulated world (seed, position)."""
+        checked(self.link.transact("sim", "reset", seed, number(start_m)), "sim reset")
+
+    # ---- reads ----------------------------------------------------------------------
+    def now(self) -> float:
+        return checked(self.link.transact("now"), "now").number("t")
+
+    def _read_position_impl(self, n_avg: int) -> float:
+        return checked(self.link.transact("pos", n_avg), "pos").number("x")
+
+    def _read_electrical_impl(self):
+        r = checked(self.link.transact("elec"), "elec")
+        return r.number("i"), r.number("v")
+
+    def true_position(self) -> float | None:
+        if not self.simulated:
+            return None
+        return checked(self.link.transact("sim", "pos"), "sim pos").number("x")
+
+    def truth(self) -> dict:
+        if not self.simulated:
+            return {}
+        r = checked(self.link.transact("sim", "truth"), "sim truth")
+        return {k: to_float(v) for k, v in r.values.items()}
+
+    # ---- operations -----------------------------------------------------------------
+    def _pulse_impl(self, force_N, width_s, settle) -> OpResult:
+        s = settle or Settle(0.0, 0.0, 0.0)
+        return self._op("pulse", (force_N, width_s, s.window_s, s.tol_m, s.timeout_s),
+                        width_s + s.timeout_s)
+
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult:
+        return self._op("pmove", (target_m, gain, max_force, settle.window_s, settle.tol_m,
+                                  timeout_s, rate_Hz), timeout_s)
+
+    def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
+        if voltage_V is not None:
+            return self._op("holdv", (voltage_V, duration_s, record_dt_s), duration_s)
+        return self._op("holdf", (force_N, duration_s, record_dt_s), duration_s)
+
+    def _settle_impl(self, settle) -> OpResult:
+        return self._op("settle", (settle.window_s, settle.tol_m, settle.timeout_s),
+                        settle.timeout_s)
+
+    def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
+        return self._op("ramp", (rate, max_force, motion_tol, record_dt_s),
+                        abs(max_force / rate) + 2.0)
+
+    def track_excitation(self, excitation, rate_Hz, kp, kv, max_force_N) -> OpResult:
+        """Follow an excitation the device generates from its parameters (not 60 000
+        uploaded points)."""
+        e = excitation
+        self.limits.check_force(max_force_N, "tracking force limit")
+        args = (rate_Hz, kp, kv, max_force_N, e.start, e.span, e.acceleration, e.dwell,
+                e.repeats, e.hold, *e.speeds)
+        duration = 2 * e.repeats * sum(e.span / v + v / e.acceleration + e.dwell
+                                       for v in e.speeds) + e.hold + e.dwell
+        return self._op("track", args, duration)
+
+    def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
+        raise BackendError("a serial stage tracks an excitation given by its parameters "
+                           "(track_excitation), not an uploaded series")
+
+    def _op(self, command: str, args: tuple, bound_s: float) -> OpResult:
+        """Start an operation, poll until it ends (Ctrl-C: stop, confirm, re-raise), read its
+        result and capture back."""
+        rep = checked(self.link.transact(command, *(number(a) for a in args)), command)
+        deadline = time.monotonic() + bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
+        try:
+            while rep.busy:
+                if time.monotonic() > deadline:
+                    self.stop()
+                    raise BackendError(f"{self.url}: {command} did not end within "
+                                       f"{deadline - time.monotonic() + bound_s:.0f} s; "
+                                       f"stage stopped")
+                time.sleep(self.poll_s)
+                rep = checked(self.link.transact("status"), "status")
+        except KeyboardInterrupt:
+            self.stop()
+            raise
+        return self._result(command)
+
+    def _result(self, command: str) -> OpResult:
+        r = checked(self.link.transact("result"), "result")
+        samples = self._samples(("samples",), int(r.number("rows")))
+        if self.simulated and samples:
+            samples.update(self._samples(("sim", "samples"), int(r.number("rows"))))
+        info = {k[5:]: (None if v == "nan" else _value(v)) for k, v in r.values.items()
+                if k.startswith("info.")}
+        if command == "ramp":
+            info.setdefault("breakaway_force_N", None)
+        op = OpResult(samples, r.get("rested") == "1", r.number("x0"), r.number("x1"), info,
+                      r.get("reason"), r.flags)
+        if op.reason == "limit":
+            raise LimitError(info.get("message", "a soft limit stopped the drive")
+                             .replace("_", " "))
+        if op.reason == "fault" or (op.reason == "aborted" and "FW" in r.flags):
+            self.stop()
+            raise StageFault(f"{self.url}: {command} ended on a device fault (flags "
+                             f"{''.join(r.flags)}); the stage is stopped")
+        return op
+
+    def _samples(self, request: tuple, rows: int) -> dict[str, np.ndarray]:
+        cols: list[str] = []
+        values: list[float] = []
+        for offset in range(0, rows, CHUNK_ROWS):
+            rep = checked(self.link.transact(*request, offset, CHUNK_ROWS), "samples")
+            cols = [c for c in rep.get("cols", "").split(",") if c]
+            values += [to_float(v) for v in rep.data if "=" not in v]
+        if not cols:
+            return {}
+        a = np.asarray(values, float).reshape(-1, len(cols))
+        return {c: a[:, i] for i, c in enumerate(cols)}
+
+    def _stop_impl(self) -> StopResult:
+        r = checked(self.link.transact("stop", timeout_s=QUERY_TIMEOUT_S * 4), "stop")
+        return StopResult(r.number("force"), r.get("rested") == "1", r.number("x"))
+
+    def close(self) -> None:
+        try:
+            self.stop()
+        finally:
+            self.link.close()
+
+
+def _value(text: str):
+    try:
+        v = float(text)
+    except ValueError:
+        return text
+    return v if math.isfinite(v) else None

@@ -13,7 +13,7 @@ import pytest
 from clirun import nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track", "recover",
             "diagnose", "paper", "bench", "plot", "emulate"]
 
 

@@ -18,7 +18,10 @@ def test_interrupted_run_keeps_journal(tmp_path):
     assert meta["status"] == "error" and "cable pulled" in meta["error"] and meta["rows"] == 5
     assert (run / "spec.yaml").read_text() == "kind: x\n"
     assert len(read_samples(run / "samples.csv")) == 5
-    assert len(read_samples(recover(run))) == 5
+    summary = recover(run)
+    assert summary["rows"] == 5 and summary["status"] == "aborted" and summary["was"] == "error"
+    assert len(read_samples(summary["samples_file"])) == 5
+    assert json.loads((run / "metadata.json").read_text())["status"] == "aborted"
 
 
 def test_finished_run_has_parquet_and_summary(tmp_path):

@@ -132,6 +132,9 @@ def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the
 def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
           sweep: bool = typer.Option(False, "--sweep", help="Also time a 50 x 15 sweep in both "
                                                             "directions on the paper stage."),
+          campaign: bool = typer.Option(False, "--campaign", help="Also time a 100-run "
+                                        "positioning campaign: 1 process, 2 processes, a Dask "
+                                        "LocalCluster of 2 workers."),
           serial: bool = typer.Option(True, "--serial/--no-serial",
                                       help="Also time the serial path over a pseudo-terminal "
                                            "(round trips per second, positioning overhead)."),
@@ -142,6 +145,23 @@ def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
         r.update(sweep_timing())
     if serial:
         r.update(serial_timing())
+    if campaign:
+        from nanopos_cli.procedures.bench import campaign_timing
+        r.update(campaign_timing())
     if json_out:
         return render.emit_json(r)
     render.bench_report(r)
+
+
+@app.command(help="Turn what a killed run left (its journal) into the usual files: "
+                  "samples.parquet and a summary.json of what it holds; the run is marked "
+                  "aborted.  To go on with it instead: the command's --resume.\n\n"
+                  "Example: `nanopos recover data/runs/<run>`")
+def recover(run_dir: Path = typer.Argument(..., help="A run directory."),
+            json_out: o.Json = False):
+    from nanopos_cli.io.records import recover as recover_run
+    summary = recover_run(run_dir)
+    if json_out:
+        return render.emit_json(summary)
+    render.err.print(f"recovered {summary['rows']} journal rows of a {summary['command']} run "
+                     f"({summary['was']}); marked aborted: {summary['run_dir']}")

@@ -9,7 +9,7 @@ import sys
 import typer
 
 from nanopos_cli import __version__
-from nanopos_cli.cli import analysis, emulate, experiments
+from nanopos_cli.cli import analysis, campaign, emulate, experiments
 from nanopos_cli.errors import BackendError, NanoposError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -28,10 +28,16 @@ def _version(value: bool):
         raise typer.Exit()
 
 
+DEBUG = {"on": False}
+
+
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version and exit.")):
-    pass
+                                       help="Print the version and exit."),
+          debug: bool = typer.Option(False, "--debug", help="On an error, print the traceback "
+                                                            "too (before the command: "
+                                                            "nanopos --debug sweep ...).")):
+    DEBUG["on"] = debug
 
 
 class Interrupted(Exception):
@@ -48,7 +54,7 @@ def _interruptible(fn):
     return command
 
 
-for group in (experiments.app, analysis.app, emulate.app):
+for group in (experiments.app, campaign.app, analysis.app, emulate.app):
     for command in group.registered_commands:
         command.callback = _interruptible(command.callback)
         app.registered_commands.append(command)
@@ -58,16 +64,24 @@ def main() -> None:
     """Run the CLI: exit 0 on success, 2 for bad input (one line on stderr, nothing written),
     1 when the stage fails (one line; the stage was stopped), 130 on Ctrl-C (the stage
     stopped, the run directory keeps what was measured, marked interrupted)."""
+    from nanopos_cli.cli.render import error_line
     try:
         app()
-    except BackendError as exc:
-        from nanopos_cli.cli.render import error_line
-        error_line(str(exc))
-        sys.exit(EXIT_RUNTIME)
-    except NanoposError as exc:
-        from nanopos_cli.cli.render import error_line
-        error_line(str(exc))
-        sys.exit(EXIT_INPUT)
     except (Interrupted, KeyboardInterrupt):
         sys.stderr.write("nanopos: interrupted; the run directory keeps what was measured\n")
         sys.exit(EXIT_INTERRUPTED)
+    except NanoposError as exc:
+        _traceback()
+        error_line(str(exc))
+        sys.exit(EXIT_RUNTIME if isinstance(exc, BackendError) else EXIT_INPUT)
+    except Exception as exc:            # a bug: one line, the traceback with --debug
+        _traceback()
+        error_line(f"internal error: {type(exc).__name__}: {exc} (nanopos --debug ... shows "
+                   f"the traceback; please report it)")
+        sys.exit(EXIT_RUNTIME)
+
+
+def _traceback() -> None:
+    if DEBUG["on"]:
+        import traceback
+        traceback.print_exc()

@@ -3,6 +3,7 @@ its options, plans (refused before anything moves or is written), runs one proce
 
 from __future__ import annotations
 
+import json
 from contextlib import closing
 from pathlib import Path
 from typing import Optional
@@ -13,6 +14,7 @@ from nanopos_cli.cli import options as o
 from nanopos_cli.cli import render
 from nanopos_cli.cli.output import finish, recording, show, show_plan
 from nanopos_cli.errors import SpecError
+from nanopos_cli.io.records import read_journal
 
 app = typer.Typer()
 PLOT_PULSE = o.plot_option("pulse.png")
@@ -69,11 +71,12 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
              seed: Optional[int] = typer.Option(None, help="Seed (first seed with --runs)."),
              backend: o.Backend = None, workers: o.Workers = None, out: o.Out = None,
              plot: PLOT_POSITION = None, dry_run: o.DryRun = False,
-             json_out: o.Json = False):
+             resume: o.Resume = None, json_out: o.Json = False):
     from nanopos_cli.config.loading import load_profile
     from nanopos_cli.procedures.position import model_of, plan_position
     controllers = ["adaptive", "p", "fixed-pulse"] if controller == "all" else None
-    prep = o.prepare("position", spec_path, stage, seed, backend, out, plot,
+    prep = o.prepare_resume("position", resume, spec_path, stage) if resume else o.prepare(
+                     "position", spec_path, stage, seed, backend, out, plot,
                      target=(o.quantity(target, "length", "--target"), "--target"),
                      start=(o.quantity(from_, "length", "--from"), "--from"),
                      tolerance=(o.quantity(tolerance, "length", "--tolerance"), "--tolerance"),
@@ -89,8 +92,8 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
     resolved = {"controllers": controllers}
     if spec.model is not None:
         resolved["model_profile"] = model_profile.model_dump(mode="json", by_alias=True)
-    if spec.runs > 1 or len(controllers) > 1:
-        return _position_study(prep, controllers, resolved, workers, json_out)
+    if resume or spec.runs > 1 or len(controllers) > 1:
+        return _position_study(prep, controllers, resolved, workers, json_out, resume)
     _position_once(prep, plans[0], resolved, json_out)
 
 
@@ -111,14 +114,18 @@ def _position_once(prep, plan, resolved, json_out):
          prep.provenance)
 
 
-def _position_study(prep, controllers, resolved, workers, json_out):
-    from nanopos_cli.procedures.montecarlo import run_study
+def _position_study(prep, controllers, resolved, workers, json_out, resume=None):
+    from nanopos_cli.procedures.montecarlo import run_study, runs_of_journal
     spec = prep.spec
     identity = {"backend": spec.backend, "stage": prep.profile.name,
                 "seeds": [spec.seed, spec.seed + spec.runs - 1]}
-    with recording("position", prep, identity, **resolved) as rw:
+    if resume:
+        controllers = json.loads((resume / "spec.resolved.json").read_text())["controllers"]
+    done = runs_of_journal(read_journal(resume)) if resume else []
+    with recording("position", prep, identity, resume, **resolved) as rw:
         with render.progress_bar("positioning runs", spec.runs * len(controllers)) as prog:
-            results, summary = run_study(spec, prep.profile, controllers, workers, prog)
+            results, summary = run_study(spec, prep.profile, controllers, workers, prog,
+                                         rw.append, done)
         rw.table("runs", results)
         finish(rw, summary)
     show(summary, json_out, lambda s: render.mc_report(s["controllers"], spec.target),
@@ -159,23 +166,25 @@ def sweep(widths: Optional[str] = typer.Option(
                                                            "(n_s, default 15)."),
           spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, workers: o.Workers = None, out: o.Out = None,
-          plot: PLOT_SWEEP = None, dry_run: o.DryRun = False, json_out: o.Json = False):
+          plot: PLOT_SWEEP = None, dry_run: o.DryRun = False, resume: o.Resume = None,
+          json_out: o.Json = False):
     import time
 
-    from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
-    prep = o.prepare("sweep", spec_path, stage, seed, backend, out, plot,
-                     widths=(widths_option(widths), "--widths"),
-                     amplitude=(amplitude, "--amplitude"),
-                     repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"))
+    from nanopos_cli.procedures.sweep import plan_sweep, rows_of_journal, run_sweep
+    prep = o.prepare_resume("sweep", resume, spec_path, stage) if resume else o.prepare(
+        "sweep", spec_path, stage, seed, backend, out, plot,
+        widths=(widths_option(widths), "--widths"), amplitude=(amplitude, "--amplitude"),
+        repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"))
     spec, profile = prep.spec, prep.profile
     plan = plan_sweep(spec, profile)             # refused here, before anything moves
     if dry_run:
         return show_plan(plan, json_out)
     identity = {"backend": spec.backend, "stage": profile.name, "seed": spec.seed}
-    with recording("sweep", prep, identity, widths_s=plan["widths_s"]) as rw:
+    done = rows_of_journal(read_journal(resume)) if resume else []
+    with recording("sweep", prep, identity, resume, widths_s=plan["widths_s"]) as rw:
         t0 = time.perf_counter()
         with render.progress_bar("pulses", plan["pulses"]) as prog:
-            result = run_sweep(spec, profile, plan, rw.append, prog, workers)
+            result = run_sweep(spec, profile, plan, rw.append, prog, workers, done)
         result["wall_s"] = time.perf_counter() - t0
         finish(rw, result, ("pulse_model.yaml", "Measured by nanopos sweep; add to a stage "
                             "profile to seed the positioning controller."), drop=("rows",))
@@ -200,16 +209,17 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
              stribeck: Optional[str] = typer.Option(None, help="auto (AICc), on, off."),
              spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
              backend: o.Backend = None, out: o.Out = None,
-             plot: PLOT_FRICTION = None, dry_run: o.DryRun = False,
+             plot: PLOT_FRICTION = None, dry_run: o.DryRun = False, resume: o.Resume = None,
              json_out: o.Json = False):
-    prep = o.prepare("identify", spec_path, stage, seed, backend, out, plot,
-                     positions=(o.at_least(positions, 1, "--positions"), "--positions"),
-                     stribeck=(stribeck, "--stribeck"))
+    prep = o.prepare_resume("identify", resume, spec_path, stage) if resume else o.prepare(
+        "identify", spec_path, stage, seed, backend, out, plot,
+        positions=(o.at_least(positions, 1, "--positions"), "--positions"),
+        stribeck=(stribeck, "--stribeck"))
     if data is not None:
         from nanopos_cli.procedures.identify_file import processing_of
         proc = processing_of(processing, o.quantity(cutoff, "frequency", "--cutoff"), decimate)
         return _identify_file(prep, data, model, proc, json_out)
-    _identify_experiment(prep, dry_run, json_out)
+    _identify_experiment(prep, dry_run, json_out, resume)
 
 
 def _identify_file(prep, data, model, proc, json_out):
@@ -222,20 +232,21 @@ def _identify_file(prep, data, model, proc, json_out):
     show(summary, json_out, render.identify_report)
 
 
-def _identify_experiment(prep, dry_run, json_out):
+def _identify_experiment(prep, dry_run, json_out, resume=None):
     import time
 
     from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.identify import plan_identify, run_identify
+    from nanopos_cli.procedures.identify import plan_identify, run_identify, segments_of_journal
     spec, profile = prep.spec, prep.profile
     plan = plan_identify(spec, profile)          # refused here, before anything moves
     if dry_run:
         return show_plan(plan, json_out)
+    done = segments_of_journal(read_journal(resume)) if resume else {}
     with open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0]) as st, \
-            recording("identify", prep, st.identity, plan=plan) as rw:
+            recording("identify", prep, st.identity, resume, plan=plan) as rw:
         t0 = time.perf_counter()
         with render.progress_bar("positions x directions", 2 * len(plan["positions_m"])) as p:
-            result = run_identify(spec, profile, plan, rw.append, p, stage=st)
+            result = run_identify(spec, profile, plan, rw.append, p, stage=st, done=done)
         result["wall_s"] = time.perf_counter() - t0
         finish(rw, result, ("friction.yaml", "Identified by nanopos identify; a stage-profile "
                             "fragment."), tables=("breakaways", "per_position"), drop=("steps",))
@@ -250,19 +261,26 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
                spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
                backend: o.Backend = None, out: o.Out = None,
                plot: PLOT_PRESLIDING = None, dry_run: o.DryRun = False,
+               resume: o.Resume = None, restart_segment: bool = typer.Option(
+                   False, "--restart-segment", help="With --resume on a real rig: restart the "
+                                                    "load test the interruption cut (re-seat "
+                                                    "the slide first)."),
                json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_load_rig
     from nanopos_cli.procedures.presliding import plan_presliding, run_presliding
-    prep = o.prepare("presliding", spec_path, stage, seed, backend, out, plot,
-                     load_step=(o.quantity(load_step, "force", "--load-step"), "--load-step"))
+    prep = o.prepare_resume("presliding", resume, spec_path, stage) if resume else o.prepare(
+        "presliding", spec_path, stage, seed, backend, out, plot,
+        load_step=(o.quantity(load_step, "force", "--load-step"), "--load-step"))
     spec, profile = prep.spec, prep.profile
     plan = plan_presliding(spec, profile)        # refused here, before anything is loaded
     if dry_run:
         return show_plan(plan, json_out)
+    done = read_journal(resume).to_dict("records") if resume and read_journal(resume) \
+        is not None else []
     rig = open_load_rig(profile, spec.backend, spec.seed)
-    with closing(rig), recording("presliding", prep, rig.identity) as rw:
+    with closing(rig), recording("presliding", prep, rig.identity, resume) as rw:
         with render.progress_bar("load tests", 4) as prog:
-            result = run_presliding(spec, profile, rw.append, prog, rig=rig)
+            result = run_presliding(spec, profile, rw.append, prog, rig, done, restart_segment)
         finish(rw, result, ("presliding.yaml", "Identified by nanopos presliding; a "
                             "stage-profile fragment."))
     show(result, json_out, render.presliding_report, _plot(spec.output.plot, "plot_presliding"),
@@ -275,16 +293,18 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
                   "Example: `nanopos track --spec experiments/track-paper-ripple.yaml`")
 def track(spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, out: o.Out = None, dry_run: o.DryRun = False,
-          json_out: o.Json = False):
+          resume: o.Resume = None, json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.track import plan_track, run_track
-    prep = o.prepare("track", spec_path, stage, seed, backend, out)
+    prep = o.prepare_resume("track", resume, spec_path, stage) if resume else o.prepare(
+        "track", spec_path, stage, seed, backend, out)
     spec, profile = prep.spec, prep.profile
     plan = plan_track(spec, profile)             # refused here, before anything moves
     if dry_run:
         return show_plan({k: v for k, v in plan.items() if k != "reference_m"}, json_out)
     with open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"]) as st, \
-            recording("track", prep, st.identity) as rw:
+            recording("track", prep, st.identity, resume) as rw:
+        rw.restart_journal()          # one device operation: an interrupted one is run again
         with render.err.status(f"tracking {plan['duration_s']:.0f} s of excitation"):
             summary = run_track(spec, profile, plan, st, rw.append)
         summary["stage"] = prep.provenance.get("stage", "inline")

@@ -31,6 +31,9 @@ Out = Annotated[Optional[str], typer.Option("--out", help=OUT_HELP)]
 Json = Annotated[bool, typer.Option("--json", help=JSON_HELP)]
 DryRun = Annotated[bool, typer.Option("--dry-run", help="Print the plan (checked against the "
                                      "limits) and exit; nothing moves, nothing is written.")]
+Resume = Annotated[Optional[Path], typer.Option(
+    "--resume", help="Go on with an interrupted run in this run directory, with the spec and "
+                     "stage profile of its record (refused when they changed).")]
 Workers = Annotated[Optional[int], typer.Option("--workers",
                                                 help="Processes (default: all cores).")]
 
@@ -102,4 +105,47 @@ def prepare(kind: str, spec_path: Path | None, stage: str | None, seed: int | No
         opt = given.get(top, (None, f"--{top.replace('_', '-')}"))[1]
         raise SpecError(err["msg"].removeprefix("Value error, "), field=opt) from None
     profile, prov = stage_of(spec)
+    from nanopos_cli.io.records import check_output_dir
+    check_output_dir(spec.output.dir)
     return Prepared(loaded, spec, profile, prov, spec_path is not None)
+
+
+def prepare_resume(kind: str, run_dir: Path, spec_path: Path | None = None,
+                   stage: str | None = None) -> Prepared:
+    """The spec and stage of an interrupted run's record, checked: it is a ``kind`` run, not
+    complete, and neither a --spec/--stage given nor the profile file on disk has changed."""
+    import hashlib
+    import json
+
+    from nanopos_cli.config.loading import SPEC_KINDS, load_profile
+    d = Path(run_dir)
+    try:
+        meta = json.loads((d / "metadata.json").read_text(encoding="utf-8"))
+        resolved = json.loads((d / "spec.resolved.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise SpecError(f"{d}: not a run directory (no readable metadata.json and "
+                        f"spec.resolved.json)", field="--resume") from None
+    if meta.get("command") != kind:
+        raise SpecError(f"{d} is a {meta.get('command')!r} run, not {kind!r}",
+                        field="--resume")
+    if meta.get("status") == "ok":
+        raise SpecError(f"{d}: the run is complete; nothing to resume", field="--resume")
+    prov = resolved.get("provenance", {})
+    if spec_path is not None:
+        text = Path(spec_path).read_text(encoding="utf-8")
+        if hashlib.sha256(text.encode()).hexdigest() != meta.get("spec_sha256"):
+            raise SpecError(f"{spec_path} is not the spec of {d} (it changed): resume runs the "
+                            f"recorded spec; start a new run for a new one", field="--spec")
+    if stage is not None and load_profile(stage).sha256 != prov.get("stage_sha256"):
+        raise SpecError(f"stage {stage!r} is not the profile of {d}", field="--stage")
+    stage_file = prov.get("stage_file")
+    if stage_file and Path(stage_file).is_file() and \
+            load_profile(str(Path(stage_file).resolve())).sha256 != prov.get("stage_sha256"):
+        raise SpecError(f"{stage_file} changed since the run in {d}: resume needs the same "
+                        f"stage profile", field="--resume")
+    data = dict(resolved["spec"])
+    data["stage"] = resolved["stage_profile"]          # the profile as recorded, inline
+    spec = SPEC_KINDS[kind].model_validate(data)
+    text = (d / "spec.yaml").read_text(encoding="utf-8") if (d / "spec.yaml").exists() else ""
+    loaded = Loaded(spec, text, str(d / "spec.yaml"), meta.get("spec_sha256", ""))
+    return Prepared(loaded, spec, spec.stage, prov, (d / "spec.yaml").exists())

@@ -11,9 +11,14 @@ from nanopos_cli.io.records import RunWriter
 
 
 @contextmanager
-def recording(command: str, prep, identity: dict, **resolved):
-    """A RunWriter for a prepared experiment (created only once the plan has passed)."""
+def recording(command: str, prep, identity: dict, resume=None, **resolved):
+    """A RunWriter for a prepared experiment (created only once the plan has passed), or the
+    reopened one of the interrupted run in ``resume``."""
     spec = prep.spec
+    if resume is not None:
+        with RunWriter.reopen(resume, tuple(spec.output.formats)) as rw:
+            yield rw
+        return
     with RunWriter(spec.output.dir, command, spec_text=prep.spec_text,
                    resolved=prep.resolved(**resolved), identity=identity, seed=spec.seed,
                    formats=tuple(spec.output.formats)) as rw:

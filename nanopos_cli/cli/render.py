@@ -291,3 +291,23 @@ def bench_report(r: dict) -> None:
                   f"trips/s; a 10 um positioning run {r['position_wall_s_serial']:.2f} s over "
                   f"the wire ({r['serial_position_round_trips']} requests) vs "
                   f"{r['position_wall_s_sim']:.2f} s in process")
+    if "campaign_runs" in r:
+        rates = ", ".join(f"{k[len('campaign_runs_per_second_'):].replace('_', ' ')} "
+                          f"{v:.0f}" for k, v in r.items()
+                          if k.startswith("campaign_runs_per_second_"))
+        err.print(f"campaign of {r['campaign_runs']} positioning runs "
+                  f"({r['campaign_run_wall_s'] * 1e3:.1f} ms each), runs/s: {rates}; Dask "
+                  f"scheduler overhead {r['campaign_scheduler_overhead_per_run'] * 100:.1f} % "
+                  f"of a run; same results: {r['campaign_same_results']}")
+
+def campaign_report(s: dict) -> None:
+    pts = s["points"]
+    factors = s["factors"]
+    figs = [k for k in (pts[0] if pts else {}) if k.endswith("_mean")][:4]
+    rows = [tuple(str(p[f]) for f in factors) + tuple(f"{p.get(k, float('nan')):.4g}"
+                                                      for k in figs) + (p["runs"],)
+            for p in pts]
+    table(f"campaign: {s['base']} over {len(pts)} points", rows,
+          tuple(f.split(".")[-1] for f in factors) + tuple(figs) + ("runs",))
+    err.print(f"{s['runs']} runs ({s['new_runs']} now) in {s['wall_s']:.1f} s: "
+              f"{s['runs_per_second']:.1f} runs/s on {s['executor']}")

@@ -89,6 +89,15 @@ class WidthsSpec(Closed):
     count: int = Field(default=50, ge=2, le=10000)
     spacing: Literal["log", "linear"] = "log"
 
+    @model_validator(mode="after")
+    def _some_widths(self):
+        if self.values is not None and not self.values:
+            raise ValueError("an empty list of widths: the sweep would have no pulse")
+        if self.values is None and self.from_ >= self.to:
+            raise ValueError(f"the range from {self.from_ * 1e3:g} ms to {self.to * 1e3:g} ms "
+                             f"holds no widths (from must be below to)")
+        return self
+
     def resolve(self) -> list[float]:
         import numpy as np
         if self.values:

@@ -12,7 +12,10 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from nanopos_cli.config.experiments import SPEC_KINDS
+from nanopos_cli.config.campaign import CampaignSpec
+from nanopos_cli.config.experiments import SPEC_KINDS as EXPERIMENT_KINDS
+
+SPEC_KINDS = {**EXPERIMENT_KINDS, "campaign": CampaignSpec}
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import SpecError, UnitError
 from nanopos_cli.units import parse

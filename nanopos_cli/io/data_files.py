@@ -33,6 +33,8 @@ _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(
 def read_table(path: str):
     from nanopos_cli.io.records import read_samples
     df = read_samples(path)
+    if "row_kind" in df.columns:       # identify's journal: the steps, not the breakaway rows
+        df = df[df["row_kind"] == "step"].drop(columns="row_kind").reset_index(drop=True)
     unknown = [c for c in df.columns if not is_known_column(c)]
     for c in unknown:
         m = _UNIT_HINT.match(str(c))
@@ -66,15 +68,32 @@ def kind_of(df, path: str) -> str:
                     f"(motion trajectory) or {', '.join(STEADY)} (steady-state steps)")
 
 
-def check_numeric(df, cols, path: str) -> None:
-    if len(df) < 10:
-        raise DataError(f"{path}: too few rows ({len(df)})")
+def check_numeric(df, cols, path: str, min_rows: int = 10) -> None:
+    """Enough rows; every value of ``cols`` a finite number; time_s strictly increasing.  The
+    first problem is one DataError naming the column and the data row (1 = first data row)."""
+    import pandas as pd
+    if len(df) < min_rows:
+        raise DataError(f"{path}: too few rows ({len(df)}; the analysis needs {min_rows})")
     for c in cols:
-        x = df[c].to_numpy(dtype=float)
+        raw = df[c]
+        x = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+        text = np.flatnonzero(np.isnan(x) & raw.notna().to_numpy())
+        if text.size:
+            raise DataError(f"{path}: column {c!r} row {text[0] + 1}: {raw.iloc[text[0]]!r} is "
+                            f"not a number")
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
             raise DataError(f"{path}: column {c!r} has {bad.size} NaN or infinite value(s), "
                             f"first at data row {bad[0] + 1}")
+    if "time_s" in cols:
+        t = df["time_s"].to_numpy(dtype=float)
+        step = np.diff(t)
+        back = np.flatnonzero(step <= 0)
+        if back.size:
+            i = back[0] + 1
+            how = "repeats" if step[back[0]] == 0 else "runs backwards"
+            raise DataError(f"{path}: column 'time_s' {how} at data row {i + 1} "
+                            f"({t[i - 1]!r} then {t[i]!r})")
 
 
 def check_saturation(x: np.ndarray, name: str, path: str, limit: float | None = None,

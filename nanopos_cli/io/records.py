@@ -9,7 +9,7 @@ A run directory (default data/runs/<UTC>-<command>-<hash>/) holds
   <table>.csv/.parquet further tables (e.g. runs of a Monte Carlo), written at the end
   summary.json         the summary a command prints with --json
 An interrupted run keeps metadata (status "interrupted" or "error") and the journal.
-``recover(dir)`` converts a leftover journal to Parquet.
+``recover(dir)`` turns what a killed run left into Parquet and a summary, marked aborted.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import json
 import math
 import os
 import platform
+import time
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -50,10 +51,25 @@ def dumps(obj) -> str:
     return json.dumps(_jsonable(obj), indent=2, sort_keys=False)
 
 
+FSYNC_INTERVAL_S = 1.0      # the journal reaches the disk at least this often (and at the end)
+
+
 def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
+
+
+def check_output_dir(out_dir: str | Path) -> None:
+    """Refuse, before anything moves, an output directory that could not be created."""
+    base = Path(out_dir)
+    p = base
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise NanoposError(f"{base}: cannot create the run directory: {p} is not a directory")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise NanoposError(f"{base}: cannot create the run directory: {p} is not writable")
 
 
 class RunWriter:
@@ -84,9 +100,42 @@ class RunWriter:
         self._csv = None
         self._cols: list[str] | None = None
         self.rows = 0
+        self._synced = time.monotonic()
+
+    @classmethod
+    def reopen(cls, run_dir: str | Path, formats: tuple[str, ...] = ("csv", "parquet")
+               ) -> "RunWriter":
+        """The writer of an interrupted run, to go on with it (--resume): the journal is
+        appended to (a last line cut by a kill is dropped first); metadata records the
+        resumption."""
+        self = cls.__new__(cls)
+        self.dir, self.formats = Path(run_dir), formats
+        self.meta = json.loads((self.dir / "metadata.json").read_text(encoding="utf-8"))
+        self.meta["status"] = "running"
+        self.meta.setdefault("resumed_utc", []).append(datetime.now(timezone.utc).isoformat())
+        journal = self.dir / "samples.csv"
+        data = journal.read_bytes() if journal.exists() else b""
+        if data and not data.endswith(b"\n"):
+            data = data[:data.rfind(b"\n") + 1]
+            journal.write_bytes(data)
+        lines = data.splitlines()
+        self._cols = next(csv.reader([lines[0].decode("utf-8")])) if lines else None
+        self._journal = open(journal, "a", newline="", encoding="utf-8")
+        self._csv = csv.writer(self._journal) if self._cols else None
+        self.rows = max(len(lines) - 1, 0)
+        self._synced = time.monotonic()
+        self._write_meta()
+        return self
 
     def _write_meta(self) -> None:
         _write_atomic(self.dir / "metadata.json", dumps(self.meta))
+
+    def restart_journal(self) -> None:
+        """Empty the journal (a resumed run whose only operation must run again)."""
+        if self.rows:
+            self._journal.close()
+            self._journal = open(self.dir / "samples.csv", "w", newline="", encoding="utf-8")
+            self._csv, self._cols, self.rows = None, None, 0
 
     def append(self, frame: dict) -> None:
         """Append the rows of a frame (dict of equal-length arrays) and flush them to disk."""
@@ -106,6 +155,9 @@ class RunWriter:
             self._csv.writerow([_cell(a[i]) for a in arrays])
         self._journal.flush()
         self.rows += n
+        if time.monotonic() - self._synced >= FSYNC_INTERVAL_S:
+            os.fsync(self._journal.fileno())
+            self._synced = time.monotonic()
 
     def table(self, name: str, rows: list[dict]) -> None:
         """A further table written whole (CSV and Parquet per the formats)."""
@@ -126,6 +178,8 @@ class RunWriter:
         return path
 
     def finish(self, summary: dict, status: str = "ok") -> None:
+        self._journal.flush()
+        os.fsync(self._journal.fileno())
         self._journal.close()
         _to_parquet(self.dir, self.formats)
         _write_atomic(self.dir / "summary.json", dumps(summary))
@@ -135,6 +189,8 @@ class RunWriter:
 
     def abort(self, status: str, message: str) -> None:
         if not self._journal.closed:
+            self._journal.flush()
+            os.fsync(self._journal.fileno())
             self._journal.close()
         self.meta.update(status=status, error=message, rows=self.rows,
                          finished_utc=datetime.now(timezone.utc).isoformat())
@@ -151,6 +207,30 @@ class RunWriter:
         elif self.meta["status"] == "running":
             self.abort("error", str(exc))
         return False
+
+
+def read_journal(run_dir: str | Path):
+    """The journal of a run directory as a DataFrame (floats exactly as written); None when
+    it holds no row yet."""
+    journal = Path(run_dir) / "samples.csv"
+    if not journal.exists() or journal.stat().st_size == 0:
+        return None
+    data = journal.read_bytes()
+    if not data.endswith(b"\n"):                    # a last line cut by a kill
+        data = data[:data.rfind(b"\n") + 1]
+    if data.count(b"\n") < 2:
+        return None
+    import io
+    return read_csv_exact(io.BytesIO(data))
+
+
+def read_csv_exact(source):
+    """pandas.read_csv with floats read back exactly as written (the default from pandas 3;
+    before it, the round-trip parser)."""
+    import pandas as pd
+    if int(pd.__version__.split(".")[0]) >= 3:
+        return pd.read_csv(source)
+    return pd.read_csv(source, float_precision="round_trip")
 
 
 def sha256_of(path: str | Path) -> str:
@@ -190,26 +270,73 @@ def _to_parquet(run_dir: Path, formats) -> None:
         journal.unlink()
 
 
-def recover(run_dir: str | Path) -> Path:
-    """Turn the journal of an interrupted run into Parquet; returns the Parquet path."""
+def recover(run_dir: str | Path) -> dict:
+    """A run left by a kill (its journal, no summary): the journal's complete rows written to
+    Parquet, a summary.json of what it holds, and the run marked aborted.  A run that finished
+    is left alone."""
     d = Path(run_dir)
-    if not (d / "samples.csv").exists():
-        raise DataError(f"{d}: no journal (samples.csv) to recover")
-    _to_parquet(d, ("csv", "parquet"))
-    return d / "samples.parquet"
+    meta_path = d / "metadata.json"
+    if not meta_path.is_file():
+        raise DataError(f"{d}: not a run directory (no metadata.json)")
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    if meta.get("status") == "ok":
+        raise DataError(f"{d}: the run finished; nothing to recover")
+    df = read_journal(d)
+    rows = 0 if df is None else len(df)
+    if df is not None:
+        df.to_parquet(d / "samples.parquet", index=False)
+    summary = {"status": "aborted", "command": meta.get("command"), "rows": rows,
+               "columns": [] if df is None else list(map(str, df.columns)),
+               "was": meta.get("status"), "run_dir": str(d),
+               "samples_file": str(d / "samples.parquet") if rows else None}
+    _write_atomic(d / "summary.json", dumps(summary))
+    meta.update(status="aborted", rows=rows, recovered_utc=datetime.now(timezone.utc).isoformat())
+    _write_atomic(meta_path, dumps(meta))
+    return summary
 
 
 def read_samples(path: str | Path):
-    """Read a samples table (CSV or Parquet) as a DataFrame; a run directory reads its journal."""
+    """Read a samples table (CSV or Parquet) as a DataFrame, floats exactly as written; a run
+    directory reads its journal.  Every problem is one DataError naming the file."""
     import pandas as pd
     p = Path(path)
     if p.is_dir():
-        p = p / ("samples.parquet" if (p / "samples.parquet").exists() else "samples.csv")
+        runs = [p / "samples.parquet", p / "samples.csv"]
+        found = [f for f in runs if f.is_file()]
+        if not found:
+            raise DataError(f"{p}: a directory, not a data file (nor a run directory with "
+                            f"samples.csv)")
+        p = found[0]
     if not p.exists():
         raise DataError(f"{p}: no such file")
+    if not p.is_file():
+        raise DataError(f"{p}: not a regular file")
+    if p.stat().st_size == 0:
+        raise DataError(f"{p}: empty file")
     try:
         if p.suffix == ".parquet":
-            return pd.read_parquet(p)
-        return pd.read_csv(p)
+            df = pd.read_parquet(p)
+        else:
+            _check_header(p)
+            df = read_csv_exact(p)
+    except DataError:
+        raise
     except (OSError, ValueError) as exc:  # parser, Arrow (ArrowInvalid is a ValueError), I/O
-        raise DataError(f"{p}: cannot read: {exc}") from exc
+        kind = "Parquet" if p.suffix == ".parquet" else "CSV"
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"{p}: cannot read as {kind}: {first}") from exc
+    dup = sorted({c for c in df.columns if list(df.columns).count(c) > 1})
+    if dup:
+        raise DataError(f"{p}: column {dup[0]!r} appears more than once")
+    return df
+
+
+def _check_header(p: Path) -> None:
+    """A CSV header with a name twice (pandas would silently rename the second one)."""
+    with open(p, newline="", encoding="utf-8", errors="replace") as fh:
+        header = next(csv.reader(fh), [])
+    seen = set()
+    for name in header:
+        if name in seen:
+            raise DataError(f"{p}: column {name!r} appears more than once")
+        seen.add(name)

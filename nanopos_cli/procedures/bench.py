@@ -7,6 +7,7 @@ detection), a 10 um positioning run (P phase then pulses), and a 10-minute hold 
 
 from __future__ import annotations
 
+import math
 import time
 
 from nanopos_cli.backends.base import Settle
@@ -105,3 +106,66 @@ def serial_timing(round_trips: int = 1000, seed: int = 0) -> dict:
             "position_wall_s_serial": wire["wall_s"],
             "serial_overhead_fraction": wire["wall_s"] / local - 1,
             "serial_position_round_trips": device.requests}
+
+
+def campaign_timing(runs_per_point: int = 50, seed: int = 1000) -> dict:
+    """Campaign throughput (positioning runs on the paper stage, 4 design points): runs per
+    second in one process, in 2 local processes (started for the campaign: spawn, each imports
+    numpy, scipy, nanopos), and on dask.distributed LocalClusters started beforehand (existing
+    clusters, as --scheduler uses them).  The scheduler's overhead per run is measured on one
+    Dask worker against one process (no imbalance, no second core): (wall difference / runs),
+    against the mean wall time of a run.  Each figure is the best of 3 (a shared machine)."""
+    import numpy as np
+    from distributed import LocalCluster
+
+    from nanopos_cli.config.campaign import CampaignSpec
+    from nanopos_cli.procedures.campaign import plan_campaign, run_campaign
+    camp = CampaignSpec.model_validate({
+        "base": "position", "stage": "paper", "spec": {"target": "10 um"},
+        "seeds": runs_per_point, "seed": seed,
+        "design": {"factors": {"stage.scatter.macro": [0.1, 0.2],
+                               "spec.adaptive.forgetting": [0.8, 0.9]}}})
+    plan = plan_campaign(camp, load_profile("paper").model)
+    out = {"campaign_runs": len(plan["runs"])}
+
+    def measure(label, workers, scheduler=None, repeats=3):
+        """The best of ``repeats`` (the machine is shared: the minimum is the cost)."""
+        best = None
+        for _ in range(repeats):
+            rows, s = run_campaign(camp, plan, workers=workers, scheduler=scheduler)
+            best = s["wall_s"] if best is None else min(best, s["wall_s"])
+        out[f"campaign_runs_per_second_{label}"] = len(rows) / best
+        return rows, best
+
+    ref, wall_1 = measure("1_process", 1)
+    run_wall = float(np.mean([r["wall_s"] for r in ref]))
+    out["campaign_run_wall_s"] = run_wall
+    measure("2_processes", 2)
+    tables = []
+    for n in (1, 2):
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster:
+            measure(f"dask_{n}_workers_first", n, cluster.scheduler_address, 1)   # imports
+            rows, wall = measure(f"dask_{n}_workers", n, cluster.scheduler_address)
+            tables.append(rows)
+            if n == 1:
+                out["campaign_scheduler_overhead_per_run"] = \
+                    (wall - wall_1) / len(rows) / run_wall
+                out["dask_task_round_trip_s"] = _task_round_trip(cluster.scheduler_address)
+                chunk = math.ceil(len(rows) / 4)
+                out["campaign_task_overhead_per_run"] = \
+                    out["dask_task_round_trip_s"] / chunk / run_wall
+    strip = [[{k: v for k, v in r.items() if k != "wall_s"} for r in t] for t in [ref] + tables]
+    out["campaign_same_results"] = all(t == strip[0] for t in strip)
+    return out
+
+
+def _task_round_trip(address: str, n: int = 50) -> float:
+    """The mean wall time of submitting one trivial task and getting its result."""
+    from distributed import Client
+    with Client(address) as client:
+        client.submit(abs, -1, pure=False).result()
+        t0 = time.perf_counter()
+        for i in range(n):
+            client.submit(abs, -i, pure=False).result()
+        return (time.perf_counter() - t0) / n

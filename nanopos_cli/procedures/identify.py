@@ -15,12 +15,95 @@ from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.experiments import IdentifySpec
 from nanopos_cli.config.params import drive_params, limits_of
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.errors import LimitError
+from nanopos_cli.errors import DataError, LimitError
 from nanopos_cli.estimators.steps import analyse_steps, poorly_determined
 
 STEP_COLUMNS = ("time_s", "position_index", "position_m", "direction", "voltage_V",
                 "current_A", "speed_m_per_s", "omega_rad_per_s", "force_N", "steady",
                 "friction_factor_true")
+JOURNAL_COLUMNS = ("row_kind",) + STEP_COLUMNS     # row_kind: "breakaway" or "step"
+
+
+def _segment(stage, spec, plan, d, pi, x_p, direction):
+    """One position and direction: rest, the breakaway ramp, the voltage steps, rest."""
+    G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
+    stage.settle(Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout))
+    tr = stage.truth()
+    ramp = stage.ramp_force(direction * spec.ramp_rate, spec.ramp_max_force, spec.motion_tol)
+    fb = ramp.info.get("breakaway_force_N")
+    if fb is None:
+        raise LimitError(f"no breakaway up to {spec.ramp_max_force:g} N at position "
+                         f"{x_p * 1e3:g} mm: raise ramp_max_force")
+    brk = {"position_index": pi, "position_m": x_p, "force_N": fb,
+           "friction_factor_true": tr.get("friction_factor", float("nan"))}
+    rows = []
+    current = abs(fb) / kf
+    for k, v_t in enumerate(sorted(plan["speeds_m_per_s"], reverse=True)):
+        volts = direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad * G * v_t)
+        # the first step starts from rest (the breakaway): three step times, so its
+        # acceleration has died out like the later steps' (which start near speed)
+        op = stage.hold_voltage(volts, spec.step_time * (3 if k == 0 else 1), record_dt_s=0.01)
+        s = op.samples
+        n = len(s["time_s"])
+        k0 = int(n * (1 - spec.average_fraction))
+        t, x, i = s["time_s"][k0:], s["position_m"][k0:], s["current_A"][k0:]
+        h = len(t) // 2
+        v1 = np.polyfit(t[:h], x[:h], 1)[0]
+        v2 = np.polyfit(t[h:], x[h:], 1)[0]
+        vm = np.polyfit(t, x, 1)[0]
+        steady = bool(abs(vm) > 0 and abs(v2 - v1) <= spec.steady_tol * abs(vm)
+                      and np.sign(vm) == direction)
+        im = float(np.mean(i))
+        current = abs(im)
+        tr = stage.truth()
+        rows.append({"time_s": float(t[-1]), "position_index": pi, "position_m": float(x[-1]),
+                     "direction": direction, "voltage_V": float(volts), "current_A": im,
+                     "speed_m_per_s": float(vm), "omega_rad_per_s": float(vm * G),
+                     "force_N": kf * im, "steady": steady,
+                     "friction_factor_true": tr.get("friction_factor", float("nan"))})
+    # settle: no drive, until rest (the device removes the step's voltage)
+    stage.settle(Settle(window_s=0.5, tol_m=20e-9, timeout_s=20.0))
+    return brk, rows
+
+
+def segment_frame(brk: dict, rows: list[dict]) -> dict:
+    """A segment as journal rows: the breakaway first, then the steps."""
+    out = {"row_kind": np.asarray(["breakaway"] + ["step"] * len(rows), dtype=object)}
+    for c in STEP_COLUMNS:
+        vals = [brk.get(c, float("nan"))] + [r[c] for r in rows]
+        out[c] = np.asarray(vals, dtype=float)
+    return out
+
+
+def segments_of_journal(df) -> dict:
+    """Journaled segments, by (position index, direction): (breakaway row, step rows)."""
+    out: dict = {}
+    if df is None or not len(df):
+        return out
+    rows = df.to_dict("records")
+    for i, r in enumerate(rows):
+        if r["row_kind"] != "breakaway":
+            continue
+        pi = int(r["position_index"])
+        brk = {"position_index": pi, "position_m": float(r["position_m"]),
+               "force_N": float(r["force_N"]),
+               "friction_factor_true": float(r["friction_factor_true"])}
+        steps = []
+        for s in rows[i + 1:]:
+            if s["row_kind"] != "step":
+                break
+            steps.append({c: s[c] for c in STEP_COLUMNS} | {"position_index": pi,
+                                                             "steady": bool(s["steady"])})
+        if steps:
+            out[(pi, float(steps[0]["direction"]))] = (brk, steps)
+    return out
+
+
+def _same_as_journal(brk: dict, old: dict, pi: int, direction: float) -> None:
+    if brk["force_N"] != old["force_N"]:
+        raise DataError(f"the resumed run departs from its journal at position {pi}, direction "
+                        f"{direction:+g} (breakaway {brk['force_N']!r} N, journal "
+                        f"{old['force_N']!r} N): the simulator or the spec is not the run's")
 
 
 def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
@@ -49,67 +132,40 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
 
 
 def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=None,
-                 progress=None, stage=None) -> dict:
+                 progress=None, stage=None, done: dict | None = None) -> dict:
+    """The experiment: at each position and direction a breakaway ramp and the voltage steps
+    (one journal frame per segment).  ``done`` (resume): segments already journaled, by
+    (position index, direction), as (breakaway row, step rows); a real stage skips them, a
+    simulated one replays them (its world has a history) without journaling them again."""
     stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0])
     d = drive_params(profile)
-    G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
     steps, breaks = [], []
     total = len(plan["positions_m"]) * 2
-    done = 0
-    truth_ff = []
+    count = 0
+    done = done or {}
     for pi, x_p in enumerate(plan["positions_m"]):
-        a = spec.approach
-        stage.p_move(x_p, a.gain, a.max_force, Settle(window_s=spec.approach_settle_window,
-                                                      tol_m=spec.approach_settle_tol), a.timeout)
         # away from the centre first, so the sweep stays inside the travel
         dirs = (-1.0, 1.0) if x_p > 0 else (1.0, -1.0)
-        for direction in dirs:
-            stage.settle(Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout))
-            tr = stage.truth()
-            ramp = stage.ramp_force(direction * spec.ramp_rate, spec.ramp_max_force,
-                                    spec.motion_tol)
-            fb = ramp.info.get("breakaway_force_N")
-            if fb is None:
-                raise LimitError(f"no breakaway up to {spec.ramp_max_force:g} N at position "
-                                 f"{x_p * 1e3:g} mm: raise ramp_max_force")
-            breaks.append({"position_index": pi, "position_m": x_p, "force_N": fb,
-                           "friction_factor_true": tr.get("friction_factor", float("nan"))})
-            current = abs(fb) / kf
-            for k, v_t in enumerate(sorted(plan["speeds_m_per_s"], reverse=True)):
-                volts = direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad * G
-                                     * v_t)
-                # the first step starts from rest (the breakaway): three step times, so its
-                # acceleration has died out like the later steps' (which start near speed)
-                op = stage.hold_voltage(volts, spec.step_time * (3 if k == 0 else 1),
-                                        record_dt_s=0.01)
-                s = op.samples
-                n = len(s["time_s"])
-                k0 = int(n * (1 - spec.average_fraction))
-                t, x, i = s["time_s"][k0:], s["position_m"][k0:], s["current_A"][k0:]
-                h = len(t) // 2
-                v1 = np.polyfit(t[:h], x[:h], 1)[0]
-                v2 = np.polyfit(t[h:], x[h:], 1)[0]
-                vm = np.polyfit(t, x, 1)[0]
-                steady = bool(abs(vm) > 0 and abs(v2 - v1) <= spec.steady_tol * abs(vm)
-                              and np.sign(vm) == direction)
-                im = float(np.mean(i))
-                current = abs(im)
-                tr = stage.truth()
-                steps.append({"time_s": float(t[-1]), "position_index": pi,
-                              "position_m": float(x[-1]), "direction": direction,
-                              "voltage_V": float(volts), "current_A": im,
-                              "speed_m_per_s": float(vm), "omega_rad_per_s": float(vm * G),
-                              "force_N": kf * im, "steady": steady,
-                              "friction_factor_true": tr.get("friction_factor", float("nan"))})
-                truth_ff.append(tr.get("friction_factor", float("nan")))
-            # settle: no drive, until rest (the device removes the step's voltage)
-            stage.settle(Settle(window_s=0.5, tol_m=20e-9, timeout_s=20.0))
-            done += 1
+        journaled = [done.get((pi, dr)) for dr in dirs]
+        if stage.is_simulated or not all(journaled):
+            a = spec.approach
+            stage.p_move(x_p, a.gain, a.max_force,
+                         Settle(window_s=spec.approach_settle_window,
+                                tol_m=spec.approach_settle_tol), a.timeout)
+        for direction, old in zip(dirs, journaled):
+            if old is not None and not stage.is_simulated:
+                brk, rows = old                   # a real stage: the journal has it, go on
+            else:
+                brk, rows = _segment(stage, spec, plan, d, pi, x_p, direction)
+                if old is not None:               # a simulated world replays its history
+                    _same_as_journal(brk, old[0], pi, direction)
+                elif sink:
+                    sink(segment_frame(brk, rows))
+            breaks.append(brk)
+            steps += rows
+            count += 1
             if progress:
-                progress({"done": done, "total": total})
-        if sink:
-            sink({c: np.asarray([r[c] for r in steps if r["position_index"] == pi], float)
-                  for c in STEP_COLUMNS})
+                progress({"done": count, "total": total})
     result = analyse_steps(steps, breaks, spec.stribeck)
     result["breakaways"] = breaks
     result["steps"] = steps

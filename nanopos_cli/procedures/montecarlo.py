@@ -31,27 +31,58 @@ def _mc_worker(args, _tick=None):
     return position_once(spec, profile, seed, controller)
 
 
+# one journal row per run: what the statistics and the runs table need
+RUN_COLUMNS = ("controller", "seed", "final_error_m", "final_error_true_m", "pulses",
+               "settle_time_s", "stop_reason", "overshoot_m", "wall_s")
+
+
+def run_row(result: dict) -> dict:
+    return {c: result.get(c, float("nan")) for c in RUN_COLUMNS}
+
+
+def runs_of_journal(df) -> list[dict]:
+    """Runs journaled by an earlier (interrupted) study."""
+    if df is None:
+        return []
+    rows = []
+    for r in df.to_dict("records"):
+        row = {c: r[c] for c in RUN_COLUMNS}
+        row["seed"], row["pulses"] = int(row["seed"]), int(row["pulses"])
+        rows.append(row)
+    return rows
+
+
 def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str],
                 runs: int, seed0: int, workers: int | None = None,
-                progress: Progress = noop) -> list[dict]:
-    """Seeded runs of each controller on the same seeds, in parallel over the cores; results
-    ordered by controller, then seed."""
+                progress: Progress = noop, sink: Sink = noop,
+                done: list[dict] | None = None) -> list[dict]:
+    """Seeded runs of each controller on the same seeds, in parallel over the cores, each
+    journaled (one row) as it ends; ``done`` (resume): runs journaled already, not run again
+    (each run is a world of its own).  Rows ordered by controller, then seed."""
     model = model_of(spec, profile)
     if spec.model is not None:                        # read once, not in every run
         spec = spec.model_copy(update={"model": model})
     for c in controllers:
         plan_position(spec, model, c)                 # refuse bad plans before anything runs
-    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)]
-    done = 0
+    have = {(r["controller"], r["seed"]): r for r in (done or [])}
+    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)
+            if (c, seed0 + i) not in have]
+    count = len(have)
+    total = runs * len(controllers)
 
-    def finished(_i, _r):
-        nonlocal done
-        done += 1
-        progress({"done": done, "total": len(jobs)})
+    def finished(_i, result):
+        nonlocal count
+        count += 1
+        sink({k: np.asarray([v], dtype=object if isinstance(v, str) else float)
+              for k, v in run_row(result).items()})
+        progress({"done": count, "total": total})
 
     if spec.backend != "sim":                 # one stage on the line: runs in sequence
         workers = 1
-    return parallel_map(_mc_worker, jobs, workers, on_result=finished)
+    new = parallel_map(_mc_worker, jobs, workers, on_result=finished) if jobs else []
+    rows = list(have.values()) + [run_row(r) for r in new]
+    order = {c: i for i, c in enumerate(controllers)}
+    return sorted(rows, key=lambda r: (order[r["controller"]], r["seed"]))
 
 
 def mc_statistics(results: list[dict]) -> dict:
@@ -79,11 +110,13 @@ def mc_statistics(results: list[dict]) -> dict:
 
 
 def run_study(spec: PositionSpec, profile: StageProfile, controllers: list[str],
-              workers: int | None = None, progress: Progress = noop) -> tuple[list[dict], dict]:
+              workers: int | None = None, progress: Progress = noop, sink: Sink = noop,
+              done: list[dict] | None = None) -> tuple[list[dict], dict]:
     """``spec.runs`` seeded runs of each controller: every run's figures, and the summary
     (statistics per controller, also under ``controllers``)."""
     t0 = time.perf_counter()
-    results = monte_carlo(spec, profile, controllers, spec.runs, spec.seed, workers, progress)
+    results = monte_carlo(spec, profile, controllers, spec.runs, spec.seed, workers, progress,
+                          sink, done)
     stats = mc_statistics(results)
     summary = {"target_m": spec.target, "runs": spec.runs, "seed0": spec.seed,
                "controllers": stats, "wall_s": time.perf_counter() - t0}

@@ -14,7 +14,7 @@ from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.control.pcontrol import PControl
-from nanopos_cli.errors import LimitError
+from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Progress, Sink, frame_of, noop
 
@@ -71,6 +71,10 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     lim = limits_of(profile)
     lim.check_position(spec.start, "start")
     lim.check_position(spec.target, "target")
+    if spec.tolerance < profile.sensor.resolution:
+        raise SpecError(f"{spec.tolerance * 1e9:g} nm is below the sensor resolution "
+                        f"({profile.sensor.resolution * 1e9:g} nm): no reading could show it",
+                        field="tolerance")
     ctrl = controller or spec.controller
     a = spec.adaptive
     here = local_model(profile, spec.target)

@@ -36,26 +36,69 @@ def plan_presliding(spec: PreslidingTestSpec, profile: StageProfile) -> dict:
     return {"expected_breakaway_N": expected, "max_steps": int(spec.max_load / spec.load_step)}
 
 
+JOURNAL_COLUMNS = ("test", "level", "load_N", "position_m", "time_s")
+SEGMENTS = (("loading", "breakaway"), ("unload_loading", "unloading"), ("creep",), ("release",))
+
+
 def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
-                   progress=None, rig: LoadRig | None = None) -> dict:
-    """The four load tests on ``rig`` (opened from the spec when not given), then the fit."""
+                   progress=None, rig: LoadRig | None = None, done: list[dict] | None = None,
+                   restart_segment: bool = False) -> dict:
+    """The four load tests on ``rig`` (opened from the spec when not given), then the fit.
+    Each test is journaled when it ends, after a marker row when it starts.  ``done``
+    (resume): the journal's rows; a simulated rig replays the tests done (its contact has a
+    history), a real one skips them; a test cut in the middle is restarted on a real rig only
+    with ``restart_segment`` (its slide must be re-seated first: the contact remembers)."""
     plan_presliding(spec, profile)
     slide = rig if rig is not None else open_load_rig(profile, spec.backend, spec.seed)
-    rows = []
     dF = spec.load_step
     truth = slide.truth()
     if truth is not None and truth["slide_friction_N"] / dF < MIN_LOAD_STEPS:
         raise SpecError(f"load_step {dF:g} N is too coarse for a slide that breaks away near "
                         f"{truth['slide_friction_N']:.3g} N (fewer than {MIN_LOAD_STEPS} "
                         f"steps)", field="load_step")
+    old = _segments_of(done or [])
+    simulated = truth is not None
+    started = {int(r["level"]) for r in (done or []) if r["test"] == "segment"}
+    cut = [k for k in started if k not in old]
+    if cut and not simulated and not restart_segment:
+        raise SpecError(f"the run was interrupted inside load test {cut[0] + 1} ("
+                        f"{SEGMENTS[cut[0]][0]}), whose contact has a history: re-seat the "
+                        f"slide and resume with --restart-segment", field="--resume")
+    rows: list[dict] = []
+    tests = (_loading, _unloading, _creep, _release)
+    state: dict = {}
+    for k, test in enumerate(tests):
+        if k in old and not simulated:            # a real rig: the journal has this test
+            seg = old[k]
+            state.update(_state_of(k, seg, spec))
+        else:
+            if k not in old and sink:
+                sink(_frame([{"test": "segment", "level": k, "load_N": float("nan"),
+                              "position_m": float("nan"), "time_s": float("nan")}]))
+            seg = test(slide, spec, state)
+            if k not in old and sink:
+                sink(_frame(seg))
+        rows += seg
+        if progress:
+            progress({"done": k + 1, "total": len(tests)})
+    return analyse([r for r in rows if r["test"] != "breakaway"], state["creep"],
+                   state["breakaway"], state["release"], spec, profile, slide)
 
-    def record(test, level, F, x, t):
-        rows.append({"test": test, "level": level, "load_N": F, "position_m": x, "time_s": t})
 
-    # 1. loading until breakaway
+def _frame(rows: list[dict]) -> dict:
+    return {k: np.asarray([r[k] for r in rows], dtype=object if k == "test" else float)
+            for k in JOURNAL_COLUMNS}
+
+
+def _row(test, level, F, x, t) -> dict:
+    return {"test": test, "level": level, "load_N": F, "position_m": x, "time_s": t}
+
+
+def _loading(slide, spec, state) -> list[dict]:
+    """1. Loading until breakaway, then the breakaway refined with steps ten times finer."""
+    dF, rows = spec.load_step, []
     slide.reset()
     F, t_clock, breakaway = 0.0, 0.0, None
-    hist_loads, hist_durs = [], []
     while F < spec.max_load:
         F += dF
         try:
@@ -64,9 +107,7 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
             breakaway = F - 0.5 * dF      # between the last load held and the first that slid
             break
         t_clock += spec.step_wait
-        hist_loads.append(F)
-        hist_durs.append(spec.step_wait)
-        record("loading", 0, F, float(xm[-1]), t_clock)
+        rows.append(_row("loading", 0, F, float(xm[-1]), t_clock))
     if breakaway is None:
         raise LimitError(f"no breakaway up to max_load {spec.max_load:g} N: raise max_load")
     # refine: a fresh slide loaded to the last load held, then steps ten times finer
@@ -80,10 +121,14 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
             slide.load(Ff, spec.step_wait / 3)
         except LimitError:
             break
-    breakaway = Ff - dF / 20
-    if progress:
-        progress({"done": 1, "total": 4})
-    # 2. unloading from several levels
+    state["breakaway"] = Ff - dF / 20
+    rows.append(_row("breakaway", 0, state["breakaway"], float("nan"), t_clock))
+    return rows
+
+
+def _unloading(slide, spec, state) -> list[dict]:
+    """2. Loading to several levels and unloading from each."""
+    dF, rows, breakaway = spec.load_step, [], state["breakaway"]
     for li, frac in enumerate(spec.unload_levels):
         slide.reset()
         top = frac * breakaway
@@ -92,40 +137,68 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
         for F in np.linspace(top / k, top, k):
             t, xm = slide.load(F, spec.step_wait)
             t_clock += spec.step_wait
-            record("unload_loading", li, float(F), float(xm[-1]), t_clock)
+            rows.append(_row("unload_loading", li, float(F), float(xm[-1]), t_clock))
         for F in np.linspace(top, 0.0, k + 1)[1:]:
             t, xm = slide.load(F, spec.step_wait)
             t_clock += spec.step_wait
-            record("unloading", li, float(F), float(xm[-1]), t_clock)
-    if progress:
-        progress({"done": 2, "total": 4})
-    # 3. creep at several loads
-    creep = []
+            rows.append(_row("unloading", li, float(F), float(xm[-1]), t_clock))
+    return rows
+
+
+def _creep(slide, spec, state) -> list[dict]:
+    """3. Creep under constant loads."""
+    rows = []
     for ci, frac in enumerate(spec.creep_levels):
         slide.reset()
-        F = frac * breakaway
+        F = frac * state["breakaway"]
         t, xm = slide.load(F, spec.creep_time, dt_s=0.05)
-        for ti, xi in zip(t, xm):
-            record("creep", ci, F, float(xi), float(ti))
+        rows += [_row("creep", ci, F, float(xi), float(ti)) for ti, xi in zip(t, xm)]
+    state["creep"] = _creep_fits(rows)
+    return rows
+
+
+def _creep_fits(rows) -> list[dict]:
+    creep = []
+    for ci in sorted({int(r["level"]) for r in rows if r["test"] == "creep"}):
+        seg = [r for r in rows if r["test"] == "creep" and int(r["level"]) == ci]
+        t = np.array([r["time_s"] for r in seg])
+        xm = np.array([r["position_m"] for r in seg])
         try:
-            a, alpha, x0 = pf.fit_creep(t, xm)
+            a, alpha, _x0 = pf.fit_creep(t, xm)
         except (DataError, ValueError, RuntimeError):   # no creep resolved, or no convergence
             a, alpha = 0.0, float("nan")
-        creep.append({"load_N": F, "amplitude_m": a, "alpha_per_s": alpha})
-    if progress:
-        progress({"done": 3, "total": 4})
-    # 4. release test
+        creep.append({"load_N": seg[0]["load_N"], "amplitude_m": a, "alpha_per_s": alpha})
+    return creep
+
+
+def _release(slide, spec, state) -> list[dict]:
+    """4. The release test: a held load dropped to zero, the free oscillation recorded."""
     slide.reset()
-    F_rel = spec.release_level * breakaway
-    tr, xr = slide.release(F_rel)
-    for ti, xi in zip(tr[::10], xr[::10]):
-        record("release", 0, 0.0, float(xi), float(ti))
-    if progress:
-        progress({"done": 4, "total": 4})
-    if sink:
-        sink({k: np.asarray([r[k] for r in rows], dtype=object if k == "test" else float)
-              for k in ("test", "level", "load_N", "position_m", "time_s")})
-    return analyse(rows, creep, breakaway, (tr, xr), spec, profile, slide)
+    tr, xr = slide.release(spec.release_level * state["breakaway"])
+    state["release"] = (tr, xr)
+    return [_row("release", 0, 0.0, float(xi), float(ti)) for ti, xi in zip(tr[::10], xr[::10])]
+
+
+def _segments_of(rows: list[dict]) -> dict[int, list[dict]]:
+    """The journal's complete tests, by index."""
+    out: dict[int, list[dict]] = {}
+    for k, names in enumerate(SEGMENTS):
+        seg = [r for r in rows if r["test"] in names]
+        if seg:
+            out[k] = seg
+    return out
+
+
+def _state_of(k: int, seg: list[dict], spec) -> dict:
+    """What the later tests need from a journaled one (a real rig resuming)."""
+    if k == 0:
+        return {"breakaway": next(r["load_N"] for r in seg if r["test"] == "breakaway")}
+    if k == 2:
+        return {"creep": _creep_fits(seg)}
+    if k == 3:                   # the journal keeps every 10th sample of the release record
+        return {"release": (np.array([r["time_s"] for r in seg]),
+                            np.array([r["position_m"] for r in seg]))}
+    return {}
 
 
 def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:

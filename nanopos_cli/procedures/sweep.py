@@ -60,26 +60,33 @@ def _repeats_for(spec: SweepSpec, index: int) -> list[int]:
 
 
 def _sweep_worker(args, tick=None) -> list[dict]:
-    spec, profile, plan, index = args
+    spec, profile, plan, index, old = args
     repeats = _repeats_for(spec, index)
     rows: list[dict] = []
-    if not repeats:
-        return rows
+    if not repeats or len(old) == len(repeats) * len(plan["widths_s"]) * len(plan["directions"]):
+        return list(old)                       # nothing to do, or all journaled already
     start = plan["starts_m"][index]
     with open_stage(profile, spec.backend, spec.seed + index, start_m=start) as stage:
-        _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick)
+        _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick, old)
     return rows
 
 
-def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick) -> None:
+def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick, old) -> None:
+    """The pulses of one start position.  ``old``: its rows already journaled (resume); a real
+    stage goes on after them, a simulated one replays them (checking it gets the same)."""
     if not stage.is_simulated:                 # a real stage: move there first
         approach(stage, profile, start)
     settle = Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout)
     amp = plan["amplitude_N"]
+    k = 0
     for r in repeats:
         dirs = plan["directions"] if r % 2 == 0 else plan["directions"][::-1]
         for w in plan["widths_s"]:
             for d in dirs:
+                if k < len(old) and not stage.is_simulated:
+                    rows.append(old[k])
+                    k += 1
+                    continue
                 x0 = stage.read_position(spec.average_samples)
                 t0 = stage.true_position()
                 op = stage.pulse(d * amp, w, settle)
@@ -90,30 +97,53 @@ def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick) -> No
                        "displacement_true_m": (stage.true_position() - t0)
                        if t0 is not None else float("nan"),
                        "rested": op.rested}
-                rows.append(row)
-                if tick is not None:
-                    tick(1)
+                if k < len(old):
+                    if row["displacement_m"] != old[k]["displacement_m"]:
+                        raise DataError(f"the resumed sweep departs from its journal at start "
+                                        f"{index}, pulse {k}: the simulator or the spec is "
+                                        f"not the run's")
+                    rows.append(old[k])
+                elif tick is not None:
+                    tick(row)
+                    rows.append(row)
+                else:
+                    rows.append(row)
+                k += 1
+
+
+def rows_of_journal(df) -> list[dict]:
+    """Pulse rows journaled by an earlier (interrupted) sweep, typed as the sweep makes them."""
+    if df is None:
+        return []
+    rows = []
+    for r in df.to_dict("records"):
+        r = {c: float(r[c]) for c in PULSE_COLUMNS}
+        r["start_index"], r["repeat"] = int(r["start_index"]), int(r["repeat"])
+        r["rested"] = bool(r["rested"])
+        rows.append(r)
+    return rows
 
 
 def run_sweep(spec: SweepSpec, profile: StageProfile, plan: dict, sink=None, progress=None,
-              workers: int | None = None) -> dict:
+              workers: int | None = None, done: list[dict] | None = None) -> dict:
     """Every start position's pulses (in parallel on the simulator, where each start position is
-    its own simulated stage), rows streamed to ``sink`` as each finishes, then the analysis."""
-    total, done = plan["pulses"], 0
-    jobs = [(spec, profile, plan, i) for i in range(spec.start_positions) if _repeats_for(spec, i)]
+    its own simulated stage), each row journaled to ``sink`` as it is measured, then the
+    analysis.  ``done`` (resume): rows already journaled; the sweep goes on after them."""
+    done = done or []
+    total, count = plan["pulses"], len(done)
+    jobs = [(spec, profile, plan, i, [r for r in done if r["start_index"] == i])
+            for i in range(spec.start_positions) if _repeats_for(spec, i)]
 
-    def tick(n):
-        nonlocal done
-        done += n
-        if progress:
-            progress({"done": done, "total": total})
-
-    def finished(_i, rows):
+    def tick(row):
+        nonlocal count
+        count += 1
         if sink:
-            sink(_frame(rows))
+            sink(_frame([row]))
+        if progress:
+            progress({"done": count, "total": total})
 
     results = parallel_map(_sweep_worker, jobs, workers if spec.backend == "sim" else 1,
-                           on_result=finished, on_tick=tick)
+                           on_tick=tick)
     return analyse([r for rows in results for r in rows], spec, profile, plan)
 
 

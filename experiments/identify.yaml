@@ -15,7 +15,7 @@ step_time: 2.5 s         # per voltage step; the last average_fraction is averag
 average_fraction: 0.4
 steady_tol: 0.05         # reject a step whose speed still changes by more than 5 %
 ramp_rate: 20 N/s        # breakaway ramp
-ramp_max_force: 600 N
+ramp_max_force: 0.6 limit  # of the force limit (600 N on the paper stage)
 motion_tol: 30 nm        # motion that counts as breakaway
 stribeck: auto           # auto: kept only if it lowers AICc; on; off
 output:

@@ -9,7 +9,7 @@ target: 10 um
 start: 0 um
 controller: adaptive      # adaptive | p | fixed-pulse
 runs: 1                   # > 1: Monte Carlo over seeds seed .. seed+runs-1
-tolerance: 10 nm          # one sensor step; the stop test adds the reading's uncertainty
+tolerance: 1 resolution    # one sensor step (10 nm on the paper stage); the stop test adds the reading's uncertainty
 p_threshold: 3 um         # P control first when the error is larger than this
 max_pulses: 30
 max_time: 300 s
@@ -18,7 +18,7 @@ settle_window: 1 s        # rest: the mean position moves less than settle_tol o
 settle_tol: 4 nm
 p_control:
   gain: 1e8 N/m           # stall band F_s / K_p = 2.7 um
-  max_force: 600 N
+  max_force: 0.6 limit    # of the profile's force limit (600 N on the paper stage)
   rate: 200 Hz
   timeout: 60 s
 adaptive:

@@ -56,7 +56,7 @@ class AdaptiveSpec(Closed):
 
 class PControlSpec(Closed):
     gain: Stiffness = Field(default=1.0e8, gt=0)
-    max_force: Force = Field(default=600.0, gt=0)
+    max_force: Union[Force, str] = "0.6 limit"     # a force, or relative: "0.6 limit", "2 Fs"
     rate: Frequency = Field(default=200.0, gt=0)
     timeout: Time = Field(default=60.0, gt=0)
 
@@ -67,7 +67,7 @@ class PositionSpec(Common):
     start: Length = 0.0
     controller: Literal["adaptive", "p", "fixed-pulse"] = "adaptive"
     runs: int = Field(default=1, ge=1, le=100000)
-    tolerance: Length = Field(default=10e-9, gt=0)
+    tolerance: Union[Length, str] = "1 resolution"   # a length, or "k resolution", "k noise"
     p_threshold: Length = Field(default=3e-6, ge=0)
     max_pulses: int = Field(default=30, ge=1)
     max_time: Time = Field(default=300.0, gt=0)
@@ -135,7 +135,7 @@ class IdentifySpec(Common):
     average_fraction: Fraction = Field(default=0.4, gt=0, le=1)
     steady_tol: Fraction = Field(default=0.05, gt=0)
     ramp_rate: Annotated[float, quantity("force_rate")] = Field(default=20.0, gt=0)
-    ramp_max_force: Force = Field(default=600.0, gt=0)
+    ramp_max_force: Union[Force, str] = "0.6 limit"
     motion_tol: Length = Field(default=30e-9, gt=0)
     stribeck: Literal["auto", "on", "off"] = "auto"
     # the P move to each identification position (checked against the profile's limits)

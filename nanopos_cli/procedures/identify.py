@@ -15,6 +15,7 @@ from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.experiments import IdentifySpec
 from nanopos_cli.config.params import drive_params, limits_of
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.relative import resolved
 from nanopos_cli.errors import DataError, LimitError
 from nanopos_cli.estimators.steps import analyse_steps, poorly_determined
 
@@ -29,10 +30,10 @@ def _segment(stage, spec, plan, d, pi, x_p, direction):
     G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
     stage.settle(Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout))
     tr = stage.truth()
-    ramp = stage.ramp_force(direction * spec.ramp_rate, spec.ramp_max_force, spec.motion_tol)
+    ramp = stage.ramp_force(direction * spec.ramp_rate, plan["ramp_max_force_N"], spec.motion_tol)
     fb = ramp.info.get("breakaway_force_N")
     if fb is None:
-        raise LimitError(f"no breakaway up to {spec.ramp_max_force:g} N at position "
+        raise LimitError(f"no breakaway up to {plan['ramp_max_force_N']:g} N at position "
                          f"{x_p * 1e3:g} mm: raise ramp_max_force")
     brk = {"position_index": pi, "position_m": x_p, "force_N": fb,
            "friction_factor_true": tr.get("friction_factor", float("nan"))}
@@ -119,16 +120,19 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
         lim.check_position(x, "identification position")
         for s in (1, -1):
             lim.check_position(x + s * excursion, "a speed sweep from an identification position")
-    lim.check_force(spec.ramp_max_force, "ramp_max_force")
-    lim.check_force(spec.approach.max_force, "approach.max_force")
+    ramp_force = resolved(spec.ramp_max_force, "force", profile, "ramp_max_force")
+    approach_force = resolved(spec.approach.max_force, "force", profile, "approach.max_force")
+    lim.check_force(ramp_force, "ramp_max_force")
+    lim.check_force(approach_force, "approach.max_force")
     d = drive_params(profile)
-    v_needed = d.resistance_ohm * spec.ramp_max_force / d.force_per_amp_N_per_A + \
+    v_needed = d.resistance_ohm * ramp_force / d.force_per_amp_N_per_A + \
         d.emf_constant_Vs_per_rad * d.G_rad_per_m * spec.speed_max
     if v_needed > lim.max_voltage_V:
         raise LimitError(f"the fastest step needs about {v_needed:.3g} V, beyond the limit "
                          f"{lim.max_voltage_V:g} V: lower speed_max")
     return {"positions_m": positions, "speeds_m_per_s": [float(s) for s in speeds],
-            "excursion_m": excursion}
+            "excursion_m": excursion, "ramp_max_force_N": ramp_force,
+            "approach_max_force_N": approach_force}
 
 
 def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=None,
@@ -149,7 +153,7 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
         journaled = [done.get((pi, dr)) for dr in dirs]
         if stage.is_simulated or not all(journaled):
             a = spec.approach
-            stage.p_move(x_p, a.gain, a.max_force,
+            stage.p_move(x_p, a.gain, plan["approach_max_force_N"],
                          Settle(window_s=spec.approach_settle_window,
                                 tol_m=spec.approach_settle_tol), a.timeout)
         for direction, old in zip(dirs, journaled):

@@ -12,6 +12,7 @@ from nanopos_cli.backends.base import OpResult, Settle, Stage
 from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.relative import resolved
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.control.pcontrol import PControl
 from nanopos_cli.errors import LimitError, SpecError
@@ -71,8 +72,10 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     lim = limits_of(profile)
     lim.check_position(spec.start, "start")
     lim.check_position(spec.target, "target")
-    if spec.tolerance < profile.sensor.resolution:
-        raise SpecError(f"{spec.tolerance * 1e9:g} nm is below the sensor resolution "
+    tolerance = resolved(spec.tolerance, "length", profile, "tolerance")
+    p_force = resolved(spec.p_control.max_force, "force", profile, "p_control.max_force")
+    if tolerance < profile.sensor.resolution:
+        raise SpecError(f"{tolerance * 1e9:g} nm is below the sensor resolution "
                         f"({profile.sensor.resolution * 1e9:g} nm): no reading could show it",
                         field="tolerance")
     ctrl = controller or spec.controller
@@ -81,7 +84,7 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     amp = force_value(a.amplitude, profile, "adaptive.amplitude", here.static_N)
     lim.check_force(amp, "pulse amplitude")
     lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
-    lim.check_force(spec.p_control.max_force, "p_control.max_force")
+    lim.check_force(p_force, "p_control.max_force")
     lim.check_width(a.min_width)
     lim.check_width(a.max_width)
     if amp <= here.static_N:
@@ -96,13 +99,13 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     pc = spec.p_control
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
                                 spec.average_samples)
-    if guard >= spec.tolerance:
-        raise LimitError(f"tolerance {spec.tolerance * 1e9:g} nm is below what the averaged "
+    if guard >= tolerance:
+        raise LimitError(f"tolerance {tolerance * 1e9:g} nm is below what the averaged "
                          f"reading resolves ({guard * 1e9:.2g} nm): average more samples")
-    return PositionPlan(spec.target, spec.start, ctrl, spec.tolerance, spec.p_threshold,
+    return PositionPlan(spec.target, spec.start, ctrl, tolerance, spec.p_threshold,
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         Settle(spec.settle_window, spec.settle_tol, 30.0), here.bias_N,
-                        PControl(pc.gain, pc.max_force, pc.rate, pc.timeout), adaptive)
+                        PControl(pc.gain, p_force, pc.rate, pc.timeout), adaptive)
 
 
 def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,

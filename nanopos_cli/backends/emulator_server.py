@@ -53,6 +53,18 @@ class PtyEndpoint:
                 pass
 
 
+def answer(device: Device, buf: bytes, write, clock) -> bytes:
+    """Reply to every complete line of ``buf`` (late by the injected delay); the rest."""
+    lines, rest = split_lines(buf)
+    for line in lines:
+        out = device.handle(line, clock())
+        if out is not None:
+            if device.faults.delay_s:
+                time.sleep(device.faults.delay_s)
+            write(out)
+    return b"" if len(rest) > MAX_LINE else rest
+
+
 def serve(device: Device, endpoint, stop: threading.Event, clock=time.monotonic) -> None:
     """Answer requests on a pty endpoint until ``stop`` is set."""
     buf = b""
@@ -65,15 +77,7 @@ def serve(device: Device, endpoint, stop: threading.Event, clock=time.monotonic)
         if not data:
             time.sleep(IDLE_TICK_S)
             continue
-        lines, buf = split_lines(buf + data)
-        if len(buf) > MAX_LINE:
-            buf = b""
-        for line in lines:
-            out = device.handle(line, clock())
-            if out is not None:
-                if device.faults.delay_s:
-                    time.sleep(device.faults.delay_s)
-                endpoint.write(out)
+        buf = answer(device, buf + data, endpoint.write, clock)
 
 
 def serve_tcp(device: Device, port: int, stop: threading.Event, ready=None,
@@ -105,13 +109,7 @@ def serve_tcp(device: Device, port: int, stop: threading.Event, ready=None,
                         break
                     if not data:
                         break
-                    lines, buf = split_lines(buf + data)
-                    for line in lines:
-                        out = device.handle(line, clock())
-                        if out is not None:
-                            if device.faults.delay_s:
-                                time.sleep(device.faults.delay_s)
-                            conn.sendall(out)
+                    buf = answer(device, buf + data, conn.sendall, clock)
                     if device.faults.disconnect_after and \
                             device.requests >= device.faults.disconnect_after:
                         break                 # the cable is pulled

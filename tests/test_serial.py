@@ -312,3 +312,16 @@ def test_emulate_console_script(mode, tmp_path):
         emu.send_signal(signal.SIGTERM)
         emu.wait(10)
     assert emu.returncode == 0, emu.stderr.read()
+
+
+def test_an_operation_that_overruns_its_deadline_is_stopped():
+    """A device slower than the operation's bound allows: the host stops it and says so."""
+    from nanopos_cli.backends.base import Settle
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.errors import BackendError
+    with emulator(speed=0.01) as (address, device):   # 100 wall seconds per stage second
+        stage = open_stage(load_profile("paper").model, address, 0)
+        with pytest.raises(BackendError, match=r"pulse did not end within 5 s; stage stopped"):
+            stage.pulse(342.5, 0.01, Settle(0.1, 1e-9, 0.1))
+        assert device.force_N == 0.0 and "NI" in device.flags
+        stage.link.close()

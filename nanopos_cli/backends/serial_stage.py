@@ -222,14 +222,14 @@ class SerialStage(Stage):
         """Start an operation, poll until it ends (Ctrl-C: stop, confirm, re-raise), read its
         result and capture back."""
         rep = checked(self.link.transact(command, *(number(a) for a in args)), command)
-        deadline = time.monotonic() + bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
+        allowed = bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
+        deadline = time.monotonic() + allowed
         try:
             while rep.busy:
                 if time.monotonic() > deadline:
                     self.stop()
                     raise BackendError(f"{self.url}: {command} did not end within "
-                                       f"{deadline - time.monotonic() + bound_s:.0f} s; "
-                                       f"stage stopped")
+                                       f"{allowed:.0f} s; stage stopped")
                 time.sleep(self.poll_s)
                 rep = checked(self.link.transact("status"), "status")
         except KeyboardInterrupt:

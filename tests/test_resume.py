@@ -167,6 +167,10 @@ def test_a_killed_parallel_run_leaves_no_worker_behind(tmp_path):
     assert children                                   # it did run workers
     p.send_signal(signal.SIGKILL)
     p.wait(10)
-    time.sleep(2.0)
-    alive = [c for c in children if Path(f"/proc/{c}").exists()]
+    # each worker checks its parent every 0.5 s; under load it may be busy a while longer
+    deadline = time.monotonic() + 30
+    alive = children
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [c for c in children if Path(f"/proc/{c}").exists()]
     assert not alive, alive

@@ -1,6 +1,9 @@
 # Closed-loop positioning on the simulated paper stage: P control until the stage rests,
 # then adaptive pulse width (physics.md 4) until the averaged reading is within tolerance.
 # nanopos position --spec experiments/position.yaml   (or: nanopos position --target 10um)
+# Quantities are given relative to the stage profile (config/relative.py) or "auto" (derived
+# from it, config/derived.py), so this spec runs on every profile; the comments give the
+# values on the paper stage, and the run records the resolved ones (spec.resolved.json).
 kind: position
 stage: paper
 backend: sim
@@ -9,27 +12,30 @@ target: 10 um
 start: 0 um
 controller: adaptive      # adaptive | p | fixed-pulse
 runs: 1                   # > 1: Monte Carlo over seeds seed .. seed+runs-1
-tolerance: 1 resolution    # one sensor step (10 nm on the paper stage); the stop test adds the reading's uncertainty
-p_threshold: 3 um         # P control first when the error is larger than this
+tolerance: 1 resolution   # one sensor step (10 nm); the stop test adds the reading's uncertainty
+p_threshold: auto         # P control first when the error is larger: eq. (2)'s reach at half
+                          # the longest pulse (2.97 um)
 max_pulses: 30
 max_time: 300 s
 average_samples: 50       # sensor samples averaged for each reading
-settle_window: 1 s        # rest: the mean position moves less than settle_tol over this
-settle_tol: 4 nm
+settle_window: 1 tau      # rest: the mean position moves less than settle_tol over this (1 s)
+settle_tol: 0.4 resolution  # (4 nm)
+p_settle_window: 0.5 tau  # rest at the end of the P phase (0.5 s)
+p_settle_tol: 1 resolution
 p_control:
-  gain: 1e8 N/m           # stall band F_s / K_p = 2.7 um
-  max_force: 0.6 limit    # of the profile's force limit (600 N on the paper stage)
-  rate: 200 Hz
+  gain: auto              # F_s / (0.9 p_threshold), stable at the rate (1.03e8 N/m)
+  max_force: 0.6 limit    # of the profile's force limit (600 N)
+  rate: auto              # 200 Hz, faster where the gain needs it
   timeout: 60 s
 adaptive:
-  amplitude: 1.25 Fs
+  amplitude: 1.25 Fs      # (342.5 N)
   # b0: 2.97e-4 m/s^2     # preset b; default: eq. (2) from the stage profile
   b_floor_fraction: 0.02
   per_direction: true
   forgetting: 0.8
-  dead_zone: 5 nm          # moves smaller than this do not adapt b (half a sensor step)
-  min_width: 2 ms
-  max_width: 200 ms
+  dead_zone: 0.5 resolution   # moves smaller than this do not adapt b (5 nm)
+  min_width: auto         # eq. (2)'s width for 0.12 sensor step (2.0 ms)
+  max_width: auto         # 0.26755 M / c (200 ms)
 output:
   dir: data/runs
   formats: [csv, parquet]

@@ -4,7 +4,7 @@ kind: pulse
 stage: paper          # or paper-macro, or a path to a profile, or an inline profile
 backend: sim
 seed: 0
-width: 200 ms
+width: auto           # the longest adaptive pulse, 0.26755 M / c (200 ms on the paper stage)
 amplitude: 1.25 Fs    # or a force: 342.5 N
 output:
   dir: data/runs

@@ -50,8 +50,9 @@ QUANTISER_RMS = 50e-9 / np.sqrt(12)          # the EMPS-like encoder at rest
 def _reference(kind):
     if kind == "low_speed":
         from nanopos_cli.config.loading import load_spec
-        from nanopos_cli.procedures.track import reference_of
-        return reference_of(load_spec(EXPERIMENTS / "track-low-speed.yaml", "track").model)
+        from nanopos_cli.procedures.track import excitation_of, reference_of
+        spec = load_spec(EXPERIMENTS / "track-low-speed.yaml", "track").model
+        return reference_of(excitation_of(spec, load_profile("emps-like").model), spec.rate)
     return emps_reference(hold_s=600.0 if kind == "hold" else 0.0)
 
 

@@ -99,6 +99,14 @@ class SimStage(Stage):
             t_tick = min(t_end, plant.t + tick_s)
             while t_tick - plant.t > 1e-12:
                 dt = t_tick - plant.t
+                if voltage_V is not None and motor.stiff(plant.p.mass_kg):
+                    f0 = motor.quasi_static(voltage_V, plant.v)
+                    c_emf = motor.p.emf_damping_Ns_per_m
+                    plant.step(f0, min(dt, 1e-3), extra_damping=c_emf)
+                    motor.quasi_static(voltage_V, plant.v)
+                    self._force = f0 - c_emf * plant.v
+                    self._check_travel()
+                    continue
                 if voltage_V is not None:
                     dt = min(dt, 1e-3)
                     f = motor.voltage_mode(voltage_V, plant.v, dt)

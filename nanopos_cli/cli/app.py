@@ -9,7 +9,7 @@ import sys
 import typer
 
 from nanopos_cli import __version__
-from nanopos_cli.cli import analysis, campaign, emulate, experiments
+from nanopos_cli.cli import analysis, campaign, commission, emulate, experiments
 from nanopos_cli.errors import BackendError, NanoposError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -54,7 +54,7 @@ def _interruptible(fn):
     return command
 
 
-for group in (experiments.app, campaign.app, analysis.app, emulate.app):
+for group in (experiments.app, campaign.app, commission.app, analysis.app, emulate.app):
     for command in group.registered_commands:
         command.callback = _interruptible(command.callback)
         app.registered_commands.append(command)

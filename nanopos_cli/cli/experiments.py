@@ -300,10 +300,12 @@ def track(spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
         "track", spec_path, stage, seed, backend, out)
     spec, profile = prep.spec, prep.profile
     plan = plan_track(spec, profile)             # refused here, before anything moves
+    shown = {k: v for k, v in plan.items() if k not in ("reference_m", "excitation")}
+    shown["excitation"] = plan["excitation"].model_dump(mode="json")
     if dry_run:
-        return show_plan({k: v for k, v in plan.items() if k != "reference_m"}, json_out)
+        return show_plan(shown, json_out)
     with open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"]) as st, \
-            recording("track", prep, st.identity, resume) as rw:
+            recording("track", prep, st.identity, resume, plan=shown) as rw:
         rw.restart_journal()          # one device operation: an interrupted one is run again
         with render.err.status(f"tracking {plan['duration_s']:.0f} s of excitation"):
             summary = run_track(spec, profile, plan, st, rw.append)

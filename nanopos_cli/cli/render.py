@@ -311,3 +311,26 @@ def campaign_report(s: dict) -> None:
           tuple(f.split(".")[-1] for f in factors) + tuple(figs) + ("runs",))
     err.print(f"{s['runs']} runs ({s['new_runs']} now) in {s['wall_s']:.1f} s: "
               f"{s['runs_per_second']:.1f} runs/s on {s['executor']}")
+
+
+def commission_report(s: dict) -> None:
+    rows = []
+    for name, v in s["params"].items():
+        iv = s["intervals"].get(name)
+        rows.append((name, f"{v:.6g}", f"[{iv[0]:.6g}, {iv[1]:.6g}]" if iv else ""))
+    table("Commissioned (measured values, SI)", rows, ("field", "value", "95 % interval"))
+    for st in s["steps"]:
+        if st.get("skipped"):
+            err.print(f"{st['name']}: skipped ({st['skipped']})")
+    chk = s.get("check")
+    if chk:
+        rows = []
+        for who in ("commissioned", "true_profile"):
+            c = chk.get(who)
+            if c:
+                rows.append((who, c["runs"], f"{c.get('success_rate_1step', float('nan')) * 100:.1f} %",
+                             f"{c['error_p95_m'] * 1e9:.2f}", f"{c['pulses_median']:g}",
+                             f"{c['settle_time_median_s']:.2f}"))
+        table(f"Positioning check, target {si(chk['target_m'], 'm')}", rows,
+              ("model", "runs", "<= 1 step", "p95 nm", "pulses p50", "settle p50 s"))
+    err.print(f"profile: {s['profile_file']}")

@@ -10,17 +10,26 @@ from pydantic import Field, model_validator
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.quantities import (
     Closed,
-    Damping,
     Force,
     Fraction,
     Frequency,
     Length,
-    Rate,
-    Stiffness,
     Time,
-    Velocity,
     quantity,
+    relative,
 )
+
+# a quantity, or a form relative to the profile ("1 tau", "0.4 resolution", "auto"):
+# config/relative.py resolves it when the plan is made
+RelLength = Annotated[Union[float, str], relative("length")]
+RelTime = Annotated[Union[float, str], relative("time")]
+RelForce = Annotated[Union[float, str], relative("force")]
+RelStiffness = Annotated[Union[float, str], relative("stiffness")]
+RelVelocity = Annotated[Union[float, str], relative("velocity")]
+RelAcceleration = Annotated[Union[float, str], relative("acceleration")]
+RelRate = Annotated[Union[float, str], relative("rate")]
+RelDamping = Annotated[Union[float, str], relative("damping")]
+RelFrequency = Annotated[Union[float, str], relative("frequency")]
 
 
 class OutputSpec(Closed):
@@ -38,26 +47,28 @@ class Common(Closed):
 
 class PulseSpec(Common):
     kind: Literal["pulse"] = "pulse"
-    width: Time = Field(default=0.2, gt=0)
-    amplitude: Union[Force, str] = "1.25 Fs"
+    width: RelTime = "auto"         # auto: the longest adaptive pulse (200 ms, paper stage)
+    amplitude: RelForce = "1.25 Fs"
+    settle_window: RelTime = "1 tau"
+    settle_tol: RelLength = "0.2 resolution"
     settle_timeout: Time = Field(default=60.0, gt=0)
 
 
 class AdaptiveSpec(Closed):
-    amplitude: Union[Force, str] = "1.25 Fs"
+    amplitude: RelForce = "1.25 Fs"
     b0: Annotated[float, quantity("acceleration")] | None = Field(default=None, gt=0)
     b_floor_fraction: float = Field(default=0.02, gt=0, lt=1)
     per_direction: bool = True
     forgetting: float = Field(default=0.8, gt=0, le=1)
-    dead_zone: Length = Field(default=5e-9, ge=0)
-    min_width: Time = Field(default=2e-3, gt=0)
-    max_width: Time = Field(default=0.2, gt=0)
+    dead_zone: RelLength = "0.5 resolution"   # moves smaller than this do not adapt b
+    min_width: RelTime = "auto"     # auto: eq. (2)'s width for 0.12 sensor step (2 ms, paper)
+    max_width: RelTime = "auto"     # auto: 0.2675 M / c (200 ms on the paper stage)
 
 
 class PControlSpec(Closed):
-    gain: Stiffness = Field(default=1.0e8, gt=0)
-    max_force: Union[Force, str] = "0.6 limit"     # a force, or relative: "0.6 limit", "2 Fs"
-    rate: Frequency = Field(default=200.0, gt=0)
+    gain: RelStiffness = "auto"     # auto: F_s over 0.9 of the P threshold (config/derived.py)
+    max_force: RelForce = "0.6 limit"     # a force, or relative: "0.6 limit", "2 Fs"
+    rate: RelFrequency = "auto"   # auto: 200 Hz, faster where the gain needs it
     timeout: Time = Field(default=60.0, gt=0)
 
 
@@ -68,12 +79,17 @@ class PositionSpec(Common):
     controller: Literal["adaptive", "p", "fixed-pulse"] = "adaptive"
     runs: int = Field(default=1, ge=1, le=100000)
     tolerance: Union[Length, str] = "1 resolution"   # a length, or "k resolution", "k noise"
-    p_threshold: Length = Field(default=3e-6, ge=0)
+    p_threshold: RelLength = "auto"   # auto: eq. (2)'s reach at half the longest pulse
     max_pulses: int = Field(default=30, ge=1)
     max_time: Time = Field(default=300.0, gt=0)
+    # simulator only: after the stop, hold this long with no drive and check the true position
+    # again (creep and spring-back go on after a short last pulse); 0 s: no hold
+    hold: Time = Field(default=60.0, ge=0)
     average_samples: int = Field(default=50, ge=1)
-    settle_window: Time = Field(default=1.0, gt=0)
-    settle_tol: Length = Field(default=4e-9, gt=0)
+    settle_window: RelTime = "1 tau"
+    settle_tol: RelLength = "0.4 resolution"
+    p_settle_window: RelTime = "0.5 tau"      # rest at the end of the P phase
+    p_settle_tol: RelLength = "1 resolution"
     p_control: PControlSpec = PControlSpec()
     adaptive: AdaptiveSpec = AdaptiveSpec()
     # the profile the controller plans with (default: the stage's own); on the simulator this
@@ -83,9 +99,10 @@ class PositionSpec(Common):
 
 class WidthsSpec(Closed):
     """Either an explicit list, or a range: from, to, count, spacing."""
-    values: list[Time] | None = None
-    from_: Time = Field(default=1e-3, alias="from", gt=0)
-    to: Time = Field(default=1.0, gt=0)
+    values: list[RelTime] | None = None
+    # auto: 0.001338 and 1.338 M / c (1 ms and 1 s on the paper stage), within the limits
+    from_: RelTime = Field(default="auto", alias="from")
+    to: RelTime = "auto"
     count: int = Field(default=50, ge=2, le=10000)
     spacing: Literal["log", "linear"] = "log"
 
@@ -93,24 +110,34 @@ class WidthsSpec(Closed):
     def _some_widths(self):
         if self.values is not None and not self.values:
             raise ValueError("an empty list of widths: the sweep would have no pulse")
-        if self.values is None and self.from_ >= self.to:
-            raise ValueError(f"the range from {self.from_ * 1e3:g} ms to {self.to * 1e3:g} ms "
-                             f"holds no widths (from must be below to)")
         return self
 
-    def resolve(self) -> list[float]:
+    def resolve(self, profile) -> list[float]:
         import numpy as np
+
+        from nanopos_cli.config.relative import resolved
         if self.values:
-            return sorted(float(v) for v in self.values)
+            return sorted(resolved(v, "time", profile, f"widths.values.{i}")
+                          for i, v in enumerate(self.values))
+        from nanopos_cli.config.derived import mechanical_time_s
+        lim, taum = profile.limits, mechanical_time_s(profile)
+        lo = resolved(self.from_, "time", profile, "widths.from",
+                      auto=lambda: max(lim.min_width, 0.001338 * taum))
+        hi = resolved(self.to, "time", profile, "widths.to",
+                      auto=lambda: min(lim.max_width, 1.338 * taum))
+        if lo >= hi:
+            from nanopos_cli.errors import SpecError
+            raise SpecError(f"the range from {lo * 1e3:g} ms to {hi * 1e3:g} ms holds no widths "
+                            f"(from must be below to)", field="widths")
         if self.spacing == "log":
-            return [float(v) for v in np.geomspace(self.from_, self.to, self.count)]
-        return [float(v) for v in np.linspace(self.from_, self.to, self.count)]
+            return [float(v) for v in np.geomspace(lo, hi, self.count)]
+        return [float(v) for v in np.linspace(lo, hi, self.count)]
 
 
 class SweepSpec(Common):
     kind: Literal["sweep"] = "sweep"
     widths: WidthsSpec = WidthsSpec()
-    amplitude: Union[Force, str] = "1.25 Fs"
+    amplitude: RelForce = "1.25 Fs"
     repeats: int = Field(default=15, ge=1, le=10000)
     directions: Literal["both", "positive", "negative"] = "both"
     start_positions: int = Field(default=5, ge=1, le=100)
@@ -118,8 +145,8 @@ class SweepSpec(Common):
     fit_max_width: Time = Field(default=0.2, gt=0)
     fit_min_displacement: Length | None = Field(default=None, ge=0)
     average_samples: int = Field(default=20, ge=1)
-    settle_window: Time = Field(default=1.0, gt=0)
-    settle_tol: Length = Field(default=4e-9, gt=0)
+    settle_window: RelTime = "1 tau"
+    settle_tol: RelLength = "0.4 resolution"
     settle_timeout: Time = Field(default=30.0, gt=0)
     confidence: float = Field(default=0.95, gt=0, lt=1)
 
@@ -129,22 +156,25 @@ class IdentifySpec(Common):
     positions: int = Field(default=10, ge=1, le=100)
     position_span: Fraction = Field(default=0.6, gt=0, le=1)
     speeds: int = Field(default=14, ge=3, le=200)
-    speed_min: Velocity = Field(default=2e-6, gt=0)
-    speed_max: Velocity = Field(default=150e-6, gt=0)
-    step_time: Time = Field(default=2.5, gt=0)
+    # auto (config/derived.py): speed_max 0.95 F_c / c within a fifth of the travel per
+    # direction, speed_min speed_max / 75, step_time 6.4 voltage-mode time constants, at
+    # least 200 sensor samples (150 um/s, 2 um/s and 2.5 s on the paper stage)
+    speed_min: RelVelocity = "auto"
+    speed_max: RelVelocity = "auto"
+    step_time: RelTime = "auto"
     average_fraction: Fraction = Field(default=0.4, gt=0, le=1)
     steady_tol: Fraction = Field(default=0.05, gt=0)
     ramp_rate: Annotated[float, quantity("force_rate")] = Field(default=20.0, gt=0)
-    ramp_max_force: Union[Force, str] = "0.6 limit"
-    motion_tol: Length = Field(default=30e-9, gt=0)
+    ramp_max_force: RelForce = "0.6 limit"
+    motion_tol: RelLength = "3 resolution"
     stribeck: Literal["auto", "on", "off"] = "auto"
     # the P move to each identification position (checked against the profile's limits)
     approach: PControlSpec = PControlSpec()
-    approach_settle_window: Time = Field(default=0.5, gt=0)
-    approach_settle_tol: Length = Field(default=20e-9, gt=0)
+    approach_settle_window: RelTime = "0.5 tau"
+    approach_settle_tol: RelLength = "2 resolution"
     # rest before each breakaway ramp
-    settle_window: Time = Field(default=1.0, gt=0)
-    settle_tol: Length = Field(default=4e-9, gt=0)
+    settle_window: RelTime = "1 tau"
+    settle_tol: RelLength = "0.4 resolution"
     settle_timeout: Time = Field(default=30.0, gt=0)
 
 
@@ -164,17 +194,19 @@ class ExcitationSpec(Closed):
     """Back-and-forth moves over ``span`` from ``start`` at each plateau speed, trapezoidal
     velocity (the shape of the EMPS excitation), with a dwell after every move and an optional
     final hold."""
-    start: Length = 0.0
-    span: Length = Field(default=0.24, gt=0)
-    speeds: list[Velocity] = Field(default=[0.042, 0.083, 0.125], min_length=1)
-    acceleration: Annotated[float, quantity("acceleration")] = Field(default=1.0, gt=0)
+    start: RelLength = "auto"                 # auto: the span centred in the travel
+    span: RelLength = "auto"                  # 0.775 travel, a pass at most 6 s (track.py)
+    # the EMPS record's plateaus (42, 83, 125 mm/s on emps-like) as fractions of vtop
+    speeds: list[RelVelocity] = Field(default=["0.03775 vtop", "0.0746 vtop", "0.1124 vtop"],
+                                      min_length=1)
+    acceleration: RelAcceleration = "0.25 amax"   # 1 m/s^2 on emps-like
     dwell: Time = Field(default=0.3, ge=0)
     repeats: int = Field(default=1, ge=1, le=1000)
     hold: Time = Field(default=0.0, ge=0)      # a final rest: the reading's drift shows there
 
     @model_validator(mode="after")
     def _positive_speeds(self):
-        if any(v <= 0 for v in self.speeds):
+        if any(isinstance(v, float) and v <= 0 for v in self.speeds):
             raise ValueError("speeds must be positive")
         return self
 
@@ -186,8 +218,8 @@ class TrackSpec(Common):
     stage: Union[str, StageProfile] = "emps-like"
     excitation: ExcitationSpec = ExcitationSpec()
     rate: Frequency = Field(default=1000.0, gt=0)
-    kp: Rate = Field(default=160.18, gt=0)
-    kv: Damping = Field(default=243.45 * 35.15065, gt=0)
+    kp: RelRate = "auto"          # auto: 0.16 rate (160.18 /s at 1 kHz, the EMPS device's)
+    kv: RelDamping = "auto"       # auto: 0.09 M rate (8557 N s/m on emps-like, the EMPS device's)
     max_force: Force | None = Field(default=None, gt=0)
 
 

@@ -17,8 +17,7 @@ from nanopos_cli.config.experiments import SPEC_KINDS as EXPERIMENT_KINDS
 
 SPEC_KINDS = {**EXPERIMENT_KINDS, "campaign": CampaignSpec}
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.errors import SpecError, UnitError
-from nanopos_cli.units import parse
+from nanopos_cli.errors import SpecError
 
 
 @dataclass(frozen=True)
@@ -142,6 +141,31 @@ def load_profile(name_or_path: str, base_dir: str | Path | None = None) -> Loade
     return Loaded(model, text, str(path), hashlib.sha256(text.encode()).hexdigest())
 
 
+def draft_names() -> list[str]:
+    return sorted(p.stem for p in (packaged_experiments() / "drafts").glob("*.yaml"))
+
+
+def load_draft(ref: str) -> Loaded:
+    """A draft profile (``nanopos commission --draft``): a shipped draft's name
+    (experiments/drafts/) or a path; friction may be missing."""
+    from nanopos_cli.config.profile import DraftProfile
+    if is_profile_name(ref):
+        path = packaged_experiments() / "drafts" / f"{ref}.yaml"
+        if not path.is_file():
+            raise SpecError(f"no shipped draft named {ref!r} (shipped: "
+                            f"{', '.join(draft_names())}); give a file of your own by its path",
+                            field="--draft")
+    else:
+        path = Path(ref).expanduser()
+    text = _read(path)
+    node, data = _parse_yaml(text, str(path))
+    model = _validate(DraftProfile, data, node, str(path))
+    if model.limits.travel_min >= model.limits.travel_max:
+        raise SpecError("travel_min must be below travel_max", file=str(path),
+                        line=_line_of(node, ("limits", "travel_min")), field="limits.travel_min")
+    return Loaded(model, text, str(path), hashlib.sha256(text.encode()).hexdigest())
+
+
 def _check_profile(m: StageProfile, path: str, node) -> None:
     if m.friction.coulomb > m.friction.static:
         raise SpecError("coulomb friction exceeds static friction", file=path,
@@ -201,18 +225,8 @@ def stage_of(spec, override: str | None = None) -> tuple[StageProfile, dict]:
 
 def force_value(value: float | str, profile: StageProfile, field: str = "amplitude",
                 static_N: float | None = None) -> float:
-    """A force given as SI/unit string or as a multiple of static friction ("1.25 Fs"; the
-    profile's, or ``static_N`` where the model knows the local value)."""
-    if isinstance(value, (int, float)):
-        return float(value)
-    s = value.strip()
-    if s.endswith("Fs"):
-        try:
-            k = float(s[:-2].strip() or "1")
-        except ValueError:
-            raise SpecError(f"cannot read {value!r} as a multiple of Fs", field=field) from None
-        return k * (profile.friction.static if static_N is None else static_N)
-    try:
-        return parse(s, "force")
-    except UnitError as exc:
-        raise SpecError(str(exc), field=field) from exc
+    """A force given in SI, with a unit, or relative to the profile ("1.25 Fs", "0.6 limit";
+    Fs is ``static_N`` where the model knows the local value)."""
+    from nanopos_cli.config.relative import resolved
+    return resolved(value, "force", profile, field,
+                    local={"Fs": static_N} if static_N is not None else None)

@@ -153,3 +153,10 @@ class StageProfile(Closed):
         if both:
             raise ValueError(f"{both[0]} is both declared (effects) and undeclared; keep one")
         return self
+
+
+class DraftProfile(StageProfile):
+    """What a lab knows of a stage before measuring it (``nanopos commission`` reads it): the
+    mass and drive train, the sensor, the travel and force limits.  Friction, pre-sliding and
+    the pulse model are what commissioning measures; values given here are kept as "given"."""
+    friction: FrictionSpec | None = None

@@ -20,6 +20,40 @@ def quantity(dimension: str):
     return BeforeValidator(conv)
 
 
+# profile references a spec quantity may be relative to (config/relative.py resolves them)
+REFERENCE_NAMES = {"force": ("Fs", "Fc", "limit"), "length": ("resolution", "noise", "travel"),
+                   "time": ("tau", "taum"), "velocity": ("vmax", "vtop"),
+                   "acceleration": ("amax",)}
+
+
+def relative(dimension: str):
+    """A quantity of ``dimension`` in SI, or kept as text when relative to the profile ("1.25
+    Fs", "2 resolution") or "auto": checked here (a bad unit is an error of the spec's line),
+    resolved when the plan is made."""
+    refs = REFERENCE_NAMES.get(dimension, ())
+
+    def conv(v: Any):
+        if isinstance(v, str):
+            text = v.strip()
+            if text == "auto":
+                return text
+            for ref in refs:
+                if text.endswith(ref) and (len(text) == len(ref)
+                                           or not text[-len(ref) - 1].isalpha()):
+                    k = text[: -len(ref)].strip() or "1"
+                    try:
+                        float(k)
+                    except ValueError:
+                        raise ValueError(f"cannot read {v!r} as a multiple of {ref}") from None
+                    return text
+        try:
+            return parse(v, dimension)
+        except UnitError as exc:
+            hint = f" (or k {'/'.join(refs)}, or auto)" if refs else " (or auto)"
+            raise ValueError(f"{exc}{hint}") from exc
+    return BeforeValidator(conv)
+
+
 Length = Annotated[float, quantity("length")]
 Time = Annotated[float, quantity("time")]
 Force = Annotated[float, quantity("force")]

@@ -1,60 +1,82 @@
 """Quantities given relative to the stage profile, resolved when a plan is made.
 
-A spec may give a force as "600 N" or relative to the profile: "1.25 Fs" (static friction),
-"0.8 Fc" (Coulomb friction), "0.6 limit" (the force limit); a length as "10 nm" or "2
-resolution" (the sensor's step; its noise when it has no quantiser; 10 nm for an ideal
-sensor), "3 noise" (its rms noise).  The shipped specs use the relative
-forms, so every command runs on every valid profile without edits; the resolved SI value is in
-the run's plan."""
+A spec may give a quantity absolutely ("600 N") or relative to the profile:
+
+* force: "1.25 Fs" (static friction), "0.8 Fc" (Coulomb friction), "0.6 limit" (force limit);
+* length: "2 resolution" (the sensor's step; its noise when it has no quantiser; 10 nm for an
+  ideal sensor), "3 noise" (its rms noise), "0.8 travel" (the length of the travel);
+* time: "1 tau" (the stage's settling time constant, derived.settling_time_s), "0.2 taum"
+  (the mechanical time constant M / c);
+* velocity: "0.05 vmax" (the speed the force limit holds against friction, derived.max_speed),
+  "0.1 vtop" (the fastest the stage gets on its travel, derived.top_speed);
+* acceleration: "0.25 amax" (the force limit's acceleration beyond Coulomb friction);
+* "auto" where a field has a derived default (the P gain, the P threshold, loop gains).
+
+The shipped specs use these forms, so every command runs on every valid profile without edits;
+the resolved SI values are in the run's plan (``spec.resolved.json``)."""
 
 from __future__ import annotations
 
 import math
+from typing import Callable
 
+from nanopos_cli.config import derived
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.quantities import REFERENCE_NAMES
 from nanopos_cli.errors import SpecError, UnitError
 from nanopos_cli.units import parse
 
-IDEAL_SENSOR_STEP_M = 10e-9   # "k resolution" on an ideal sensor (no step, no noise): the
-                              # paper's interferometer step
+IDEAL_SENSOR_STEP_M = derived.IDEAL_SENSOR_STEP_M
 
-
-def _sensor_step(p: StageProfile) -> float:
-    """The sensor's step; its noise when it has no quantiser; else IDEAL_SENSOR_STEP_M."""
-    return p.sensor.resolution or p.sensor.noise_rms or IDEAL_SENSOR_STEP_M
-
-
-REFERENCES = {
+REFERENCES: dict[str, dict[str, Callable[[StageProfile], float]]] = {
     "force": {"Fs": lambda p: p.friction.static, "Fc": lambda p: p.friction.coulomb,
               "limit": lambda p: p.limits.max_force},
-    "length": {"resolution": _sensor_step, "noise": lambda p: p.sensor.noise_rms},
+    "length": {"resolution": derived.sensor_step_m, "noise": lambda p: p.sensor.noise_rms,
+               "travel": lambda p: p.limits.travel_max - p.limits.travel_min},
+    "time": {"tau": derived.settling_time_s, "taum": derived.mechanical_time_s},
+    "velocity": {"vmax": derived.max_speed, "vtop": derived.top_speed},
+    "acceleration": {"amax": derived.max_acceleration},
 }
 
 
-def resolved(value, dimension: str, profile: StageProfile, field: str) -> float:
-    """``value`` in SI, positive and finite: a number, a quantity ("600 N"), or "k REF" with
-    REF one of the profile references of ``dimension``."""
-    out = _resolve(value, dimension, profile, field)
-    if not (out > 0 and math.isfinite(out)):
-        raise SpecError(f"{value!r} resolves to {out:g}: must be positive", field=field)
+assert {d: tuple(r) for d, r in REFERENCES.items()} == REFERENCE_NAMES
+
+
+def resolved(value, dimension: str, profile: StageProfile, field: str,
+             auto: Callable[[], float] | None = None, local: dict | None = None,
+             positive: bool = True) -> float:
+    """``value`` in SI, finite (and positive unless ``positive`` is False): a number, a
+    quantity ("600 N"), "k REF" with REF one of the profile references of ``dimension``
+    (``local`` overrides a reference's value, e.g. the friction at the target), or "auto"
+    when the field has a derived default (``auto``)."""
+    out = _resolve(value, dimension, profile, field, auto, local or {})
+    if not math.isfinite(out) or (positive and not out > 0):
+        raise SpecError(f"{value!r} resolves to {out:g}: must be "
+                        f"{'positive and ' if positive else ''}finite", field=field)
     return out
 
 
-def _resolve(value, dimension: str, profile: StageProfile, field: str) -> float:
+def _resolve(value, dimension, profile, field, auto, local) -> float:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     text = str(value).strip()
+    if text == "auto":
+        if auto is None:
+            raise SpecError("has no derived default: give a value", field=field)
+        return float(auto())
     refs = REFERENCES.get(dimension, {})
     for ref, of in refs.items():
-        if text.endswith(ref):
+        if text.endswith(ref) and (len(text) == len(ref) or not text[-len(ref) - 1].isalpha()):
             k = text[: -len(ref)].strip() or "1"
             try:
-                return float(k) * of(profile)
+                factor = float(k)
             except ValueError:
                 raise SpecError(f"cannot read {value!r} as a multiple of {ref}",
                                 field=field) from None
+            return factor * (local[ref] if ref in local else of(profile))
     try:
         return parse(text, dimension)
     except UnitError as exc:
         hint = f" or k {'/'.join(refs)}" if refs else ""
+        hint += " or auto" if auto is not None else ""
         raise SpecError(f"{exc}{hint}", field=field) from None

@@ -54,10 +54,14 @@ def dumps(obj) -> str:
 FSYNC_INTERVAL_S = 1.0      # the journal reaches the disk at least this often (and at the end)
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (a temporary file, then a rename)."""
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
+
+
+_write_atomic = write_atomic
 
 
 def check_output_dir(out_dir: str | Path) -> None:

@@ -54,6 +54,22 @@ class Motor:
         self.current_A = i
         return force_N
 
+    def stiff(self, mass_kg: float, dt_s: float = 1e-3) -> bool:
+        """True when the back-EMF damping is too strong for ``voltage_mode`` steps of dt_s
+        (c_emf dt / M > 0.2): then ``quasi_static`` folds it into the plant's damping."""
+        return self.p.emf_damping_Ns_per_m * dt_s / mass_kg > 0.2
+
+    def quasi_static(self, voltage_V: float, velocity_m_per_s: float) -> float:
+        """Voltage drive with the current at its steady value (L/R short against the step):
+        F = eta Kt G (V - Ke G v) / R.  Returns the force at zero speed, F0; the force on the
+        stage is F0 - emf_damping v (the plant integrates that part).  Sets current, voltage."""
+        p = self.p
+        v = max(-p.max_voltage_V, min(p.max_voltage_V, voltage_V))
+        self.current_A = (v - p.emf_constant_Vs_per_rad * p.G_rad_per_m * velocity_m_per_s) / \
+            p.resistance_ohm
+        self.voltage_V = v
+        return p.force_per_amp_N_per_A * v / p.resistance_ohm
+
     def voltage_mode(self, voltage_V: float, velocity_m_per_s: float, dt_s: float) -> float:
         """Advance the current over dt at the given voltage (exact for constant speed); force."""
         p = self.p

@@ -50,6 +50,31 @@ class PlantParams:
     travel_m: float = 10e-3             # length over which the friction scatter is defined
 
     @property
+    def contact_omega(self) -> float:
+        """The contact's highest natural frequency, sqrt((k1 + k2) / M), rad/s (0 without)."""
+        ps = self.presliding
+        return math.sqrt((ps.k1_N_per_m + ps.k2_N_per_m) / self.mass_kg) if ps else 0.0
+
+    @property
+    def stick_step_s(self) -> float:
+        """Spring-back steps: at most max_stick_step_s and omega dt <= 0.35 (the paper stage's
+        omega 1.8 rad/s gives the 0.2 s; a light slide's contact rings at 100 Hz)."""
+        w = self.contact_omega
+        return min(self.max_stick_step_s, 0.35 / w) if w > 0 else self.max_stick_step_s
+
+    @property
+    def slip_step_s(self) -> float:
+        w = self.contact_omega
+        return min(self.max_slip_step_s, 0.35 / w) if w > 0 else self.max_slip_step_s
+
+    @property
+    def quiet_force_N(self) -> float:
+        """A contact force below this is at rest: 1e-4 N, or 0.05 nm of deformation in a
+        stiffer-per-force contact (1e-4 N is 0.05 nm on the paper stage's 2.3 N/um)."""
+        ps = self.presliding
+        return min(1e-4, (ps.k1_N_per_m + ps.k2_N_per_m) * 5e-11) if ps else 1e-4
+
+    @property
     def smooth(self) -> bool:
         """No position- or time-dependent forces: slip segments can be integrated in one go."""
         e = self.effects
@@ -94,6 +119,8 @@ class Plant:
         self.direction = 0.0   # sign of motion while slipping
         self.last_stop_t = 0.0
         self.breakaways = 0
+        self._stick_dt, self._slip_dt = params.stick_step_s, params.slip_step_s
+        self._quiet_N = params.quiet_force_N
         if self.ps is not None:
             self.ps.set_position(0.0)
         self._x_ref = x0_m     # the pre-sliding bank is fed x - x_ref
@@ -161,15 +188,15 @@ class Plant:
             return False
         if self.ps is None:
             return True
-        # 1e-4 N in a contact of about 2 N/um is 0.05 nm of unreleased deformation
-        return abs(self.v) < 1e-10 and abs(self.contact_force()) < 1e-4
+        return abs(self.v) < 1e-10 and abs(self.contact_force()) < self._quiet_N
 
     # ---- integration ---------------------------------------------------------------
-    def step(self, force_N: float, dt_max: float) -> float:
-        """Advance at most dt_max with applied force F; returns the time actually advanced
-        (shorter when the stage stops or breaks away within the step)."""
+    def step(self, force_N: float, dt_max: float, extra_damping: float = 0.0) -> float:
+        """Advance at most dt_max with applied force F (minus ``extra_damping`` v: a voltage
+        drive's back-EMF, integrated exactly with the viscous friction); returns the time
+        actually advanced (shorter when the stage stops or breaks away within the step)."""
         p = self.p
-        M, c = p.mass_kg, p.friction.viscous_Ns_per_m
+        M, c = p.mass_kg, p.friction.viscous_Ns_per_m + extra_damping
         drive = force_N + self.external_force(self.x)
         if self.mode == STICK:
             if abs(drive) > self._static_min and abs(drive) > self.static_friction():
@@ -186,7 +213,7 @@ class Plant:
                                                                 if self.v else 1.0)
             K = self._tangent(direction)
             A = -Q
-            dt = min(dt_max, p.max_stick_step_s)
+            dt = min(dt_max, self._stick_dt)
             x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
             self._commit(x1, v1, dt)
             return dt
@@ -199,7 +226,7 @@ class Plant:
         K = self._tangent(s)
         dt = dt_max
         if not p.smooth:
-            dt = min(dt, p.max_slip_step_s)
+            dt = min(dt, self._slip_dt)
             if abs(self.v) > 0:
                 dt = min(dt, max(p.max_slip_travel_m / abs(self.v), 2e-4))
         x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)

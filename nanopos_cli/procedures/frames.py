@@ -27,9 +27,8 @@ def frame_of(op: OpResult, **extra) -> dict:
 
 
 # moving a real stage to a procedure's start position (a simulated world begins there)
-APPROACH_STALL_BAND_M = 3e-6      # P gain = F_s / this: the paper's 1e8 N/m on its stage
 APPROACH_FORCE_FRACTION = 0.6     # of the force limit
-APPROACH_SETTLE = (0.5, 20e-9)    # rest window (s) and tolerance (m)
+APPROACH_SETTLE = (0.5, 2.0)      # rest window (tau) and tolerance (sensor steps)
 APPROACH_TIMEOUT_S = 60.0
 
 
@@ -37,6 +36,9 @@ def approach(stage, profile, target_m: float, gain_N_per_m: float | None = None,
              max_force_N: float | None = None) -> OpResult:
     """A P move of ``stage`` to ``target_m`` (checked against the limits), until it rests."""
     from nanopos_cli.backends.base import Settle
-    gain = gain_N_per_m or profile.friction.static / APPROACH_STALL_BAND_M
+    from nanopos_cli.config import derived
+    gain = gain_N_per_m or derived.approach_gain(profile)
     force = max_force_N or APPROACH_FORCE_FRACTION * profile.limits.max_force
-    return stage.p_move(target_m, gain, force, Settle(*APPROACH_SETTLE), APPROACH_TIMEOUT_S)
+    settle = Settle(APPROACH_SETTLE[0] * derived.settling_time_s(profile),
+                    APPROACH_SETTLE[1] * derived.sensor_step_m(profile))
+    return stage.p_move(target_m, gain, force, settle, APPROACH_TIMEOUT_S)

@@ -12,25 +12,28 @@ import numpy as np
 
 from nanopos_cli.backends.base import Settle
 from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import IdentifySpec
 from nanopos_cli.config.params import drive_params, limits_of
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
-from nanopos_cli.errors import DataError, LimitError
+from nanopos_cli.errors import DataError, LimitError, SpecError
 from nanopos_cli.estimators.steps import analyse_steps, poorly_determined
 
 STEP_COLUMNS = ("time_s", "position_index", "position_m", "direction", "voltage_V",
                 "current_A", "speed_m_per_s", "omega_rad_per_s", "force_N", "steady",
                 "friction_factor_true")
 JOURNAL_COLUMNS = ("row_kind",) + STEP_COLUMNS     # row_kind: "breakaway" or "step"
+PROBE_FRACTION = 0.2        # the probe after a breakaway, in step times
 
 
 def _segment(stage, spec, plan, d, pi, x_p, direction):
     """One position and direction: rest, the breakaway ramp, the voltage steps, rest."""
     G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
-    stage.settle(Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout))
+    stage.settle(Settle(plan["settle_window_s"], plan["settle_tol_m"], spec.settle_timeout))
     tr = stage.truth()
-    ramp = stage.ramp_force(direction * spec.ramp_rate, plan["ramp_max_force_N"], spec.motion_tol)
+    ramp = stage.ramp_force(direction * spec.ramp_rate, plan["ramp_max_force_N"],
+                            plan["motion_tol_m"])
     fb = ramp.info.get("breakaway_force_N")
     if fb is None:
         raise LimitError(f"no breakaway up to {plan['ramp_max_force_N']:g} N at position "
@@ -38,12 +41,23 @@ def _segment(stage, spec, plan, d, pi, x_p, direction):
     brk = {"position_index": pi, "position_m": x_p, "force_N": fb,
            "friction_factor_true": tr.get("friction_factor", float("nan"))}
     rows = []
+    # a short probe at the breakaway current: on a stage with little damping the breakaway
+    # force is far above the sliding friction, and a full step at it would race along the
+    # travel; the probe's current (the friction while sliding) sets the first step's voltage
     current = abs(fb) / kf
+    rec_dt = min(0.01, plan["step_time_s"] / 100)
+    probe = stage.hold_voltage(direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad
+                                            * G * plan["speeds_m_per_s"][-1]),
+                               PROBE_FRACTION * plan["step_time_s"], record_dt_s=rec_dt)
+    i_probe = probe.samples["current_A"]
+    if len(i_probe):
+        current = min(current, abs(float(np.mean(i_probe[len(i_probe) // 2:]))))
     for k, v_t in enumerate(sorted(plan["speeds_m_per_s"], reverse=True)):
         volts = direction * (d.resistance_ohm * current + d.emf_constant_Vs_per_rad * G * v_t)
         # the first step starts from rest (the breakaway): three step times, so its
         # acceleration has died out like the later steps' (which start near speed)
-        op = stage.hold_voltage(volts, spec.step_time * (3 if k == 0 else 1), record_dt_s=0.01)
+        op = stage.hold_voltage(volts, plan["step_time_s"] * (3 if k == 0 else 1),
+                                record_dt_s=rec_dt)
         s = op.samples
         n = len(s["time_s"])
         k0 = int(n * (1 - spec.average_fraction))
@@ -63,7 +77,7 @@ def _segment(stage, spec, plan, d, pi, x_p, direction):
                      "force_N": kf * im, "steady": steady,
                      "friction_factor_true": tr.get("friction_factor", float("nan"))})
     # settle: no drive, until rest (the device removes the step's voltage)
-    stage.settle(Settle(window_s=0.5, tol_m=20e-9, timeout_s=20.0))
+    stage.settle(Settle(plan["approach_settle_window_s"], plan["approach_settle_tol_m"], 20.0))
     return brk, rows
 
 
@@ -114,8 +128,17 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
     n = spec.positions
     positions = [centre] if n == 1 else [float(x) for x in np.linspace(centre - half,
                                                                        centre + half, n)]
-    speeds = np.geomspace(spec.speed_min, spec.speed_max, spec.speeds)
-    excursion = float(np.sum(speeds) * spec.step_time)
+    step_time = resolved(spec.step_time, "time", profile, "step_time",
+                         auto=lambda: derived.identify_step_time(profile))
+    v_max = resolved(spec.speed_max, "velocity", profile, "speed_max",
+                     auto=lambda: derived.identify_speed_max(profile, step_time, spec.speeds))
+    v_min = resolved(spec.speed_min, "velocity", profile, "speed_min",
+                     auto=lambda: v_max / derived.IDENTIFY_SPEED_RANGE)
+    if v_min >= v_max:
+        raise SpecError(f"speed_min {v_min:g} m/s must be below speed_max {v_max:g} m/s",
+                        field="speed_min")
+    speeds = np.geomspace(v_min, v_max, spec.speeds)
+    excursion = float(np.sum(speeds) * step_time)
     for x in positions:
         lim.check_position(x, "identification position")
         for s in (1, -1):
@@ -126,13 +149,25 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
     lim.check_force(approach_force, "approach.max_force")
     d = drive_params(profile)
     v_needed = d.resistance_ohm * ramp_force / d.force_per_amp_N_per_A + \
-        d.emf_constant_Vs_per_rad * d.G_rad_per_m * spec.speed_max
+        d.emf_constant_Vs_per_rad * d.G_rad_per_m * v_max
     if v_needed > lim.max_voltage_V:
         raise LimitError(f"the fastest step needs about {v_needed:.3g} V, beyond the limit "
                          f"{lim.max_voltage_V:g} V: lower speed_max")
+    def rel(field, dim):
+        return resolved(getattr(spec, field), dim, profile, field)
     return {"positions_m": positions, "speeds_m_per_s": [float(s) for s in speeds],
-            "excursion_m": excursion, "ramp_max_force_N": ramp_force,
-            "approach_max_force_N": approach_force}
+            "excursion_m": excursion, "ramp_max_force_N": ramp_force, "step_time_s": step_time,
+            "approach_max_force_N": approach_force,
+            "approach_gain_N_per_m": resolved(spec.approach.gain, "stiffness", profile,
+                                              "approach.gain",
+                                              auto=lambda: derived.approach_gain(profile)),
+            "approach_rate_Hz": resolved(spec.approach.rate, "frequency", profile,
+                                         "approach.rate", auto=lambda: derived.P_RATE_HZ),
+            "approach_settle_window_s": rel("approach_settle_window", "time"),
+            "approach_settle_tol_m": rel("approach_settle_tol", "length"),
+            "settle_window_s": rel("settle_window", "time"),
+            "settle_tol_m": rel("settle_tol", "length"),
+            "motion_tol_m": rel("motion_tol", "length")}
 
 
 def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=None,
@@ -147,15 +182,18 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
     total = len(plan["positions_m"]) * 2
     count = 0
     done = done or {}
+    lim = stage.limits
+    centre = 0.5 * (lim.travel_min_m + lim.travel_max_m)
     for pi, x_p in enumerate(plan["positions_m"]):
-        # away from the centre first, so the sweep stays inside the travel
-        dirs = (-1.0, 1.0) if x_p > 0 else (1.0, -1.0)
+        # towards the travel's centre first, so the sweep stays inside the travel
+        dirs = (-1.0, 1.0) if x_p > centre else (1.0, -1.0)
         journaled = [done.get((pi, dr)) for dr in dirs]
         if stage.is_simulated or not all(journaled):
             a = spec.approach
-            stage.p_move(x_p, a.gain, plan["approach_max_force_N"],
-                         Settle(window_s=spec.approach_settle_window,
-                                tol_m=spec.approach_settle_tol), a.timeout)
+            stage.p_move(x_p, plan["approach_gain_N_per_m"], plan["approach_max_force_N"],
+                         Settle(window_s=plan["approach_settle_window_s"],
+                                tol_m=plan["approach_settle_tol_m"]), a.timeout,
+                         plan["approach_rate_Hz"])
         for direction, old in zip(dirs, journaled):
             if old is not None and not stage.is_simulated:
                 brk, rows = old                   # a real stage: the journal has it, go on

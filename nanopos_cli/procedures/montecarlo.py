@@ -32,8 +32,9 @@ def _mc_worker(args, _tick=None):
 
 
 # one journal row per run: what the statistics and the runs table need
-RUN_COLUMNS = ("controller", "seed", "final_error_m", "final_error_true_m", "pulses",
-               "settle_time_s", "stop_reason", "overshoot_m", "wall_s")
+RUN_COLUMNS = ("controller", "seed", "final_error_m", "final_error_true_m", "held_error_true_m",
+               "pulses", "settle_time_s", "stop_reason", "overshoot_m", "sensor_step_m",
+               "wall_s")
 
 
 def run_row(result: dict) -> dict:
@@ -46,7 +47,7 @@ def runs_of_journal(df) -> list[dict]:
         return []
     rows = []
     for r in df.to_dict("records"):
-        row = {c: r[c] for c in RUN_COLUMNS}
+        row = {c: r.get(c, float("nan")) for c in RUN_COLUMNS}
         row["seed"], row["pulses"] = int(row["seed"]), int(row["pulses"])
         rows.append(row)
     return rows
@@ -89,13 +90,17 @@ def mc_statistics(results: list[dict]) -> dict:
     out = {}
     for c in dict.fromkeys(r["controller"] for r in results):
         rs = [r for r in results if r["controller"] == c]
-        err = np.array([abs(r.get("final_error_true_m", r["final_error_m"])) for r in rs])
+        err = np.array([abs(_finite(r.get("final_error_true_m"), r["final_error_m"]))
+                        for r in rs])
+        held = np.array([abs(_finite(r.get("held_error_true_m"), np.nan)) for r in rs])
+        step = np.array([_finite(r.get("sensor_step_m"), np.nan) for r in rs])
         pulses = np.array([r["pulses"] for r in rs], dtype=float)
         settle = np.array([r["settle_time_s"] for r in rs])
         out[c] = {
             "runs": len(rs),
             "success_rate_10nm": float(np.mean(err <= 10e-9)),
             "success_rate_20nm": float(np.mean(err <= 20e-9)),
+            **_held_and_steps(err, held, step),
             "error_p50_m": float(np.percentile(err, 50)),
             "error_p95_m": float(np.percentile(err, 95)),
             "error_max_m": float(err.max()),
@@ -106,6 +111,30 @@ def mc_statistics(results: list[dict]) -> dict:
             "stop_reasons": {k: int(sum(1 for r in rs if r["stop_reason"] == k))
                              for k in sorted({r["stop_reason"] for r in rs})},
         }
+    return out
+
+
+def _finite(value, default):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return v if np.isfinite(v) else default
+
+
+def _held_and_steps(err, held, step) -> dict:
+    """Success after the hold (simulator runs), and within one and two sensor steps."""
+    out = {}
+    if np.all(np.isfinite(held)):
+        out.update(success_rate_10nm_held=float(np.mean(held <= 10e-9)),
+                   held_error_p95_m=float(np.percentile(held, 95)),
+                   held_error_max_m=float(held.max()))
+    if np.all(np.isfinite(step)):
+        tol = 1 + 1e-9
+        out.update(success_rate_1step=float(np.mean(err <= tol * step)),
+                   success_rate_2step=float(np.mean(err <= 2 * tol * step)))
+        if np.all(np.isfinite(held)):
+            out["success_rate_1step_held"] = float(np.mean(held <= tol * step))
     return out
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nanopos_cli.backends.base import OpResult, Settle, Stage
+from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
@@ -35,6 +36,10 @@ class PositionPlan:
     bias_N: float
     p: PControl
     adaptive: AdaptivePulseWidth | None
+    p_settle: Settle = Settle(0.5, 10e-9, 30.0)
+    derived: dict | None = None       # the profile-relative quantities, resolved (SI)
+    hold_s: float = 0.0               # simulator: the no-drive hold after the stop
+    sensor_step_m: float = 10e-9
 
 
 def _preset_b(profile: StageProfile, amplitude_N: float, coulomb_N: float | None = None) -> float:
@@ -85,16 +90,20 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     lim.check_force(amp, "pulse amplitude")
     lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
     lim.check_force(p_force, "p_control.max_force")
-    lim.check_width(a.min_width)
-    lim.check_width(a.max_width)
     if amp <= here.static_N:
         raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
                          f"{here.static_N:g} N: the stage would never break away")
     b0 = a.b0 or _preset_b(profile, amp, here.coulomb_N)
+    q = _quantities(spec, profile, here.static_N, b0, tolerance)
+    q.update(tolerance_m=tolerance, p_max_force_N=p_force, amplitude_N=amp, b0_m_per_s2=b0)
+    lim.check_width(q["min_width_s"])
+    lim.check_width(q["max_width_s"])
+    settle = Settle(q["settle_window_s"], q["settle_tol_m"], 30.0)
+    p_settle = Settle(q["p_settle_window_s"], q["p_settle_tol_m"], 30.0)
     adaptive = AdaptivePulseWidth(
-        b0=b0, amplitude_N=amp, min_width_s=a.min_width, max_width_s=a.max_width,
+        b0=b0, amplitude_N=amp, min_width_s=q["min_width_s"], max_width_s=q["max_width_s"],
         b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,
-        dead_zone_m=a.dead_zone, per_direction=a.per_direction,
+        dead_zone_m=q["dead_zone_m"], per_direction=a.per_direction,
         adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
     pc = spec.p_control
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
@@ -102,10 +111,39 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     if guard >= tolerance:
         raise LimitError(f"tolerance {tolerance * 1e9:g} nm is below what the averaged "
                          f"reading resolves ({guard * 1e9:.2g} nm): average more samples")
-    return PositionPlan(spec.target, spec.start, ctrl, tolerance, spec.p_threshold,
+    return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
-                        Settle(spec.settle_window, spec.settle_tol, 30.0), here.bias_N,
-                        PControl(pc.gain, p_force, pc.rate, pc.timeout), adaptive)
+                        settle, here.bias_N,
+                        PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout),
+                        adaptive, p_settle, q, spec.hold, derived.sensor_step_m(profile))
+
+
+def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: float,
+                tolerance: float) -> dict:
+    """The profile-relative quantities of a positioning run, resolved (SI); "auto" ones from
+    config/derived.py: pulse widths, the P threshold, gain and rate, the rest windows."""
+    a, pc = spec.adaptive, spec.p_control
+
+    def rel(value, dim, field, auto=None, positive=True):
+        return resolved(value, dim, profile, field, auto=auto, positive=positive)
+    min_w = rel(a.min_width, "time", "adaptive.min_width",
+                auto=lambda: derived.min_pulse_width(profile, b0))
+    max_w = rel(a.max_width, "time", "adaptive.max_width",
+                auto=lambda: derived.max_pulse_width(profile))
+    p_thr = rel(spec.p_threshold, "length", "p_threshold", positive=False,
+                auto=lambda: derived.pulse_reach_m(b0, max_w))
+    want = derived.p_gain(static_N, max(p_thr, tolerance))
+    rate = rel(pc.rate, "frequency", "p_control.rate",
+               auto=lambda: derived.p_rate(profile, want))
+    gain = rel(pc.gain, "stiffness", "p_control.gain",
+               auto=lambda: min(want, derived.max_p_gain(profile, rate)))
+    return {"min_width_s": min_w, "max_width_s": max_w, "p_threshold_m": p_thr,
+            "p_gain_N_per_m": gain, "p_rate_Hz": rate,
+            "dead_zone_m": rel(a.dead_zone, "length", "adaptive.dead_zone", positive=False),
+            "settle_window_s": rel(spec.settle_window, "time", "settle_window"),
+            "settle_tol_m": rel(spec.settle_tol, "length", "settle_tol"),
+            "p_settle_window_s": rel(spec.p_settle_window, "time", "p_settle_window"),
+            "p_settle_tol_m": rel(spec.p_settle_tol, "length", "p_settle_tol")}
 
 
 def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
@@ -128,7 +166,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     if abs(target - x) > plan.p_threshold_m or plan.controller == "p":
         progress({"phase": "p", "error_m": target - x, "pulses": 0})
         op = stage.p_move(target, plan.p.gain_N_per_m, plan.p.max_force_N,
-                          Settle(window_s=0.5, tol_m=10e-9), plan.p.timeout_s, plan.p.rate_Hz)
+                          plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz)
         sink(frame_of(op, phase="p", pulse_index=-1, width_s=float("nan"),
                       b_estimate=float("nan")))
         overshoot_track(op)
@@ -181,6 +219,13 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     }
     if stage.is_simulated:
         out["final_error_true_m"] = target - stage.true_position()
+        if plan.hold_s > 0:
+            # the result must stay: the same world, no drive, plan.hold_s later (not in the
+            # settle time, not journaled: a check of the simulated truth, not an operation)
+            stage.hold_force(0.0, plan.hold_s, record_dt_s=min(1.0, plan.hold_s))
+            out["held_error_true_m"] = target - stage.true_position()
+            out["hold_s"] = plan.hold_s
+        out["sensor_step_m"] = plan.sensor_step_m
     if plan.adaptive is not None:
         out["b_final"] = {("+" if k > 0 else "-" if k < 0 else "shared"): v
                           for k, v in plan.adaptive.b_.items()}

@@ -215,13 +215,15 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
         notes.append(f"creep below what the averaged reading resolves ({resolvable * 1e9:.2g} "
                      "nm) at the tested loads: lambda, n and alpha not determined (the fit "
                      "uses no plastic element)")
+    declared = profile.presliding          # None: a stage being commissioned
+    elements = declared.elements if declared else 24
     load = [r for r in rows if r["test"] == "loading"]
     FL = np.array([r["load_N"] for r in load])
     xL = np.array([r["position_m"] for r in load])
     xp = pf.plastic_history(FL, np.full(len(FL), spec.step_wait), lam, n, alpha) if creep_ok \
         else np.zeros(len(FL))
     k1, k2, beta, ivv = pf.fit_virgin(FL, xL - xp, slide_friction=float(breakaway),
-                                      elements=profile.presliding.elements)
+                                      elements=elements)
     # unloading slopes at their start
     slopes = []
     for li in range(len(spec.unload_levels)):
@@ -232,7 +234,9 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
                           (up[-1]["position_m"] - dn[0]["position_m"]))
     # damping from the release test
     tr, xr = release
-    m = profile.presliding.slide_mass
+    m = declared.slide_mass if declared else 1.0
+    if declared is None:
+        notes.append("no slide mass declared: 1 kg assumed for c_s = 2 zeta w_n m")
     try:
         zeta, w, amp = pf.fit_damped(tr, xr)
         if amp < 1.5 * max(profile.sensor.noise_rms, profile.sensor.resolution / 2) or \
@@ -243,10 +247,10 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
         zeta, cs = float("nan"), float("nan")
         notes.append("release test: the oscillation is not resolved above the sensor noise; "
                      "damping not determined (the fit keeps the profile's c_s)")
-    cs_fit = cs if np.isfinite(cs) else profile.presliding.damping
+    cs_fit = cs if np.isfinite(cs) else (declared.damping if declared else 0.0)
     fitted = PreslidingParams(k1, k2, beta, n if creep_ok else 1.0, lam,
                               alpha if creep_ok else 0.0, float(cs_fit), float(breakaway), m,
-                              profile.presliding.elements)
+                              elements)
     quality = _reproduce(rows, fitted, spec)
     noise = profile.sensor.noise_rms
     out = {

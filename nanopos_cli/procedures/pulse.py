@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from nanopos_cli.backends.base import Settle, Stage
 from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import PulseSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.relative import resolved
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Sink, frame_of, noop
 
@@ -15,27 +17,32 @@ def plan_pulse(spec: PulseSpec, profile: StageProfile) -> dict:
     """The pulse, refused before anything moves: amplitude and width against the limits."""
     from nanopos_cli.config.params import limits_of
     amp = force_value(spec.amplitude, profile)
+    width = resolved(spec.width, "time", profile, "width",
+                     auto=lambda: derived.max_pulse_width(profile))
     lim = limits_of(profile)
     lim.check_force(amp, "pulse amplitude")
-    lim.check_width(spec.width)
-    return {"amplitude_N": amp, "width_s": spec.width}
+    lim.check_width(width)
+    return {"amplitude_N": amp, "width_s": width,
+            "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
+            "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")}
 
 
 def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = noop,
               stage: Stage | None = None) -> dict:
-    amp = force_value(spec.amplitude, profile)
+    plan = plan_pulse(spec, profile)
+    amp, width = plan["amplitude_N"], plan["width_s"]
     stage = stage or open_stage(profile, spec.backend, spec.seed)
     stage.limits.check_force(amp, "pulse amplitude")
-    stage.limits.check_width(spec.width)
+    stage.limits.check_width(width)
     true0 = stage.true_position()
-    op = stage.pulse(amp, spec.width, Settle(window_s=1.0, tol_m=2e-9,
-                                             timeout_s=spec.settle_timeout))
+    op = stage.pulse(amp, width, Settle(plan["settle_window_s"], plan["settle_tol_m"],
+                                        spec.settle_timeout))
     sink(frame_of(op, phase="pulse"))
     M, f = profile.mass, profile.friction
-    eq2 = closed.eq2_displacement(amp, spec.width, M, f.coulomb)
-    eq3 = closed.eq3_displacement(amp, spec.width, M, f.coulomb, f.viscous)
+    eq2 = closed.eq2_displacement(amp, width, M, f.coulomb)
+    eq3 = closed.eq3_displacement(amp, width, M, f.coulomb, f.viscous)
     out = {
-        "width_s": spec.width, "amplitude_N": amp,
+        "width_s": width, "amplitude_N": amp,
         "displacement_m": op.displacement_m,
         "eq2_m": eq2, "eq3_m": eq3,
         "diff_from_eq3": op.displacement_m / eq3 - 1.0 if eq3 else None,

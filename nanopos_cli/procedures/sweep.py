@@ -14,6 +14,7 @@ from nanopos_cli.config.experiments import SweepSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.relative import resolved
 from nanopos_cli.errors import DataError, LimitError
 from nanopos_cli.estimators.sweep_fit import (
     Eq3Fit,
@@ -34,7 +35,7 @@ def plan_sweep(spec: SweepSpec, profile: StageProfile) -> dict:
     lim = limits_of(profile)
     amp = force_value(spec.amplitude, profile)
     lim.check_force(amp, "sweep amplitude")
-    widths = spec.widths.resolve()
+    widths = spec.widths.resolve(profile)
     for w in widths:
         lim.check_width(w)
     if amp <= profile.friction.static:
@@ -52,7 +53,9 @@ def plan_sweep(spec: SweepSpec, profile: StageProfile) -> dict:
             lim.check_position(s0 + sign * 1.5 * reach, "a pulse from start position")
     dirs = {"both": (1.0, -1.0), "positive": (1.0,), "negative": (-1.0,)}[spec.directions]
     return {"amplitude_N": amp, "widths_s": widths, "starts_m": starts, "directions": dirs,
-            "pulses": len(widths) * spec.repeats * len(dirs)}
+            "pulses": len(widths) * spec.repeats * len(dirs),
+            "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
+            "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")}
 
 
 def _repeats_for(spec: SweepSpec, index: int) -> list[int]:
@@ -76,7 +79,7 @@ def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick, old) 
     stage goes on after them, a simulated one replays them (checking it gets the same)."""
     if not stage.is_simulated:                 # a real stage: move there first
         approach(stage, profile, start)
-    settle = Settle(spec.settle_window, spec.settle_tol, spec.settle_timeout)
+    settle = Settle(plan["settle_window_s"], plan["settle_tol_m"], spec.settle_timeout)
     amp = plan["amplitude_N"]
     k = 0
     for r in repeats:

@@ -10,29 +10,57 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.config import derived
 from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.config.relative import resolved
 from nanopos_cli.physics.excitation import emps_reference
 from nanopos_cli.procedures.frames import Sink, approach, frame_of, noop
 
+AUTO_SPAN_TRAVEL = 0.775   # "span: auto": this much of the travel (0.24 m on emps-like) ...
+AUTO_PASS_S = 6.0          # ... but a pass at the slowest speed lasts at most this (EMPS: 5.7 s)
 
-def reference_of(spec) -> np.ndarray:
-    """The sampled reference of a TrackSpec's excitation."""
+
+def excitation_of(spec, profile: StageProfile):
+    """A TrackSpec's excitation with its profile-relative quantities resolved (SI)."""
     e = spec.excitation
-    return e.start + emps_reference(spec.rate, e.span, tuple(e.speeds), e.acceleration, e.dwell,
+
+    def rel(value, dim, field, auto=None, positive=True):
+        return resolved(value, dim, profile, f"excitation.{field}", auto=auto,
+                        positive=positive)
+    lim = profile.limits
+    speeds = [rel(v, "velocity", f"speeds.{i}") for i, v in enumerate(e.speeds)]
+    span = rel(e.span, "length", "span", auto=lambda: min(
+        AUTO_SPAN_TRAVEL * (lim.travel_max - lim.travel_min), AUTO_PASS_S * min(speeds)))
+    start = rel(e.start, "length", "start", positive=False,
+                auto=lambda: 0.5 * (lim.travel_min + lim.travel_max - span))
+    return e.model_copy(update={"start": start, "span": span, "speeds": speeds,
+                                "acceleration": rel(e.acceleration, "acceleration",
+                                                    "acceleration")})
+
+
+def reference_of(excitation, rate_Hz: float) -> np.ndarray:
+    """The sampled reference of a resolved excitation."""
+    e = excitation
+    return e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration, e.dwell,
                                     e.repeats, e.hold)
 
 
 def plan_track(spec, profile: StageProfile) -> dict:
-    """The excitation of a TrackSpec, refused before anything moves: travel and force."""
-    ref = reference_of(spec)
+    """The excitation of a TrackSpec, resolved and refused before anything moves: travel and
+    force."""
+    exc = excitation_of(spec, profile)
+    ref = reference_of(exc, spec.rate)
     lim = limits_of(profile)
     max_force = spec.max_force if spec.max_force is not None else profile.limits.max_force
     lim.check_position(float(ref.min()), "excitation minimum")
     lim.check_position(float(ref.max()), "excitation maximum")
     lim.check_force(max_force, "max_force")
+    kp_auto, kv_auto = derived.track_gains(profile, spec.rate)
     return {"reference_m": ref, "max_force_N": max_force, "start_m": float(ref[0]),
-            "duration_s": len(ref) / spec.rate}
+            "duration_s": len(ref) / spec.rate, "excitation": exc,
+            "kp_per_s": resolved(spec.kp, "rate", profile, "kp", auto=lambda: kp_auto),
+            "kv_N_s_per_m": resolved(spec.kv, "damping", profile, "kv", auto=lambda: kv_auto)}
 
 
 def track(stage, reference: np.ndarray, rate_Hz: float, kp_per_s: float,
@@ -65,11 +93,11 @@ def run_track(spec, profile: StageProfile, plan: dict, stage=None, sink: Sink = 
     excitation's start when not given; a real stage is first moved there), described to the
     device by its parameters."""
     stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"])
+    kp, kv = plan["kp_per_s"], plan["kv_N_s_per_m"]
     if not stage.is_simulated:
-        approach(stage, profile, plan["start_m"], gain_N_per_m=spec.kp * spec.kv,
+        approach(stage, profile, plan["start_m"], gain_N_per_m=kp * kv,
                  max_force_N=plan["max_force_N"])
-    op = stage.track_excitation(spec.excitation, spec.rate, spec.kp, spec.kv,
-                                plan["max_force_N"])
+    op = stage.track_excitation(plan["excitation"], spec.rate, kp, kv, plan["max_force_N"])
     return _summary(op, plan["reference_m"], plan["max_force_N"], sink)["summary"]
 
 

@@ -205,6 +205,8 @@ def validate_file(path: str | Path) -> Loaded:
     if kind is None:
         if "mass" in data and "friction" in data:
             return load_profile(str(path))
+        if "mass" in data and "limits" in data:       # a draft for nanopos commission
+            return load_draft(str(path))
         raise SpecError("no 'kind' key: say which experiment this spec is for "
                         f"({', '.join(SPEC_KINDS)})", file=str(path), line=1, field="kind")
     if kind not in SPEC_KINDS:

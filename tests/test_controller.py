@@ -91,3 +91,30 @@ def test_amplitude_below_static_friction_refused(paper):
     spec = PositionSpec(target=10e-6, adaptive={"amplitude": "0.9 Fs"})
     with pytest.raises(LimitError, match="never break away"):
         plan_position(spec, paper)
+
+
+def test_escalation_raises_the_amplitude_and_rescales_b():
+    c = AdaptivePulseWidth(b0=3e-4, amplitude_N=342.5, b_floor=6e-6)
+    for _ in range(12):                          # pulses that never break away
+        c.update(c.command(70e-9), 0.0)
+    cmd = c.command(70e-9)
+    assert c.at_floor(cmd.direction, cmd.width_s)
+    assert c.escalate(1.1, 152.0, 600.0)
+    assert c.amplitude_N == pytest.approx(376.75)
+    want = 3e-4 * 376.75 * (376.75 - 152.0) / (342.5 * (342.5 - 152.0))
+    assert c.b_estimate(1.0) == pytest.approx(want, rel=1e-9)
+    assert c.command(70e-9).force_N == pytest.approx(376.75)
+    assert not AdaptivePulseWidth(b0=3e-4, amplitude_N=600.0).escalate(1.1, 152.0, 600.0)
+
+
+def test_undeclared_friction_above_the_amplitude_is_escalated_through():
+    """paper-ripple, seed 0: the ripple (+-20 %, undeclared) and the scatter put the local
+    static friction above 1.25 F_s of the model; without escalation the run ends at
+    max_pulses 120 nm off."""
+    from nanopos_cli.config.loading import load_profile, load_spec
+    prof = load_profile("paper-ripple").model
+    spec = load_spec(None, "position").model.model_copy(update={"hold": 0.0})
+    out = position_once(spec, prof, 0)
+    assert out["stop_reason"] == "within_tolerance"
+    assert out["amplitude_escalations"] >= 1
+    assert abs(out["final_error_true_m"]) <= 10e-9

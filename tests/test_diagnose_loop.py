@@ -47,11 +47,12 @@ def test_augmented_model_positions_better(diagnosed):
         assert r.returncode == 0, r.stderr
         res[name] = json.loads(r.stdout)["controllers"]["adaptive"]
     d, a = res["declared"], res["augmented"]
-    # the declared model's pulses are too weak where the ripple raises friction: some runs
-    # never get there; the augmented model sizes them for the local friction
-    assert a["success_rate_20nm"] >= 0.95
-    assert a["success_rate_20nm"] >= d["success_rate_20nm"] + 0.05
+    # the declared model's pulses are too weak where the ripple raises friction: its
+    # controller has to find that out (pulses that do not break away, then a higher
+    # amplitude); the augmented model sizes them for the local friction from the start
+    assert a["success_rate_20nm"] >= max(0.95, d["success_rate_20nm"])
     assert a["pulses_p95"] < d["pulses_p95"]
+    assert a["settle_time_p95_s"] < d["settle_time_p95_s"]
 
 
 def test_model_with_both_declared_and_undeclared_is_refused(tmp_path):

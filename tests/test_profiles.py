@@ -32,9 +32,8 @@ def test_every_command_runs_on_every_profile(command, profile, tmp_path):
     if command == "position":
         step = derived.sensor_step_m(load_profile(profile).model)
         assert "held_error_true_m" in summary
-        if profile != "paper-ripple":        # its ripple is undeclared: issue 14's loop
-            assert summary["stop_reason"] == "within_tolerance"
-            assert abs(summary["final_error_true_m"]) <= 2 * step
+        assert summary["stop_reason"] == "within_tolerance"
+        assert abs(summary["final_error_true_m"]) <= 2 * step
 
 
 def test_derived_defaults_are_the_papers_numbers_on_its_stage():

@@ -178,8 +178,11 @@ def test_track_diagnose_and_position_closed_over_the_wire(tmp_path):
                                                               diag["augmented_model"]])):
             s = _run("position", "--target", "10um", "--runs", "16", "--seed", "1000",
                      "--backend", address, *extra, "--out", tmp_path)
-            rates[label] = s["adaptive"]["success_rate_10nm"]
-    assert rates["augmented"] == 1.0 and rates["augmented"] > rates["declared"]
+            rates[label] = (s["adaptive"]["success_rate_10nm"], s["adaptive"]["pulses_p95"])
+    # the declared model gets there too (its pulses are escalated where they do not break
+    # away), with more pulses
+    assert rates["augmented"][0] == 1.0 and rates["augmented"][0] >= rates["declared"][0]
+    assert rates["augmented"][1] <= rates["declared"][1]
 
 
 @pytest.mark.parametrize("fault", ["drop", "corrupt", "delay"])
@@ -325,3 +328,19 @@ def test_an_operation_that_overruns_its_deadline_is_stopped():
             stage.pulse(342.5, 0.01, Settle(0.1, 1e-9, 0.1))
         assert device.force_N == 0.0 and "NI" in device.flags
         stage.link.close()
+
+
+@pytest.mark.slow
+def test_commission_over_the_wire(tmp_path):
+    """nanopos commission over the pty: the same friction as in process (the emulated world is
+    the simulated one), a profile written, the stage stopped at the end."""
+    with emulator("emps-like") as (address, device):
+        wire = _run("commission", "--draft", "emps-like", "--backend", address,
+                    "--check-runs", "2", "--out", tmp_path / "wire")
+        assert device.force_N == 0.0
+    local = _run("commission", "--draft", "emps-like", "--stage", "emps-like",
+                 "--check-runs", "2", "--out", tmp_path / "local")
+    for k in ("friction.static", "friction.coulomb", "friction.viscous"):
+        assert wire["params"][k] == pytest.approx(local["params"][k], rel=1e-5), k
+    assert load_profile(wire["profile_file"]).model.pulse_model is not None
+    assert wire["check"]["commissioned"]["success_rate_2step"] == 1.0

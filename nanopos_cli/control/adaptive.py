@@ -68,6 +68,7 @@ class AdaptivePulseWidth:
             self.theta_[k] = np.array([math.log(self.b0 * self.t_ref_s ** 2), 2.0])
             self.P_[k] = self._P0()
         self._used: set = set()
+        self._amplitude0 = self.amplitude_N
 
     def _P0(self) -> np.ndarray:
         # ln b' prior sd 3 (a factor 20: a preset is a guess), p prior sd exponent_prior_sd
@@ -93,6 +94,26 @@ class AdaptivePulseWidth:
     def predict(self, direction: float, width_s: float) -> float:
         lnb, p = self.theta_[self._key(direction)]
         return math.exp(lnb + p * math.log(width_s / self.t_ref_s))
+
+    def escalate(self, factor: float, coulomb_N: float, max_amplitude_N: float) -> bool:
+        """Raise the amplitude by ``factor`` (at most ``max_amplitude_N``): where the local
+        static friction is above the planned amplitude, a pulse of any width only deforms the
+        contact, and b was driven to its floor by pulses that never broke away.  The model
+        starts again from the preset b scaled as eq. (2), F (F - F_c); False at the maximum."""
+        new = min(self.amplitude_N * factor, max_amplitude_N)
+        if new <= self.amplitude_N * (1 + 1e-9):
+            return False
+        a0 = self._amplitude0
+        b_new = self.b0 * new * max(new - coulomb_N, 1e-12) / (a0 * max(a0 - coulomb_N, 1e-12))
+        for k in self.theta_:
+            self.theta_[k] = np.array([math.log(b_new * self.t_ref_s ** 2), 2.0])
+            self.P_[k] = self._P0()
+        self.amplitude_N = new
+        return True
+
+    def at_floor(self, direction: float, width_s: float) -> bool:
+        """b is held at its floor: the pulses have stopped moving the stage."""
+        return self.b_estimate(direction, width_s) <= 1.05 * max(self.b_floor, 1e-300)
 
     def command(self, error_m: float) -> PulseCommand:
         d = 1.0 if error_m >= 0 else -1.0

@@ -39,7 +39,12 @@ class PositionPlan:
     p_settle: Settle = Settle(0.5, 10e-9, 30.0)
     derived: dict | None = None       # the profile-relative quantities, resolved (SI)
     hold_s: float = 0.0               # simulator: the no-drive hold after the stop
+    coulomb_N: float = 0.0            # the model's (local) Coulomb friction at the target
+    max_amplitude_N: float = 0.0      # escalated pulse amplitudes stay below this
     sensor_step_m: float = 10e-9
+
+
+ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
 
 
 def _preset_b(profile: StageProfile, amplitude_N: float, coulomb_N: float | None = None) -> float:
@@ -115,7 +120,9 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         settle, here.bias_N,
                         PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout),
-                        adaptive, p_settle, q, spec.hold, derived.sensor_step_m(profile))
+                        adaptive, p_settle, q, hold_s=spec.hold,
+                        sensor_step_m=derived.sensor_step_m(profile),
+                        coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N))
 
 
 def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: float,
@@ -155,6 +162,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     stop_reason = None
     p_phase = {"used": False}
     pulses = 0
+    escalations = 0
 
     def overshoot_track(op: OpResult):
         nonlocal peak
@@ -200,6 +208,11 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             pulses += 1
             x_new = stage.read_position(plan.average_samples)
             ctrl.update(cmd, x_new - x)
+            if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
+                    ctrl.at_floor(cmd.direction, cmd.width_s):
+                # pulses no longer break away: the friction here is above the model's
+                if ctrl.escalate(ESCALATE_FACTOR, plan.coulomb_N, plan.max_amplitude_N):
+                    escalations += 1
             sink(frame_of(op, phase="pulse", pulse_index=pulses, width_s=cmd.width_s,
                           b_estimate=b_used))
             overshoot_track(op)
@@ -215,6 +228,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         "tolerance_m": plan.tolerance_m,
         "reading_uncertainty_m": plan.guard_m,
         "p_phase": p_phase,
+        "amplitude_escalations": escalations,
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
     }
     if stage.is_simulated:

@@ -12,7 +12,8 @@ from nanopos_cli.procedures.identify import plan_identify
 from nanopos_cli.procedures.position import plan_position
 from nanopos_cli.procedures.track import plan_track
 
-PROFILES = ["paper", "paper-macro", "paper-slide", "paper-ripple", "emps-like", "nano-slide"]
+PROFILES = ["paper", "paper-macro", "paper-slide", "paper-ripple", "paper-map", "emps-like",
+            "nano-slide"]
 # the shortened forms keep the derived defaults (widths, speeds, windows, gains) but run
 # fewer repeats and positions: the full shipped runs are measured for the README
 COMMANDS = {"pulse": (), "position": (), "track": (), "sweep": ("--repeats", "1"),

@@ -28,6 +28,8 @@ QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when acc
 RETRIES = 3                  # further tries of one request (same id) before giving up
 POLL_S = 0.02                # status polls while an operation runs (the heartbeat)
 WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
+OP_ACCEPT_RETRIES = 10      # the reply that accepts an operation: 5.5 s in all (the emulator
+                             # simulates the whole operation first: seconds on a loaded machine)
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 CHUNK_ROWS = 40              # sample rows per readback request
@@ -63,10 +65,12 @@ class Link:
         self._id = (self._id + 1) % 100
         return self._id
 
-    def transact(self, command: str, *args, timeout_s: float | None = None) -> Reply:
+    def transact(self, command: str, *args, timeout_s: float | None = None,
+                 retries: int | None = None) -> Reply:
         req = Request(self._next_id(), command, tuple(str(a) for a in args))
         frame = req.encode()
-        for _attempt in range(self.retries + 1):
+        tries = (self.retries if retries is None else retries) + 1
+        for _attempt in range(tries):
             self._write(frame)
             rep = self._read_reply(req.id, time.monotonic() + (timeout_s or self.timeout_s))
             if rep is None or (rep.id is None and rep.rejection in ("BADCRC", "BADFRAME")):
@@ -75,7 +79,7 @@ class Link:
             self.round_trips += 1
             return rep
         raise BackendError(f"{self.url}: no valid reply to {command!r} after "
-                           f"{self.retries + 1} tries (is the stage connected and on?)")
+                           f"{tries} tries (is the stage connected and on?)")
 
     def _write(self, data: bytes) -> None:
         import serial
@@ -221,7 +225,8 @@ class SerialStage(Stage):
     def _op(self, command: str, args: tuple, bound_s: float) -> OpResult:
         """Start an operation, poll until it ends (Ctrl-C: stop, confirm, re-raise), read its
         result and capture back."""
-        rep = checked(self.link.transact(command, *(number(a) for a in args)), command)
+        rep = checked(self.link.transact(command, *(number(a) for a in args),
+                                         retries=OP_ACCEPT_RETRIES), command)
         allowed = bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
         deadline = time.monotonic() + allowed
         try:

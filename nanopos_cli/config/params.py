@@ -25,6 +25,8 @@ def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects
                                                u.position_periodic.period,
                                                u.position_periodic.phase)
                            if u.position_periodic else None),
+        friction_map=(fx.FrictionMap(tuple(u.friction_map.positions),
+                                     tuple(u.friction_map.factors)) if u.friction_map else None),
         cogging=(fx.Cogging(u.cogging.amplitude, u.cogging.period, u.cogging.phase)
                  if u.cogging else None),
         preload_spring=(fx.PreloadSpring(u.preload_spring.stiffness,

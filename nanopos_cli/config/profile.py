@@ -87,6 +87,23 @@ class PositionPeriodicSpec(Closed):
     phase: float = 0.0
 
 
+class FrictionMapSpec(Closed):
+    """Friction factor against position (linear between knots): what diagnose writes as a
+    data-driven effect, or a test world's friction along the travel."""
+    positions: list[Length] = Field(min_length=2)
+    factors: list[float] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _knots(self):
+        if len(self.positions) != len(self.factors):
+            raise ValueError("positions and factors must have the same length")
+        if any(b <= a for a, b in zip(self.positions, self.positions[1:])):
+            raise ValueError("positions must increase")
+        if any(not (0 < f < 10) for f in self.factors):
+            raise ValueError("factors must be between 0 and 10")
+        return self
+
+
 class CoggingSpec(Closed):
     amplitude: Force = Field(gt=0)
     period: Length = Field(gt=0)
@@ -114,6 +131,7 @@ class ThermalDriftSpec(Closed):
 
 class UndeclaredSpec(Closed):
     position_periodic: PositionPeriodicSpec | None = None
+    friction_map: FrictionMapSpec | None = None
     cogging: CoggingSpec | None = None
     preload_spring: PreloadSpringSpec | None = None
     backlash: BacklashSpec | None = None

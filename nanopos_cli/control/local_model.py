@@ -29,6 +29,8 @@ class LocalModel:
 def local_model(profile: StageProfile, x_m: float) -> LocalModel:
     e = effects_of(profile, declared_only=True)
     factor = e.position_periodic.friction_factor(x_m) if e.position_periodic else 1.0
+    if e.friction_map:
+        factor *= e.friction_map.friction_factor(x_m)
     ext = 0.0
     if e.cogging:
         ext += e.cogging.force(x_m)

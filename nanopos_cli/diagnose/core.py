@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
 from nanopos_cli.diagnose.effects import BASE_NAMES, LIBRARY, Signals, base_columns
-from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
+from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, param_count
 from nanopos_cli.errors import DataError
 from nanopos_cli.estimators.inverse_dynamics import InverseDynamics, Processing
 
@@ -64,6 +65,16 @@ def diagnosis_processing() -> Processing:
     return dataclasses.replace(Processing(), name="diagnose", decimate=1)
 
 
+MIN_CYCLES = 5      # a named ripple needs this many periods over the record beside a map
+
+# what each effect is a function of (the attribution's variable names)
+EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
+                    "position_linear": ["position"], "friction_map": ["position", "direction"],
+                    "direction_asymmetry": ["speed", "direction"],
+                    "stribeck": ["speed", "direction"],
+                    "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"]}
+
+
 @dataclass
 class Diagnosis:
     processing: Processing = field(default_factory=diagnosis_processing)
@@ -86,6 +97,9 @@ class Diagnosis:
     rest_: dict | None = field(init=False, default=None)
     reversals_: dict | None = field(init=False, default=None)
     rejected_: dict | None = field(init=False, default=None)
+    attribution_: list = field(init=False, default_factory=list)
+    data_driven_: dict = field(init=False, default_factory=dict)
+    attribution_after_: list = field(init=False, default_factory=list)
 
     def fit(self, t, q, f):
         from nanopos_cli.diagnose.rest import diagnose_rest, rest_segments
@@ -105,6 +119,7 @@ class Diagnosis:
         self.structure_before_ = residual_structure(s, r0)
         X, chosen, self.rejected_, cur_cv = forward_select(
             s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
+        X, chosen, cur_cv, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
         # final fit, parameters with uncertainties
         beta = lstsq(X, y)
         r = y - X @ beta
@@ -115,7 +130,7 @@ class Diagnosis:
         col = 4
         self.effects_ = []
         for cand, shape, cv_a, cv_b, bic_a, bic_b in chosen:
-            k = cand.n_params
+            k = param_count(cand, shape)
             coef = beta[col:col + k]
             cv_sub = cov[col:col + k, col:col + k]
             params, sd = cand.params(coef, cv_sub, shape, self.final_base_)
@@ -133,6 +148,9 @@ class Diagnosis:
         self.rms_after_ = float(np.sqrt(np.mean(r ** 2)))
         self.cv_after_ = cur_cv
         self.structure_after_ = residual_structure(s, r)
+        from nanopos_cli.diagnose.attribution import attribute
+        self.attribution_ = attribute(s, r0, self.folds)
+        self.attribution_after_ = attribute(s, r, self.folds, reference=r0)
         from nanopos_cli.diagnose.reversal import diagnose_reversals
         self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain)
         self._X_cols = [(c[0], c[1]) for c in chosen]
@@ -145,6 +163,53 @@ class Diagnosis:
             e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
         return self
 
+    def _data_driven(self, s, Xb, y, X, chosen, cur_cv):
+        """After the named effects: a friction map along the travel, when it earns its place
+        as any candidate must (held-out gain and BIC).  The map is dropped again when the named
+        position effects alone do within half of min_gain as well held out (a named form is
+        preferred).  Returns the design, the chosen effects, the held-out RMS and the
+        comparison for the report."""
+        from nanopos_cli.diagnose.effects import FrictionMap
+        fm = FrictionMap()
+        X2, extra, _rej, cv2 = forward_select(s, X, y, [fm], self.hints, self.min_gain,
+                                              self.folds, BASE_NAMES)
+        note = {"tried": ["friction_map"], "accepted": bool(extra),
+                "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
+        if not extra:
+            return X, chosen, cur_cv, note
+        chosen = chosen + extra
+        position_named = ("position_periodic", "cogging", "position_linear")
+        # a friction ripple of fewer than MIN_CYCLES periods over the record is a smooth
+        # friction along the travel too, which the map describes without a period: it is
+        # dropped when the map alone does as well held out (a few cycles of a long "period"
+        # are what a periodic candidate makes of an unnamed friction map)
+        span = float(np.ptp(s.q))
+        for i, (cand, shape, *_r) in enumerate(chosen):
+            if cand.name == "position_periodic" and span / shape < MIN_CYCLES:
+                rest = chosen[:i] + chosen[i + 1:]
+                cv_r = cv_rms(self._stack(s, Xb, rest), y, self.folds)
+                if cv_r <= cv2 * (1 + self.min_gain):
+                    note["dropped_for_the_map"] = {"name": cand.name, "period_m": float(shape),
+                                                   "cycles": span / shape}
+                    chosen, cv2 = rest, cv_r
+                    break
+        named = [c for c in chosen if c[0].name != "friction_map"]
+        cv_named = cv_rms(self._stack(s, Xb, named), y, self.folds)
+        if cv_named <= cv2 * (1 + 0.5 * self.min_gain) and len(named) == len(chosen) - 1 \
+                and any(c[0].name in position_named for c in named):
+            note["preferred"] = "named"
+            return self._stack(s, Xb, named), named, cv_named, note
+        # the chosen tuples keep their own before/after figures; the map's "before" is the
+        # named model it was tested against
+        return self._stack(s, Xb, chosen), chosen, cv2, note
+
+    @staticmethod
+    def _stack(s, Xb, chosen):
+        X = Xb
+        for cand, shape, *_r in chosen:
+            X = np.column_stack([X, cand.columns(s, shape)])
+        return X
+
     def design(self, s: Signals, with_effects: bool = True) -> np.ndarray:
         X = base_columns(s)
         if with_effects:
@@ -154,7 +219,8 @@ class Diagnosis:
 
     def report(self) -> dict:
         """The summary ``nanopos diagnose --json`` prints (RMS in N, SI parameters)."""
-        effects = [{"name": e["name"], "params": e["params"], "sd": e["sd"],
+        effects = [{"name": e["name"], "variables": EFFECT_VARIABLES.get(e["name"], []),
+                    "params": e["params"], "sd": e["sd"],
                     "rms_after": e["rms_after"], "heldout_rms_before": e["heldout_rms_before"],
                     "heldout_rms_after": e["heldout_rms_after"], "bic_change": e["bic_change"]}
                    for e in self.effects_]
@@ -182,6 +248,9 @@ class Diagnosis:
                 "heldout_rms_before": self.cv_before_, "heldout_rms_after": self.cv_after_,
                 "declared_model": {"params": self.base_}, "final_model": {"params": b},
                 "effects": effects,
+                "attribution": self.attribution_, "attribution_after": self.attribution_after_,
+                "structured": structured(self.attribution_after_, FLOOR_FRACTION * abs(
+                    b["coulomb_friction_N"])),
                 "remaining_structure": bool(self.structure_after_.get("structured")),
                 "structure_before": self.structure_before_,
                 "structure_after": self.structure_after_,
@@ -194,6 +263,7 @@ class Diagnosis:
                 "rest": self.rest_ or {"segments": 0,
                                        "note": "no rest of 2 s or more: reading drift not tested"},
                 "processing": self.processing.__dict__,
+                "data_driven": self.data_driven_,
                 "not_in_library": ["dwell_stiction"]}
 
     def validate(self, t, q, f) -> dict:
@@ -218,6 +288,14 @@ def augmented_profile(profile, fragment: dict) -> dict:
     d["description"] = f"{profile.name} with the effects nanopos diagnose found."
     eff = dict(d.get("effects") or {})
     eff.update(fragment.get("effects", {}))
+    fm = eff.get("friction_map")
+    if fm and fragment.get("friction", {}).get("coulomb"):
+        # the map's factors are relative to the diagnosis's own Coulomb friction; the profile
+        # keeps its declared one, so the factors carry the ratio and the levels stay measured
+        from nanopos_cli.units import parse
+        ratio = parse(fragment["friction"]["coulomb"], "force") / profile.friction.coulomb
+        eff["friction_map"] = {"positions": fm["positions"],
+                               "factors": [round(v * ratio, 5) for v in fm["factors"]]}
     d["effects"] = eff
     from nanopos_cli.config.profile import StageProfile
     StageProfile.model_validate(d)          # it must load back

@@ -265,3 +265,57 @@ class TimeDrift(Candidate):
 
 LIBRARY = (PositionPeriodic(), Cogging(), PositionLinear(), DirectionAsymmetry(), Stribeck(),
            VelocityNonlinear(), TimeDrift())
+
+
+class FrictionMap(Candidate):
+    """Friction along the travel with no named form, data-driven: F_c m(x) sign(v), m linear
+    between k knots spread evenly over the record's positions (k chosen by blocked
+    cross-validation); the factors are relative to the fitted Coulomb friction of the same
+    report (m = 1 at the first knot), and ``mean_level_N`` is the friction's mean over the
+    record.  Tried only after the named candidates, and dropped when a named one explains as
+    much held out (core.py)."""
+    name = "friction_map"
+    profile_key = "friction_map"
+    shape_by_cv = True
+    KNOTS = (6, 12, 24, 48)
+
+    def __init__(self):
+        self._means: dict = {}
+        self._positions: dict = {}
+
+    def shapes(self, s, residual, hints):
+        return list(self.KNOTS)
+
+    def n_params_for(self, k) -> int:
+        return int(k) - 1
+
+    def knots(self, s, k) -> np.ndarray:
+        return np.linspace(float(np.min(s.q_raw_full[s.idx])), float(np.max(s.q_raw_full[s.idx])),
+                           int(k))
+
+    def columns(self, s, k):
+        from nanopos_cli.diagnose.attribution import hats
+        knots = self.knots(s, k)
+        h = hats(s.q_raw_full, knots)
+        self._means[int(k)] = h[s.idx].mean(axis=0)
+        self._positions[int(k)] = knots
+        # knot 0 is the base model's Coulomb friction: the others are relative to it
+        return s.project(h[:, 1:] * s.sgn_full[:, None])
+
+    def params(self, coef, cov, k, base):
+        fc = base["coulomb_friction_N"]
+        levels = fc + np.concatenate([[0.0], np.asarray(coef, float)])
+        means = self._means.get(int(k))
+        mean_level = float(levels @ means) if means is not None else float(levels.mean())
+        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
+        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
+        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+                 "factors": [float(v) for v in levels / fc], "mean_level_N": mean_level},
+                {"factors": [float(v) for v in sd / fc]})
+
+    def fragment(self, p):
+        f = p["factors"]
+        if min(f) <= 0:
+            return None
+        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
+                "factors": [round(v, 5) for v in f]}

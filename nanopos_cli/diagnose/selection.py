@@ -24,6 +24,15 @@ def _blocks(n, k=5, per_fold=5):
     return [np.concatenate(segs[f::k]) for f in range(k)]
 
 
+fold_blocks = _blocks
+
+
+def param_count(cand, shape) -> int:
+    """Columns a candidate adds for ``shape`` (a data-driven map: its basis size)."""
+    f = getattr(cand, "n_params_for", None)
+    return f(shape) if f is not None else cand.n_params
+
+
 def _refine(cand, s, X, y, shape, rss, Xc, span):
     """Polish a shape parameter found on a grid: bounded scalar search of the training RSS in
     log(shape) within a grid step either side."""
@@ -59,14 +68,18 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
         scored = []
         for cand in remaining:
             best = None
+            by_cv = getattr(cand, "shape_by_cv", False)    # a basis size: held out, not RSS
             for shape in cand.shapes(data, resid, hints):
                 Xc = np.column_stack([X, cand.columns(data, shape)])
                 rss = float(np.sum((y - Xc @ lstsq(Xc, y)) ** 2))
-                if best is None or rss < best[0]:
-                    best = (rss, shape, Xc)
+                crit = cv_rms(Xc, y, folds) if by_cv else rss
+                if best is None or crit < best[0]:
+                    best = (crit, shape, Xc, rss)
             if best is None:
                 continue
-            rss, shape, Xc = best
+            _crit, shape, Xc, rss = best
+            if by_cv:                      # columns of the chosen size, last computed
+                Xc = np.column_stack([X, cand.columns(data, shape)])
             if shape is not None and cand.refine_span > 1:
                 rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
             scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))
@@ -78,7 +91,8 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             # the best of the rest, for the report: what fell below the bar, and by how much
             beta = lstsq(Xc, y)
             rejected = {"name": cand.name,
-                        "params": cand.params(beta[X.shape[1]:], np.eye(cand.n_params), shape,
+                        "params": cand.params(beta[X.shape[1]:], np.eye(param_count(cand, shape)),
+                                              shape,
                                               dict(zip(base_names, map(float, beta))))[0],
                         "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
             break

@@ -23,6 +23,30 @@ class PositionPeriodic:
 
 
 @dataclass(frozen=True)
+class FrictionMap:
+    """Friction that varies along the travel with no named form: F_c, F_s times a factor
+    interpolated linearly between knots (constant beyond the ends).  What ``diagnose`` fits
+    from data when no named effect explains a position dependence."""
+    positions_m: tuple
+    factors: tuple
+
+    def friction_factor(self, x: float) -> float:
+        xs, fs = self.positions_m, self.factors
+        if x <= xs[0]:
+            return fs[0]
+        if x >= xs[-1]:
+            return fs[-1]
+        import bisect
+        j = bisect.bisect_right(xs, x) - 1
+        w = (x - xs[j]) / (xs[j + 1] - xs[j])
+        return fs[j] + w * (fs[j + 1] - fs[j])
+
+    @property
+    def min_factor(self) -> float:
+        return min(self.factors)
+
+
+@dataclass(frozen=True)
 class Cogging:
     """A conservative, sign-independent force periodic in motor angle: -A sin(2 pi x / P + phi)."""
     amplitude_N: float
@@ -76,6 +100,7 @@ class ThermalDrift:
 @dataclass(frozen=True)
 class Effects:
     position_periodic: PositionPeriodic | None = None
+    friction_map: FrictionMap | None = None
     cogging: Cogging | None = None
     preload_spring: PreloadSpring | None = None
     backlash: Backlash | None = None

@@ -79,6 +79,7 @@ class PlantParams:
         """No position- or time-dependent forces: slip segments can be integrated in one go."""
         e = self.effects
         return (self.presliding is None and self.macro_scatter == 0 and e.position_periodic is None
+                and e.friction_map is None
                 and e.cogging is None and e.preload_spring is None and e.stribeck_rise is None
                 and self.friction.stribeck_velocity_m_per_s is None)
 
@@ -130,8 +131,9 @@ class Plant:
         self._ff_val = 1.0
         # no friction state can hold less than this: a smaller force never breaks away
         pp = params.effects.position_periodic
+        fm = params.effects.friction_map
         self._static_min = params.friction.static_N * (1 - params.macro_scatter) * (
-            1 - (pp.amplitude if pp else 0.0))
+            1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0)
 
     # ---- forces ------------------------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:
@@ -142,6 +144,9 @@ class Plant:
         pp = self.p.effects.position_periodic
         if pp is not None:
             f *= pp.friction_factor(x)
+        fm = self.p.effects.friction_map
+        if fm is not None:
+            f *= fm.friction_factor(x)
         self._ff_key, self._ff_val = key, f
         return f
 

@@ -1,0 +1,164 @@
+"""Where a residual lives, without a named form: the held-out share of its variance that smooth
+functions of the motion's variables explain.
+
+Each term is a smooth function of one variable (piecewise-linear hat functions on knots at the
+variable's quantiles), times the direction of motion where the term says so:
+
+* position (direction-independent) and position x direction (a friction map per direction:
+  friction changes sign with the motion, so its position dependence does too);
+* speed x direction (a speed-dependent friction law beyond the declared one) and speed;
+* time since the start of the record x direction (friction that changes with time) and time;
+* dwell x direction: the time at rest before the present motion started (rising static
+  friction, frictional memory);
+* acceleration (a mass error or a compliant coupling).
+
+Non-linear functions of the motion are computed at full rate and pass through the force's
+filter, like every regressor of the diagnosis.  A term's score is its held-out explained
+fraction under blocked cross-validation (the record cut into 25 contiguous segments, segment i
+in fold i mod 5): 1 - MSE(held out, term) / MSE(held out, mean), against the variance of the
+residual before any effect was added.  Contiguous folds keep coloured noise (correlated over a
+few samples) from leaking into the held-out error; no per-sample test is used, so a long
+record of correlated noise is not "significant" by its length.  The basis size (4 to 32
+knots) is the one with the best held-out score (a choice among four: a small optimism, which
+the fold-consistency rule of ``structured`` does not rely on).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.diagnose.selection import fold_blocks
+
+TERMS = (("position", "direction"), ("position",), ("speed", "direction"), ("speed",),
+         ("time", "direction"), ("time",), ("dwell", "direction"), ("acceleration",))
+KNOTS = (4, 8, 16, 32)
+# a mass error is linear in the acceleration; a flexible function of it would stand in for any
+# effect the tracking loop answers with an acceleration (a friction ripple makes one)
+TERM_KNOTS = {"acceleration": (2,)}
+MIN_FRACTION = 0.02      # a term explains at least this much, held out, in every fold ...
+MIN_FOLDS = 5            # ... (of 5) to count as structure,
+FLOOR_FRACTION = 0.01    # and at least this fraction of the Coulomb friction in RMS
+
+
+def hats(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """Piecewise-linear hat functions on ``knots`` (sorted): a smooth-enough basis whose
+    columns are local, so a function along the travel is fitted where the data are."""
+    x = np.clip(np.asarray(x, float), knots[0], knots[-1])
+    out = np.zeros((len(x), len(knots)))
+    j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+    lo, hi = knots[j], knots[j + 1]
+    w = np.where(hi > lo, (x - lo) / np.where(hi > lo, hi - lo, 1.0), 0.0)
+    rows = np.arange(len(x))
+    out[rows, j] = 1 - w
+    out[rows, j + 1] += w
+    return out
+
+
+def dwell_full(t: np.ndarray, sgn: np.ndarray) -> np.ndarray:
+    """Per sample: the time at rest before the motion it belongs to started (0 at rest and
+    for the record's first motion)."""
+    moving = sgn != 0
+    out = np.zeros(len(t))
+    start_rest = t[0]
+    resting = not moving[0]
+    dwell = 0.0
+    first = True
+    for i in range(len(t)):
+        if moving[i] and resting:
+            dwell = 0.0 if first and start_rest == t[0] and i == 0 else t[i] - start_rest
+            resting = False
+            first = False
+        elif not moving[i] and not resting:
+            start_rest = t[i]
+            resting = True
+        out[i] = dwell if moving[i] else 0.0
+    return out
+
+
+def variables_full(s) -> dict:
+    """The variables at full rate (the raw position, as the effects use it)."""
+    return {"position": s.q_raw_full, "speed": np.abs(s.v_full), "time": s.t_full,
+            "dwell": dwell_full(s.t_full, s.sgn_full), "acceleration": s.a_full}
+
+
+def term_columns(s, term: tuple, k: int, full: dict) -> np.ndarray:
+    var = term[0]
+    x = full[var]
+    sample = x[s.idx] if var != "position" else s.q_raw_full[s.idx]
+    knots = np.unique(np.quantile(sample, np.linspace(0, 1, k)))
+    if len(knots) < 2:
+        return np.zeros((len(s.idx), 0))
+    cols = hats(x, knots)
+    if "direction" in term:
+        cols = cols * s.sgn_full[:, None]
+    return s.project(cols)
+
+
+def _cv_fraction(X: np.ndarray, r: np.ndarray, folds: list) -> tuple[float, list[float]]:
+    """Held-out explained fraction of ``r`` by X (with an intercept), pooled and per fold.
+    Normal equations on the training part (the Gram matrix less the fold's), solved by least
+    squares: the bases are small (at most 33 columns)."""
+    Xi = np.column_stack([np.ones(len(r)), X])
+    G, g = Xi.T @ Xi, Xi.T @ r
+    n, total = len(r), float(r.sum())
+    sse_m = sse_0 = 0.0
+    per = []
+    for test in folds:
+        Xt, rt = Xi[test], r[test]
+        beta = np.linalg.lstsq(G - Xt.T @ Xt, g - Xt.T @ rt, rcond=None)[0]
+        e = rt - Xt @ beta
+        e0 = rt - (total - float(rt.sum())) / (n - len(rt))
+        sse_m += float(e @ e)
+        sse_0 += float(e0 @ e0)
+        per.append(1 - float(e @ e) / max(float(e0 @ e0), 1e-300))
+    return 1 - sse_m / max(sse_0, 1e-300), per
+
+
+def attribute(s, r: np.ndarray, folds: int = 5, terms=TERMS, knots=KNOTS,
+              reference: np.ndarray | None = None) -> list[dict]:
+    """The ranked attribution table of residual ``r`` (best first).  Fractions are of the
+    variance of ``reference`` (default ``r``: the residual before any effect was added)."""
+    full = variables_full(s)
+    blocks = fold_blocks(len(r), folds)
+    scale = float(np.var(r)) / max(float(np.var(reference)), 1e-300) \
+        if reference is not None else 1.0
+    rows = []
+    for term in terms:
+        best = None
+        for k in TERM_KNOTS.get(term[0], knots):
+            X = term_columns(s, term, k, full)
+            if X.shape[1] == 0:
+                continue
+            frac, per = _cv_fraction(X, r, blocks)
+            if best is None or frac > best[0]:
+                best = (frac, per, k)
+        if best is None:
+            continue
+        frac, per, k = best
+        rows.append({"variables": list(term),
+                     "explained_rms": float(np.sqrt(max(frac, 0.0) * np.var(r))),
+                     "heldout_explained_fraction": float(max(frac, 0.0) * scale),
+                     "heldout_explained_fraction_raw": float(frac),
+                     "folds_explaining": int(sum(p >= MIN_FRACTION for p in per)),
+                     "knots": int(k)})
+    rows.sort(key=lambda d: d["heldout_explained_fraction"], reverse=True)
+    return rows
+
+
+def structured(rows: list[dict], floor_N: float = 0.0) -> bool:
+    """Structure beyond the noise: a term that explains MIN_FRACTION of the residual, held
+    out, in MIN_FOLDS of the folds, and at least ``floor_N`` RMS (below it, what the
+    processing of a quantised record leaves is structured but no friction effect)."""
+    return any(r["heldout_explained_fraction_raw"] >= MIN_FRACTION
+               and r["folds_explaining"] >= MIN_FOLDS and r["explained_rms"] >= floor_N
+               for r in rows)
+
+
+def sentence(row: dict) -> str:
+    names = {("position", "direction"): "position times the direction of motion",
+             ("speed", "direction"): "speed times the direction of motion",
+             ("time", "direction"): "time times the direction of motion",
+             ("dwell", "direction"): "the dwell time before a start times the direction"}
+    what = names.get(tuple(row["variables"]), " x ".join(row["variables"]))
+    return (f"{row['heldout_explained_fraction'] * 100:.0f} % of the residual variance, held "
+            f"out, is a function of {what}")

@@ -1,0 +1,105 @@
+"""diagnose beyond its catalogue (issue 14, first parts): the attribution of the residual to the
+motion's variables, the data-driven friction map, and `structured` that holds under coloured
+noise.  Test worlds: random smooth friction along the travel (a few Gaussian bumps of random
+place, width and height: no period, so no named candidate has its form), and clean records
+with AR(1) force noise (drive current ripple correlated over a few samples)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from clirun import nanopos
+from nanopos_cli.config.loading import load_profile
+from nanopos_cli.config.profile import UndeclaredSpec
+from nanopos_cli.diagnose.attribution import hats
+from nanopos_cli.diagnose.core import Diagnosis
+from nanopos_cli.procedures.track import emps_reference, record_motion
+
+pytestmark = pytest.mark.slow
+NAMED = {"position_periodic", "cogging", "position_linear", "direction_asymmetry", "stribeck",
+         "velocity_nonlinear", "time_drift"}
+
+
+def smooth_map(seed: int, lo: float, hi: float, bumps: int = 4, height: float = 0.12) -> dict:
+    rng = np.random.default_rng([seed, 14])
+    xs = np.linspace(lo, hi, 41)
+    f = np.ones_like(xs)
+    for _ in range(bumps):
+        c = rng.uniform(lo, hi)
+        w = rng.uniform(0.03, 0.08) * (hi - lo)
+        f += rng.normal(0, height) * np.exp(-0.5 * ((xs - c) / w) ** 2)
+    return {"positions": [float(x) for x in xs], "factors": [float(max(v, 0.5)) for v in f]}
+
+
+def _fit(log, noise_N=0.0, seed=0):
+    f = np.asarray(log["force_N"], float).copy()
+    if noise_N:
+        rng = np.random.default_rng([seed, 99])
+        e = rng.normal(0.0, noise_N, len(f))
+        n = np.zeros(len(f))
+        for i in range(1, len(f)):
+            n[i] = 0.8 * n[i - 1] + e[i]
+        f += n
+    return Diagnosis().fit(np.asarray(log["time_s"]), np.asarray(log["position_m"]), f).report()
+
+
+def test_hat_basis_interpolates_linearly():
+    knots = np.array([0.0, 1.0, 3.0])
+    x = np.array([-1.0, 0.0, 0.5, 1.0, 2.0, 3.0, 4.0])
+    h = hats(x, knots)
+    assert np.allclose(h.sum(axis=1), 1.0)
+    assert np.allclose(h @ np.array([1.0, 3.0, 2.0]), [1.0, 1.0, 2.0, 3.0, 2.5, 2.0, 2.0])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_unnamed_friction_along_the_travel_is_attributed_and_mapped(seed):
+    base = load_profile("emps-like").model
+    world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"friction_map": smooth_map(seed, -0.01, 0.3)})})
+    ref = emps_reference()
+    s = _fit(record_motion(world, ref, seed=seed))
+    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]   # same noise, no map
+    assert s["attribution"][0]["variables"] == ["position", "direction"]
+    assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
+    names = [e["name"] for e in s["effects"]]
+    assert names == ["friction_map"]                        # and no named candidate
+    assert s["effects"][0]["variables"] == ["position", "direction"]
+    assert s["heldout_rms_after"] <= 1.10 * floor
+    assert s["heldout_rms_before"] > 1.3 * floor            # the map was worth finding
+    assert not s["structured"]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clean_records_with_coloured_noise_are_not_structured(seed):
+    log = record_motion(load_profile("emps-like").model, emps_reference(), seed=seed)
+    s = _fit(log, noise_N=1.0, seed=seed)
+    assert s["effects"] == []
+    assert s["structured"] is False
+    assert all(r["heldout_explained_fraction"] < 0.02 for r in s["attribution"])
+
+
+def test_diagnose_json_has_attribution_and_the_augmented_map(tmp_path):
+    base = load_profile("emps-like").model
+    world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"friction_map": smooth_map(5, -0.01, 0.3, height=0.2)})})
+    log = record_motion(world, emps_reference(), seed=5)
+    data = tmp_path / "log.csv"
+    pd.DataFrame({k: log[k] for k in ("time_s", "position_m", "force_N")}).to_csv(data,
+                                                                                 index=False)
+    r = nanopos("diagnose", "--data", data, "--stage", "emps-like", "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-800:]
+    s = json.loads(r.stdout)
+    top = s["attribution"][0]
+    assert top["variables"] == ["position", "direction"]
+    assert 0 <= top["heldout_explained_fraction"] <= 1
+    assert isinstance(s["structured"], bool)
+    assert [e["name"] for e in s["effects"]] == ["friction_map"]
+    aug = load_profile(s["augmented_model"]).model
+    fm = aug.effects.friction_map
+    true = world.undeclared.friction_map
+    x = np.linspace(0.03, 0.25, 12)          # inside the record's span
+    fitted = np.interp(x, fm.positions, fm.factors) * aug.friction.coulomb
+    truth = np.interp(x, true.positions, true.factors) * world.friction.coulomb
+    assert np.max(np.abs(fitted / truth - 1)) < 0.05
+    assert not (NAMED & {e["name"] for e in s["effects"]})

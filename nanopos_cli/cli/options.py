@@ -17,7 +17,7 @@ from nanopos_cli.units import parse
 
 SPEC_HELP = "Experiment spec (YAML). Default: the shipped example for this command."
 STAGE_HELP = ("Stage profile: a shipped name (paper, paper-macro, paper-slide, paper-ripple, "
-              "emps-like) or a path to a YAML file (./my-stage.yaml).")
+              "paper-map, emps-like, nano-slide) or a path to a YAML file (./my-stage.yaml).")
 JSON_HELP = "Print the summary as JSON on stdout (human output goes to stderr)."
 OUT_HELP = "Directory under which the run directory is written (default: the spec's, data/runs)."
 

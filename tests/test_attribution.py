@@ -98,7 +98,7 @@ def test_diagnose_json_has_attribution_and_the_augmented_map(tmp_path):
     aug = load_profile(s["augmented_model"]).model
     fm = aug.effects.friction_map
     true = world.undeclared.friction_map
-    x = np.linspace(0.03, 0.25, 12)          # inside the record's span
+    x = np.linspace(0.02, 0.22, 12)          # inside the record's span (0 to 0.24 m)
     fitted = np.interp(x, fm.positions, fm.factors) * aug.friction.coulomb
     truth = np.interp(x, true.positions, true.factors) * world.friction.coulomb
     assert np.max(np.abs(fitted / truth - 1)) < 0.05

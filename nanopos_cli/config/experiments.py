@@ -85,6 +85,8 @@ class PositionSpec(Common):
     # simulator only: after the stop, hold this long with no drive and check the true position
     # again (creep and spring-back go on after a short last pulse); 0 s: no hold
     hold: Time = Field(default=60.0, ge=0)
+    # before a stop is final: rest this many settle windows again and read again (0: none)
+    confirm_windows: int = Field(default=0, ge=0, le=20)
     average_samples: int = Field(default=50, ge=1)
     settle_window: RelTime = "1 tau"
     settle_tol: RelLength = "0.4 resolution"

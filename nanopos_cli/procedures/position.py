@@ -41,6 +41,7 @@ class PositionPlan:
     hold_s: float = 0.0               # simulator: the no-drive hold after the stop
     coulomb_N: float = 0.0            # the model's (local) Coulomb friction at the target
     max_amplitude_N: float = 0.0      # escalated pulse amplitudes stay below this
+    confirm_windows: int = 0          # rest windows waited again before a stop is final
     sensor_step_m: float = 10e-9
 
 
@@ -122,7 +123,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                         PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout),
                         adaptive, p_settle, q, hold_s=spec.hold,
                         sensor_step_m=derived.sensor_step_m(profile),
-                        coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N))
+                        coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N),
+                        confirm_windows=spec.confirm_windows)
 
 
 def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: float,
@@ -163,6 +165,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     p_phase = {"used": False}
     pulses = 0
     escalations = 0
+    confirmed = False
 
     def overshoot_track(op: OpResult):
         nonlocal peak
@@ -194,8 +197,16 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             e = target - x
             progress({"phase": "pulses", "error_m": e, "pulses": pulses})
             if abs(e) + plan.guard_m <= plan.tolerance_m:
+                if plan.confirm_windows and not confirmed:
+                    # the result must stay: rest again and read again before stopping
+                    for _k in range(plan.confirm_windows):
+                        stage.settle(plan.settle)
+                    x = stage.read_position(plan.average_samples)
+                    confirmed = True
+                    continue
                 stop_reason = "within_tolerance"
                 break
+            confirmed = False
             if pulses >= plan.max_pulses:
                 stop_reason = "max_pulses"
                 break

@@ -46,6 +46,7 @@ class SimStage(Stage):
                  limits: Limits, seed: int = 0, start_m: float = 0.0, name: str = "sim"):
         self.plant = Plant(plant_params, seed=seed, x0_m=start_m)
         self.motor = Motor(drive)
+        self._emf_stiff = self.motor.stiff(plant_params.mass_kg)   # voltage mode: see _advance
         drift = plant_params.effects.thermal_drift
         self.sensor = Interferometer(sensor, np.random.default_rng([seed, 0x5E45]),
                                      drift.offset if drift else None)
@@ -99,7 +100,7 @@ class SimStage(Stage):
             t_tick = min(t_end, plant.t + tick_s)
             while t_tick - plant.t > 1e-12:
                 dt = t_tick - plant.t
-                if voltage_V is not None and motor.stiff(plant.p.mass_kg):
+                if voltage_V is not None and self._emf_stiff:
                     f0 = motor.quasi_static(voltage_V, plant.v)
                     c_emf = motor.p.emf_damping_Ns_per_m
                     plant.step(f0, min(dt, 1e-3), extra_damping=c_emf)

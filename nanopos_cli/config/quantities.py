@@ -26,6 +26,19 @@ REFERENCE_NAMES = {"force": ("Fs", "Fc", "limit"), "length": ("resolution", "noi
                    "acceleration": ("amax",)}
 
 
+def split_reference(text: str, refs) -> tuple[str, float] | None:
+    """("k REF" with REF one of ``refs``) -> (REF, k), a bare "REF" meaning k = 1; None when
+    the text names no reference; ValueError when k is not a number."""
+    for ref in refs:
+        if text.endswith(ref) and (len(text) == len(ref) or not text[-len(ref) - 1].isalpha()):
+            k = text[: -len(ref)].strip() or "1"
+            try:
+                return ref, float(k)
+            except ValueError:
+                raise ValueError(f"cannot read {text!r} as a multiple of {ref}") from None
+    return None
+
+
 def relative(dimension: str):
     """A quantity of ``dimension`` in SI, or kept as text when relative to the profile ("1.25
     Fs", "2 resolution") or "auto": checked here (a bad unit is an error of the spec's line),
@@ -35,17 +48,8 @@ def relative(dimension: str):
     def conv(v: Any):
         if isinstance(v, str):
             text = v.strip()
-            if text == "auto":
+            if text == "auto" or split_reference(text, refs) is not None:
                 return text
-            for ref in refs:
-                if text.endswith(ref) and (len(text) == len(ref)
-                                           or not text[-len(ref) - 1].isalpha()):
-                    k = text[: -len(ref)].strip() or "1"
-                    try:
-                        float(k)
-                    except ValueError:
-                        raise ValueError(f"cannot read {v!r} as a multiple of {ref}") from None
-                    return text
         try:
             return parse(v, dimension)
         except UnitError as exc:

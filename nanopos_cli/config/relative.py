@@ -22,7 +22,7 @@ from typing import Callable
 
 from nanopos_cli.config import derived
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.config.quantities import REFERENCE_NAMES
+from nanopos_cli.config.quantities import REFERENCE_NAMES, split_reference
 from nanopos_cli.errors import SpecError, UnitError
 from nanopos_cli.units import parse
 
@@ -65,15 +65,13 @@ def _resolve(value, dimension, profile, field, auto, local) -> float:
             raise SpecError("has no derived default: give a value", field=field)
         return float(auto())
     refs = REFERENCES.get(dimension, {})
-    for ref, of in refs.items():
-        if text.endswith(ref) and (len(text) == len(ref) or not text[-len(ref) - 1].isalpha()):
-            k = text[: -len(ref)].strip() or "1"
-            try:
-                factor = float(k)
-            except ValueError:
-                raise SpecError(f"cannot read {value!r} as a multiple of {ref}",
-                                field=field) from None
-            return factor * (local[ref] if ref in local else of(profile))
+    try:
+        found = split_reference(text, refs)
+    except ValueError as exc:
+        raise SpecError(str(exc), field=field) from None
+    if found is not None:
+        ref, factor = found
+        return factor * (local[ref] if ref in local else refs[ref](profile))
     try:
         return parse(text, dimension)
     except UnitError as exc:

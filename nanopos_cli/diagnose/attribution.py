@@ -55,24 +55,23 @@ def hats(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
 
 
 def dwell_full(t: np.ndarray, sgn: np.ndarray) -> np.ndarray:
-    """Per sample: the time at rest before the motion it belongs to started (0 at rest and
-    for the record's first motion)."""
-    moving = sgn != 0
-    out = np.zeros(len(t))
-    start_rest = t[0]
-    resting = not moving[0]
-    dwell = 0.0
-    first = True
-    for i in range(len(t)):
-        if moving[i] and resting:
-            dwell = 0.0 if first and start_rest == t[0] and i == 0 else t[i] - start_rest
-            resting = False
-            first = False
-        elif not moving[i] and not resting:
-            start_rest = t[i]
-            resting = True
-        out[i] = dwell if moving[i] else 0.0
-    return out
+    """Per sample in motion: how long the stage rested before this motion started (from the
+    record's start for a record that starts at rest; 0 for a motion under way at the start).
+    0 at rest."""
+    moving = np.asarray(sgn) != 0
+    n = len(moving)
+    prev = np.concatenate([[moving[0]], moving[:-1]])
+    rest_start = ~moving & prev
+    rest_start[0] = True                      # the record's start counts as a rest start
+    last_rest = np.maximum.accumulate(np.where(rest_start, np.arange(n), 0))
+    starts = moving & ~prev
+    starts[0] = False
+    at_start = np.zeros(n)
+    idx = np.flatnonzero(starts)
+    at_start[idx] = t[idx] - t[last_rest[idx - 1]]
+    segment = np.cumsum(starts)               # 0: the motion under way at the start
+    per_segment = np.concatenate([[0.0], at_start[idx]])
+    return np.where(moving, per_segment[segment], 0.0)
 
 
 def variables_full(s) -> dict:
@@ -115,10 +114,11 @@ def _cv_fraction(X: np.ndarray, r: np.ndarray, folds: list) -> tuple[float, list
 
 
 def attribute(s, r: np.ndarray, folds: int = 5, terms=TERMS, knots=KNOTS,
-              reference: np.ndarray | None = None) -> list[dict]:
+              reference: np.ndarray | None = None, full: dict | None = None) -> list[dict]:
     """The ranked attribution table of residual ``r`` (best first).  Fractions are of the
-    variance of ``reference`` (default ``r``: the residual before any effect was added)."""
-    full = variables_full(s)
+    variance of ``reference`` (default ``r``: the residual before any effect was added).
+    ``full``: variables_full(s), when the caller has it already."""
+    full = full if full is not None else variables_full(s)
     blocks = fold_blocks(len(r), folds)
     scale = float(np.var(r)) / max(float(np.var(reference)), 1e-300) \
         if reference is not None else 1.0

@@ -3,6 +3,7 @@ saying where it comes from (measured, with its 95 % interval, given, or a defaul
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from nanopos_cli.config.profile import StageProfile
@@ -33,7 +34,6 @@ def profile_yaml(profile: StageProfile, provenance: dict[str, str], header: str 
 
 
 def _emit(model: Closed, prefix: str, indent: int, provenance: dict, lines: list[str]) -> None:
-    data = model.model_dump(by_alias=True, exclude_defaults=False)
     pad = "  " * indent
     for name, info in type(model).model_fields.items():
         key = info.alias or name
@@ -50,7 +50,6 @@ def _emit(model: Closed, prefix: str, indent: int, provenance: dict, lines: list
         text = _value(value, UNITS.get(dotted))
         note = provenance.get(dotted)
         lines.append(f"{pad}{key}: {text}" + (f"    # {note}" if note else ""))
-    del data
 
 
 def _value(value, unit: str | None) -> str:
@@ -59,12 +58,7 @@ def _value(value, unit: str | None) -> str:
     if isinstance(value, (int, float)):
         return f"{value:.8g} {unit}" if unit else (f"{value:.8g}" if isinstance(value, float)
                                                    else str(value))
-    return _quote(str(value))
-
-
-def _quote(s: str) -> str:
-    import json
-    return json.dumps(s)
+    return json.dumps(str(value))          # a YAML-safe quoted string
 
 
 def write_profile(path: Path, profile: StageProfile, provenance: dict[str, str],

@@ -7,6 +7,7 @@ slide offsets and sensor drift.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -36,7 +37,6 @@ class FrictionMap:
             return fs[0]
         if x >= xs[-1]:
             return fs[-1]
-        import bisect
         j = bisect.bisect_right(xs, x) - 1
         w = (x - xs[j]) / (xs[j + 1] - xs[j])
         return fs[j] + w * (fs[j + 1] - fs[j])

@@ -57,10 +57,12 @@ def test_same_results_in_process_local_processes_and_dask(cluster):
     assert _table(one) == _table(two) == _table(dask)
     assert s1["points"] == s2["points"] == s3["points"]
     assert s3["executor"] == cluster.scheduler_address and s1["executor"] == "local"
-    # the question the design asks has its answer in the table: adaptive beats fixed b
+    # the question the design asks has its answer in the table: adaptive beats fixed b (whose
+    # 30 pulses, fired as soon as the predict rule allows, can end within 10 nm while the
+    # contact still springs back: the result that stays is the one to compare)
     by = {(p["stage.sensor.noise_rms"], p["spec.controller"]): p for p in s1["points"]}
-    assert by[(6e-9, "adaptive")]["success_10nm_mean"] > by[(6e-9, "fixed-pulse")][
-        "success_10nm_mean"]
+    assert by[(6e-9, "adaptive")]["success_10nm_held_mean"] > by[(6e-9, "fixed-pulse")][
+        "success_10nm_held_mean"]
 
 
 def test_a_lost_workers_chunk_is_run_again(cluster, tmp_path):

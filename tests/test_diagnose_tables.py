@@ -95,6 +95,6 @@ def test_pulses_of_positioning_run(tmp_path):
     assert len(pulses) == summary["pulses"]
     assert set(np.sign(pulses["force_N"])) <= {1.0, -1.0}
     # the pulses' displacements add up to the move after the P phase (single readings)
-    p = df[df["phase"] == "pulse"]
+    p = df[df["phase"].isin(("pulse", "rest", "settle")) & (df["pulse_index"] >= 1)]
     assert pulses["displacement_m"].sum() == pytest.approx(
         p["position_m"].iloc[-1] - p["position_m"].iloc[0], abs=30e-9)

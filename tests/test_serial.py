@@ -248,8 +248,11 @@ def test_ctrl_c_stops_the_stage_and_keeps_the_data(tmp_path):
 
     from clirun import NANOPOS
     with emulator(speed=5.0) as (address, device):
-        p = subprocess.Popen([NANOPOS, "position", "--target", "1mm", "--backend", address,
-                              "--out", str(tmp_path)], stdout=subprocess.PIPE,
+        # the window rule: each pulse is one long operation (pulse and rest), so the signal
+        # lands inside an operation (the predict rule's are 0.1 s holds)
+        p = subprocess.Popen([NANOPOS, "position", "--target", "1mm", "--rest", "window",
+                              "--backend", address, "--out", str(tmp_path)],
+                             stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, cwd=tmp_path)
         deadline = time.monotonic() + 30
         while device.executed["pmove"] + device.executed["pulse"] < 2 and \
@@ -344,3 +347,26 @@ def test_commission_over_the_wire(tmp_path):
         assert wire["params"][k] == pytest.approx(local["params"][k], rel=1e-5), k
     assert load_profile(wire["profile_file"]).model.pulse_model is not None
     assert wire["check"]["commissioned"]["success_rate_2step"] == 1.0
+
+
+def test_damped_p_move_over_the_wire_equals_in_process():
+    """pmove's optional damping argument (issue 15) reaches the device: the same approach, the
+    same samples, over the pty and in process."""
+    import numpy as np
+
+    from nanopos_cli.backends.base import Settle
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.config.derived import p_damping
+    prof = load_profile("paper").model
+    args = (1e-3, 1.03e8, 600.0, Settle(0.5, 10e-9, 30.0), 60.0, 200.0)
+    kd = p_damping(prof, 1.03e8)
+    with emulator() as (address, device):
+        stage = open_stage(prof, address, 0)
+        wire = stage.p_move(*args, damping_Ns_per_m=kd)
+        stage.link.close()
+    local = open_stage(prof, "sim", 0).p_move(*args, damping_Ns_per_m=kd)
+    plain = open_stage(prof, "sim", 0).p_move(*args)
+    assert np.allclose(wire.samples["position_m"], local.samples["position_m"], rtol=0,
+                       atol=1e-12)
+    assert wire.end_position_m == pytest.approx(local.end_position_m, abs=1e-12)
+    assert np.max(local.samples["position_m"]) < np.max(plain.samples["position_m"]) - 20e-6

@@ -114,13 +114,18 @@ class Stage(ABC):
 
     def p_move(self, target_m: float, gain_N_per_m: float, max_force_N: float,
                settle: Settle = Settle(window_s=0.5, tol_m=10e-9), timeout_s: float = 60.0,
-               rate_Hz: float = 200.0) -> OpResult:
-        """P control towards target on the device until the stage rests (or timeout)."""
+               rate_Hz: float = 200.0, damping_Ns_per_m: float = 0.0) -> OpResult:
+        """P control towards target on the device until the stage rests (or timeout):
+        F = clip(K (target - x) - D v, +-F_max), v the measured velocity (D = 0: the paper's
+        P law)."""
         self.limits.check_position(target_m)
         self.limits.check_force(max_force_N, "P-control force limit")
         if gain_N_per_m <= 0:
             raise LimitError("P gain must be positive")
-        return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz)
+        if damping_Ns_per_m < 0:
+            raise LimitError("P damping must not be negative")
+        return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz,
+                                 damping_Ns_per_m)
 
     def hold_force(self, force_N: float, duration_s: float, record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant force for a duration (force mode)."""
@@ -191,7 +196,8 @@ class Stage(ABC):
     def _pulse_impl(self, force_N, width_s, settle) -> OpResult: ...
 
     @abstractmethod
-    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult: ...
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
+                     damping=0.0) -> OpResult: ...
 
     @abstractmethod
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult: ...

@@ -248,7 +248,8 @@ class Device:
                 settle = Settle(a[2], a[3], a[4]) if a[2] > 0 else None
                 return st.pulse(a[0], a[1], settle)
             if cmd == "pmove":
-                return st.p_move(a[0], a[1], a[2], Settle(a[3], a[4]), a[5], a[6])
+                return st.p_move(a[0], a[1], a[2], Settle(a[3], a[4]), a[5], a[6],
+                                 a[7] if len(a) > 7 else 0.0)
             if cmd == "holdf":
                 return st.hold_force(a[0], a[1], a[2])
             if cmd == "holdv":

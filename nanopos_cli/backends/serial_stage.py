@@ -190,9 +190,11 @@ class SerialStage(Stage):
         return self._op("pulse", (force_N, width_s, s.window_s, s.tol_m, s.timeout_s),
                         width_s + s.timeout_s)
 
-    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult:
-        return self._op("pmove", (target_m, gain, max_force, settle.window_s, settle.tol_m,
-                                  timeout_s, rate_Hz), timeout_s)
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
+                     damping=0.0) -> OpResult:
+        # the damping is an optional last argument: a P-only move reads as before
+        args = (target_m, gain, max_force, settle.window_s, settle.tol_m, timeout_s, rate_Hz)
+        return self._op("pmove", args + ((damping,) if damping > 0 else ()), timeout_s)
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         if voltage_V is not None:

@@ -20,6 +20,8 @@ from nanopos_cli.physics.plant import Plant, PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
 
 RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
+FINE_CAPTURE_S = 0.01     # holds captured finer than this: plant steps, readings interpolated
+P_VELOCITY_SPAN_S = 0.02  # the P loop's damping term: velocity from readings this far apart
 STOP_TIMEOUT_S = 2.0      # a stop waits at most this long (stage time) for the slide to stick
 
 
@@ -132,6 +134,48 @@ class SimStage(Stage):
                         break
         return rested, last_mean
 
+    def _capture(self, duration_s: float, force_N: float, rec: _Recorder, dt_s: float) -> None:
+        """A force held with captures finer than FINE_CAPTURE_S (the predict rule's 1 kHz
+        watch): the plant takes its own steps (exact within each, see physics/plant.py) and
+        the captures inside a step read the step's trajectory, a cubic Hermite through its
+        end points and velocities (on the paper stage's spring-back, 3.8 s period, a 0.2 s
+        step's interpolation error is 1e-3 nm); one vectorised sensor draw for them all."""
+        plant, motor = self.plant, self.motor
+        t_start = plant.t
+        n = max(1, int(round(duration_s / dt_s)))
+        times = t_start + dt_s * np.arange(1, n + 1)
+        times[-1] = t_start + duration_s
+        true = np.empty(n)
+        done = 0
+        while done < n and not self._aborted:
+            if plant.t >= self.deadline_s:
+                self._abort()
+                break
+            t0, x0, v0 = plant.t, plant.xs, plant.v
+            f = motor.force_mode(force_N, plant.v)
+            plant.step(f, times[-1] - plant.t)
+            self._force = f
+            self._check_travel()
+            t1, x1, v1 = plant.t, plant.xs, plant.v
+            j = int(np.searchsorted(times, t1 + 1e-12, side="right"))
+            if j > done:
+                h = t1 - t0
+                s = (times[done:j] - t0) / h if h > 0 else np.ones(j - done)
+                s2, s3 = s * s, s * s * s
+                true[done:j] = ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0
+                                + (3 * s2 - 2 * s3) * x1 + (s3 - s2) * h * v1)
+                done = j
+            if times[-1] - plant.t <= 1e-12:
+                break
+        meas = self.sensor.measure(true[:done], times[:done])
+        c = rec.cols
+        c["time_s"].extend(times[:done].tolist())
+        c["position_m"].extend(meas.tolist())
+        c["position_true_m"].extend(true[:done].tolist())
+        c["force_N"].extend([self._force] * done)
+        c["current_A"].extend([motor.current_A] * done)
+        c["voltage_V"].extend([motor.voltage_V] * done)
+
     def _check_travel(self) -> None:
         x = self.plant.xs
         lim = self.limits
@@ -167,7 +211,8 @@ class SimStage(Stage):
         return OpResult(rec.arrays(), rested is not False, x0, x1,
                         {"force_N": force_N, "width_s": width_s}, self._reason(rested))
 
-    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz) -> OpResult:
+    def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
+                     damping=0.0) -> OpResult:
         rec = self._start_op()
         plant, motor = self.plant, self.motor
         x0 = self._read_position_impl(20)
@@ -178,13 +223,26 @@ class SimStage(Stage):
         check_every = max(1, int(round(0.05 / dt)))
         rested = False
         record_every = max(1, int(round(0.01 / dt)))
+        # the velocity of the damping term: a difference over P_VELOCITY_SPAN_S of readings
+        lag = max(1, int(round(P_VELOCITY_SPAN_S / dt)))
+        past: list[float] = []
         k = 0
         while plant.t < t_end:
             if plant.t >= self.deadline_s:
                 self._abort()
                 break
             xm = self.sensor.scalar(plant.xs, plant.t)
-            f = max(-max_force, min(max_force, gain * (target_m - xm)))
+            u = gain * (target_m - xm)
+            if damping > 0:
+                past.append(xm)
+                if len(past) > lag:
+                    v = (xm - past.pop(0)) / (lag * dt)
+                    # the approach only: near the target (|K e| within the force limit) the
+                    # law is the paper's P, which stalls once (damping there makes a stage
+                    # crawl towards the stall in stick-slip steps)
+                    if abs(u) > max_force:
+                        u -= damping * v
+            f = max(-max_force, min(max_force, u))
             motor.force_mode(f, plant.v)
             self._force = f
             plant.advance(f, dt)
@@ -213,7 +271,11 @@ class SimStage(Stage):
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         rec = self._start_op()
         x0 = self._read_position_impl(20)
-        self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
+        if voltage_V is None and record_dt_s < FINE_CAPTURE_S and \
+                self.plant.p.effects.backlash is None:
+            self._capture(duration_s, force_N, rec, record_dt_s)
+        else:
+            self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), True, x0, x1, reason=self._reason(None))
 

@@ -64,6 +64,8 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
                  None, help="adaptive (default), p, fixed-pulse, or all (with --runs)."),
              runs: Optional[int] = typer.Option(None, help="Monte Carlo over N seeds."),
              tolerance: Optional[str] = typer.Option(None, help='Stop tolerance, e.g. "10nm".'),
+             rest: Optional[str] = typer.Option(
+                 None, help="Rest rule: auto (default), predict, window (the paper's wait)."),
              model: Optional[str] = typer.Option(
                  None, help="Profile the controller plans with (default: the stage's); e.g. "
                             "the stage plus the effects `diagnose` found."),
@@ -82,6 +84,7 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
                      tolerance=(o.quantity(tolerance, "length", "--tolerance"), "--tolerance"),
                      runs=(o.at_least(runs, 1, "--runs"), "--runs"),
                      controller=(None if controllers else controller, "--controller"),
+                     rest=(rest, "--rest"),
                      model=(load_profile(model).model if model else None, "--model"))
     spec, profile = prep.spec, prep.profile
     controllers = controllers or [spec.controller]

@@ -111,6 +111,12 @@ def max_p_gain(p: StageProfile, rate_Hz: float) -> float:
     return P_GAIN_MARGIN * p.mass * rate_Hz ** 2
 
 
+def p_damping(p: StageProfile, gain: float) -> float:
+    """Velocity damping that makes the P loop critically damped, 2 sqrt(K M) - c (zero where
+    the stage's own viscous friction already does it), N s/m."""
+    return max(0.0, 2.0 * math.sqrt(gain * p.mass) - p.friction.viscous)
+
+
 def default_b(p: StageProfile, amplitude_N: float) -> float:
     """eq. (2)'s b for a pulse of ``amplitude_N`` from the profile (mass, Coulomb friction)."""
     return closed.b_coefficient(amplitude_N, p.mass, p.friction.coulomb)

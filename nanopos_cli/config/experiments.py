@@ -69,6 +69,9 @@ class PControlSpec(Closed):
     gain: RelStiffness = "auto"     # auto: F_s over 0.9 of the P threshold (config/derived.py)
     max_force: RelForce = "0.6 limit"     # a force, or relative: "0.6 limit", "2 Fs"
     rate: RelFrequency = "auto"   # auto: 200 Hz, faster where the gain needs it
+    # velocity damping of the approach, N s/m; auto: critical damping of the loop,
+    # 2 sqrt(gain M) - c (config/derived.py); 0 (default): the paper's pure P law
+    damping: RelDamping = 0.0
     timeout: Time = Field(default=60.0, gt=0)
 
 
@@ -87,6 +90,11 @@ class PositionSpec(Common):
     hold: Time = Field(default=60.0, ge=0)
     # before a stop is final: rest this many settle windows again and read again (0: none)
     confirm_windows: int = Field(default=0, ge=0, le=20)
+    # when is the stage at rest, and where: "predict" fits the model's spring-back to the
+    # readings and decides as soon as they allow (control/rest.py); "window" waits for a
+    # settle window of stable readings after every pulse (the paper's way, before issue 15);
+    # "auto": predict where the model's spring-back does not depend on the contact's history
+    rest: Literal["auto", "predict", "window"] = "auto"
     average_samples: int = Field(default=50, ge=1)
     settle_window: RelTime = "1 tau"
     settle_tol: RelLength = "0.4 resolution"

@@ -287,12 +287,15 @@ PR_LIBRARY = (PRWidth(), PRDirection(), PRSpring(), PRPeriodic(), PRTime())
 
 def pulses_of_positioning(df):
     """The pulse record inside a positioning run's samples: per pulse, its width, the signed
-    amplitude, the reading at its start and after it settled (single readings: the run's own
-    averaged ones are not in the samples)."""
+    amplitude, the reading at its start and at the end of its rest (single readings: the run's
+    own averaged ones are not in the samples).  A pulse's rows are its own (phase "pulse") and
+    those of its rest ("rest": the predict rule's watch; "settle": a rest window); under the
+    predict rule the next pulse may start before the spring-back has quite ended."""
     import pandas as pd
-    p = df[df["phase"] == "pulse"]
+    p = df[df["phase"].isin(("pulse", "rest", "settle")) & (df["pulse_index"] >= 1)]
     rows = []
     for k, g in p.groupby("pulse_index", sort=True):
+        g = g.sort_values("time_s", kind="stable")
         f = g["force_N"].to_numpy(float)
         amp = f[np.argmax(np.abs(f))]
         x = g["position_m"].to_numpy(float)

@@ -21,7 +21,8 @@ from nanopos_cli.procedures.frames import Progress, Sink, noop
 from nanopos_cli.procedures.parallel import default_workers, parallel_map
 
 FIGURES = {  # per base experiment: the figures of merit, summarised per point and plotted
-    "position": ("success_10nm", "success_20nm", "pulses", "settle_time_s", "abs_error_m"),
+    "position": ("success_10nm", "success_20nm", "success_10nm_held", "pulses", "settle_time_s",
+                 "abs_error_m"),
     "pulse": ("displacement_m", "diff_from_eq3"),
     "sweep": ("b_fit", "b_scatter", "departure_10pct_width_s"),
     "identify": ("static_friction_N", "coulomb_friction_N", "viscous_Ns_per_m",
@@ -63,8 +64,11 @@ def run_one(base: str, spec, prof: StageProfile, seed: int) -> dict:
         from nanopos_cli.procedures.montecarlo import position_once
         r = position_once(spec, prof, seed)
         err = abs(r.get("final_error_true_m", r["final_error_m"]))
+        held = abs(r.get("held_error_true_m", float("nan")))
         out = {"abs_error_m": err, "success_10nm": float(err <= 10e-9),
-               "success_20nm": float(err <= 20e-9), "pulses": r["pulses"],
+               "success_20nm": float(err <= 20e-9),
+               "success_10nm_held": float(held <= 10e-9) if held == held else float("nan"),
+               "pulses": r["pulses"],
                "settle_time_s": r["settle_time_s"], "stop_reason": r["stop_reason"]}
     elif base == "pulse":
         from nanopos_cli.procedures.pulse import run_pulse

@@ -16,6 +16,14 @@ from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.control.pcontrol import PControl
+from nanopos_cli.control.rest import (
+    HISTORY_SPREAD_MAX,
+    K_SIGMA,
+    RestEstimate,
+    RestModel,
+    decide,
+    history_spread,
+)
 from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Progress, Sink, frame_of, noop
@@ -43,9 +51,13 @@ class PositionPlan:
     max_amplitude_N: float = 0.0      # escalated pulse amplitudes stay below this
     confirm_windows: int = 0          # rest windows waited again before a stop is final
     sensor_step_m: float = 10e-9
+    rest_rule: str = "predict"        # predict (control/rest.py) or window (settle windows)
+    rest_model: RestModel | None = None
+    record_dt_s: float = 1e-3         # the predict rule's captures: the sensor's rate, 1 ms at most
 
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
+REST_OBSERVE_WINDOWS = 4   # predict rule: at most this many settle windows, then the window rule
 
 
 def _preset_b(profile: StageProfile, amplitude_N: float, coulomb_N: float | None = None) -> float:
@@ -104,6 +116,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     q.update(tolerance_m=tolerance, p_max_force_N=p_force, amplitude_N=amp, b0_m_per_s2=b0)
     lim.check_width(q["min_width_s"])
     lim.check_width(q["max_width_s"])
+    rest_model = RestModel(profile, observe_s=REST_OBSERVE_WINDOWS * q["settle_window_s"])
+    q["rest_rule"], q["rest_history_spread"] = _rest_rule(spec.rest, rest_model, amp, q)
     settle = Settle(q["settle_window_s"], q["settle_tol_m"], 30.0)
     p_settle = Settle(q["p_settle_window_s"], q["p_settle_tol_m"], 30.0)
     adaptive = AdaptivePulseWidth(
@@ -120,11 +134,14 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         settle, here.bias_N,
-                        PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout),
+                        PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout,
+                                 q["p_damping_Ns_per_m"]),
                         adaptive, p_settle, q, hold_s=spec.hold,
                         sensor_step_m=derived.sensor_step_m(profile),
                         coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N),
-                        confirm_windows=spec.confirm_windows)
+                        confirm_windows=spec.confirm_windows, rest_rule=q["rest_rule"],
+                        rest_model=rest_model,
+                        record_dt_s=max(1e-3, 1.0 / profile.sensor.sample_rate))
 
 
 def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: float,
@@ -146,8 +163,10 @@ def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: 
                auto=lambda: derived.p_rate(profile, want))
     gain = rel(pc.gain, "stiffness", "p_control.gain",
                auto=lambda: min(want, derived.max_p_gain(profile, rate)))
+    damping = rel(pc.damping, "damping", "p_control.damping", positive=False,
+                  auto=lambda: derived.p_damping(profile, gain))
     return {"min_width_s": min_w, "max_width_s": max_w, "p_threshold_m": p_thr,
-            "p_gain_N_per_m": gain, "p_rate_Hz": rate,
+            "p_gain_N_per_m": gain, "p_rate_Hz": rate, "p_damping_Ns_per_m": damping,
             "dead_zone_m": rel(a.dead_zone, "length", "adaptive.dead_zone", positive=False),
             "settle_window_s": rel(spec.settle_window, "time", "settle_window"),
             "settle_tol_m": rel(spec.settle_tol, "length", "settle_tol"),
@@ -166,6 +185,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     pulses = 0
     escalations = 0
     confirmed = False
+    watched = {"observed_s": 0.0, "decided": 0, "fallbacks": 0}
 
     def overshoot_track(op: OpResult):
         nonlocal peak
@@ -177,13 +197,14 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     if abs(target - x) > plan.p_threshold_m or plan.controller == "p":
         progress({"phase": "p", "error_m": target - x, "pulses": 0})
         op = stage.p_move(target, plan.p.gain_N_per_m, plan.p.max_force_N,
-                          plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz)
+                          plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz,
+                          plan.p.damping_Ns_per_m)
         sink(frame_of(op, phase="p", pulse_index=-1, width_s=float("nan"),
                       b_estimate=float("nan")))
         overshoot_track(op)
         p_phase = {"used": True, "rested": op.rested,
                    "time_s": float(stage.now() - t_start)}
-        if plan.controller != "p":
+        if plan.controller != "p" and not _rest_known_after_p(plan, stage):
             op = stage.settle(plan.settle)
             sink(frame_of(op, phase="settle", pulse_index=-1, width_s=float("nan"),
                           b_estimate=float("nan")))
@@ -215,18 +236,16 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
                 break
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
-            op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, plan.settle)
             pulses += 1
-            x_new = stage.read_position(plan.average_samples)
+            x_new, ops = _pulse_to_rest(plan, stage, cmd, b_used, sink, pulses, watched)
             ctrl.update(cmd, x_new - x)
             if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
                     ctrl.at_floor(cmd.direction, cmd.width_s):
                 # pulses no longer break away: the friction here is above the model's
                 if ctrl.escalate(ESCALATE_FACTOR, plan.coulomb_N, plan.max_amplitude_N):
                     escalations += 1
-            sink(frame_of(op, phase="pulse", pulse_index=pulses, width_s=cmd.width_s,
-                          b_estimate=b_used))
-            overshoot_track(op)
+            for op in ops:
+                overshoot_track(op)
             x = x_new
     final_meas = target - x
     out = {
@@ -240,6 +259,8 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         "reading_uncertainty_m": plan.guard_m,
         "p_phase": p_phase,
         "amplitude_escalations": escalations,
+        "rest_rule": plan.rest_rule,
+        "rest_watch": watched,
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
     }
     if stage.is_simulated:
@@ -256,6 +277,55 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
                           for k, v in plan.adaptive.b_.items()}
         out["b0"] = plan.adaptive.b0
     return out
+
+
+def _rest_rule(asked: str, model: RestModel, amplitude_N: float, q: dict) -> tuple[str, float]:
+    """``rest: auto`` -> predict where the model's spring-back does not depend on the contact's
+    history (control/rest.py, HISTORY_SPREAD_MAX), else window; the spread is reported."""
+    widths = tuple(np.geomspace(q["min_width_s"], q["max_width_s"], 6))
+    spread = history_spread(model, amplitude_N, widths)
+    if asked != "auto":
+        return asked, spread
+    return ("predict" if spread <= HISTORY_SPREAD_MAX else "window"), spread
+
+
+def _rest_known_after_p(plan: PositionPlan, stage: Stage) -> bool:
+    """Predict rule after the P phase (which ended on its own rest window): the spring-back
+    still to come is at most the model's largest (a fully slipped contact); if the error is
+    known well enough with that bound, the first pulse need not wait for it."""
+    if plan.rest_rule != "predict" or plan.rest_model is None or plan.adaptive is None:
+        return False
+    x = stage.read_position(plan.average_samples)
+    bound = plan.rest_model.largest_amplitude_m(plan.adaptive.amplitude_N,
+                                                plan.adaptive.max_width_s)
+    est = RestEstimate(x, x, bound / K_SIGMA, plan.average_samples, True)
+    return decide(est, plan.target_m, plan.tolerance_m, plan.guard_m) == "pulse"
+
+
+def _pulse_to_rest(plan: PositionPlan, stage: Stage, cmd, b_used: float, sink: Sink,
+                   index: int, watched: dict) -> tuple[float, list[OpResult]]:
+    """One pulse, then the reading at rest: the window rule waits for a settle window on the
+    device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
+    to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows."""
+    from nanopos_cli.procedures.rest_watch import watch_rest
+    predict = plan.rest_rule == "predict" and plan.rest_model is not None
+    op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
+    sink(frame_of(op, phase="pulse", pulse_index=index, width_s=cmd.width_s,
+                  b_estimate=b_used))
+    if not predict:
+        return stage.read_position(plan.average_samples), [op]
+    sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
+    w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
+                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index)
+    watched["observed_s"] += w.observed_s
+    if w.decision is not None:
+        watched["decided"] += 1
+        return w.estimate.position_m, [op] + w.ops
+    watched["fallbacks"] += 1
+    rest = stage.settle(plan.settle)
+    sink(frame_of(rest, phase="settle", pulse_index=index, width_s=float("nan"),
+                  b_estimate=float("nan")))
+    return stage.read_position(plan.average_samples), [op] + w.ops + [rest]
 
 
 def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:

@@ -1,0 +1,55 @@
+"""Watching the stage come to rest after a pulse, and deciding as soon as the readings allow
+(the rule of control/rest.py): short no-drive holds, captured at the sensor's rate (1 ms at
+most), fitted by the model's spring-back after each one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nanopos_cli.backends.base import Stage
+from nanopos_cli.control.rest import RestEstimate, RestModel, SpringBack, decide, fit_rest
+from nanopos_cli.procedures.frames import Sink, frame_of, noop
+
+CHUNK_S = 0.1            # one no-drive hold between two looks at the readings
+
+
+@dataclass
+class Watch:
+    decision: str | None          # "stop", "pulse" or None (no decision within max_s)
+    estimate: RestEstimate | None
+    observed_s: float
+    ops: list
+
+
+def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: float,
+               target_m: float, tolerance_m: float, guard_m: float, max_s: float,
+               record_dt_s: float, sink: Sink = noop, pulse_index: int = 0) -> Watch:
+    """Hold no drive in CHUNK_S pieces from the pulse's end until ``decide`` answers or
+    ``max_s`` has passed.  Readings from before the model's stop plus a margin are left out
+    (the stage may coast longer than the model: the margin doubles while the fit is not
+    consistent with the sensor's noise)."""
+    t_stop = pulse_end_s + sb.stop_after_s
+    skip = 0.3 * sb.stop_after_s + 5e-3
+    times: list[np.ndarray] = []
+    xs: list[np.ndarray] = []
+    est = None
+    ops = []
+    while True:
+        op = stage.hold_force(0.0, CHUNK_S, record_dt_s=record_dt_s)
+        ops.append(op)
+        sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
+                      b_estimate=float("nan")))
+        times.append(op.samples["time_s"])
+        xs.append(op.samples["position_m"])
+        t = np.concatenate(times) - t_stop
+        x = np.concatenate(xs)
+        keep = t >= skip
+        est = fit_rest(sb, t[keep], x[keep], model.reading_sd_m)
+        if est is not None and not est.consistent and t[-1] > 2 * skip:
+            skip *= 2
+        d = decide(est, target_m, tolerance_m, guard_m)
+        elapsed = stage.now() - pulse_end_s
+        if d is not None or elapsed >= max_s or op.reason != "done":
+            return Watch(d, est, elapsed, ops)

@@ -103,3 +103,66 @@ def test_diagnose_json_has_attribution_and_the_augmented_map(tmp_path):
     truth = np.interp(x, true.positions, true.factors) * world.friction.coulomb
     assert np.max(np.abs(fitted / truth - 1)) < 0.05
     assert not (NAMED & {e["name"] for e in s["effects"]})
+
+
+def smooth_drift(seed: int, t_end: float, bumps: int = 3, height: float = 0.12) -> dict:
+    """Friction against time: a slow random trend and a few Gaussian bumps 12 to 25 % of the
+    record wide (no named form).  Slow on purpose: the blocked cross-validation holds out
+    segments of 1/25 of the record, and what changes faster than that cannot be learned from
+    the other segments (the README says so)."""
+    rng = np.random.default_rng([seed, 15])
+    ts = np.linspace(0.0, t_end, 49)
+    f = 1.0 + rng.normal(0, 0.06) * ts / t_end
+    for _ in range(bumps):
+        c = rng.uniform(0.1, 0.9) * t_end
+        w = rng.uniform(0.12, 0.25) * t_end
+        f += rng.normal(0, height) * np.exp(-0.5 * ((ts - c) / w) ** 2)
+    return {"times": [float(t) for t in ts], "factors": [float(max(v, 0.5)) for v in f]}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_friction_that_changes_with_time_is_attributed_and_fitted(seed):
+    """A random smooth change of the friction over the record (issue 14: a parameter that
+    changes with time): the attribution names time x direction, the data-driven
+    friction_drift alone is reported, held out within 10 % of the noise floor, and its
+    levels follow the world's."""
+    base = load_profile("emps-like").model
+    ref = emps_reference()
+    t_end = len(ref) / 1000.0
+    world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"friction_drift": smooth_drift(seed, t_end)})})
+    s = _fit(record_motion(world, ref, seed=seed))
+    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]
+    # the EMPS excitation's directions alternate within seconds and its speed plateaus come in
+    # time order: a slow friction change is largely a function of time alone, and partly of
+    # speed, for the attribution; time leads it
+    assert "time" in s["attribution"][0]["variables"]
+    assert ["time", "direction"] in [a["variables"] for a in s["attribution"][:3]]
+    assert [e["name"] for e in s["effects"]] == ["friction_drift"]   # and no named candidate
+    eff = s["effects"][0]
+    assert eff["variables"] == ["time", "direction"]
+    assert s["heldout_rms_after"] <= 1.10 * floor
+    assert s["heldout_rms_before"] > 1.3 * floor
+    assert not s["structured"]
+    p = eff["params"]
+    fc = s["final_model"]["params"]["coulomb_friction_N"]
+    true = world.undeclared.friction_drift
+    t = np.linspace(0.1, 0.9, 9) * t_end
+    fitted = np.interp(t, p["times_s"], p["factors"]) * fc
+    truth = np.interp(t, true.times, true.factors) * world.friction.coulomb
+    assert np.max(np.abs(fitted / truth - 1)) < 0.05
+
+
+def test_the_simulator_runs_a_friction_drift():
+    """The plant's friction follows the drift's factor at its own clock's time."""
+    from nanopos_cli.config.params import plant_params
+    from nanopos_cli.physics.plant import Plant
+    base = load_profile("paper-macro").model
+    world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"friction_drift": {"times": ["0 s", "10 s"], "factors": [1.0, 1.2]}})})
+    plant = Plant(plant_params(world))
+    f0 = plant.static_friction()
+    plant.advance(0.0, 5.0)
+    assert plant.static_friction() == pytest.approx(1.1 * f0, rel=1e-12)
+    plant.advance(0.0, 20.0)
+    assert plant.static_friction() == pytest.approx(1.2 * f0, rel=1e-12)

@@ -27,6 +27,9 @@ def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects
                            if u.position_periodic else None),
         friction_map=(fx.FrictionMap(tuple(u.friction_map.positions),
                                      tuple(u.friction_map.factors)) if u.friction_map else None),
+        friction_drift=(fx.FrictionDrift(tuple(u.friction_drift.times),
+                                         tuple(u.friction_drift.factors))
+                        if u.friction_drift else None),
         cogging=(fx.Cogging(u.cogging.amplitude, u.cogging.period, u.cogging.phase)
                  if u.cogging else None),
         preload_spring=(fx.PreloadSpring(u.preload_spring.stiffness,

@@ -87,6 +87,15 @@ class PositionPeriodicSpec(Closed):
     phase: float = 0.0
 
 
+def _check_knots(knots: list, factors: list, name: str) -> None:
+    if len(knots) != len(factors):
+        raise ValueError(f"{name} and factors must have the same length")
+    if any(b <= a for a, b in zip(knots, knots[1:])):
+        raise ValueError(f"{name} must increase")
+    if any(not (0 < f < 10) for f in factors):
+        raise ValueError("factors must be between 0 and 10")
+
+
 class FrictionMapSpec(Closed):
     """Friction factor against position (linear between knots): what diagnose writes as a
     data-driven effect, or a test world's friction along the travel."""
@@ -95,12 +104,20 @@ class FrictionMapSpec(Closed):
 
     @model_validator(mode="after")
     def _knots(self):
-        if len(self.positions) != len(self.factors):
-            raise ValueError("positions and factors must have the same length")
-        if any(b <= a for a, b in zip(self.positions, self.positions[1:])):
-            raise ValueError("positions must increase")
-        if any(not (0 < f < 10) for f in self.factors):
-            raise ValueError("factors must be between 0 and 10")
+        _check_knots(self.positions, self.factors, "positions")
+        return self
+
+
+class FrictionDriftSpec(Closed):
+    """Friction factor against time (linear between knots, seconds on the stage's clock from
+    the start of the world or of the record): what diagnose writes when friction changed
+    during a record, or a test world's drifting friction."""
+    times: list[Time] = Field(min_length=2)
+    factors: list[float] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _knots(self):
+        _check_knots(self.times, self.factors, "times")
         return self
 
 
@@ -132,6 +149,7 @@ class ThermalDriftSpec(Closed):
 class UndeclaredSpec(Closed):
     position_periodic: PositionPeriodicSpec | None = None
     friction_map: FrictionMapSpec | None = None
+    friction_drift: FrictionDriftSpec | None = None
     cogging: CoggingSpec | None = None
     preload_spring: PreloadSpringSpec | None = None
     backlash: BacklashSpec | None = None

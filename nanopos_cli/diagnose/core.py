@@ -66,10 +66,12 @@ def diagnosis_processing() -> Processing:
 
 
 MIN_CYCLES = 5      # a named ripple needs this many periods over the record beside a map
+DATA_DRIVEN = ("friction_map", "friction_drift")
 
 # what each effect is a function of (the attribution's variable names)
 EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
                     "position_linear": ["position"], "friction_map": ["position", "direction"],
+                    "friction_drift": ["time", "direction"],
                     "direction_asymmetry": ["speed", "direction"],
                     "stribeck": ["speed", "direction"],
                     "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"]}
@@ -170,11 +172,10 @@ class Diagnosis:
         position effects alone do within half of min_gain as well held out (a named form is
         preferred).  Returns the design, the chosen effects, the held-out RMS and the
         comparison for the report."""
-        from nanopos_cli.diagnose.effects import FrictionMap
-        fm = FrictionMap()
-        X2, extra, _rej, cv2 = forward_select(s, X, y, [fm], self.hints, self.min_gain,
-                                              self.folds, BASE_NAMES)
-        note = {"tried": ["friction_map"], "accepted": bool(extra),
+        from nanopos_cli.diagnose.effects import FrictionDrift, FrictionMap
+        X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift()],
+                                              self.hints, self.min_gain, self.folds, BASE_NAMES)
+        note = {"tried": ["friction_map", "friction_drift"], "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
             return X, chosen, cur_cv, note
@@ -194,12 +195,34 @@ class Diagnosis:
                                                    "cycles": span / shape}
                     chosen, cv2 = rest, cv_r
                     break
-        named = [c for c in chosen if c[0].name != "friction_map"]
-        cv_named = cv_rms(self._stack(s, Xb, named), y, self.folds)
-        if cv_named <= cv2 * (1 + 0.5 * self.min_gain) and len(named) == len(chosen) - 1 \
-                and any(c[0].name in position_named for c in named):
-            note["preferred"] = "named"
-            return self._stack(s, Xb, named), named, cv_named, note
+        # a named form of the same variable is preferred when it does as well held out
+        families = {"friction_map": position_named, "friction_drift": ("time_drift",)}
+        for data_driven, family in families.items():
+            named = [c for c in chosen if c[0].name != data_driven]
+            if len(named) == len(chosen) or not any(c[0].name in family for c in named):
+                continue
+            cv_named = cv_rms(self._stack(s, Xb, named), y, self.folds)
+            if cv_named <= cv2 * (1 + 0.5 * self.min_gain):
+                note["preferred"] = "named"
+                chosen, cv2 = named, cv_named
+        # beside a data-driven effect, an effect taken earlier may no longer earn its place
+        # (a named candidate that soaked up part of a friction change with time, say, since the
+        # excitation's speeds come one after another): backward elimination, weakest first,
+        # of every effect whose removal costs less than min_gain held out; the named position
+        # effects stay beside a map (a named form is preferred, above; time_drift is a force
+        # that drifts, not a friction, so nothing is kept for the drift's sake)
+        protect = {"friction_map": position_named}
+        while any(c[0].name in DATA_DRIVEN for c in chosen) and len(chosen) > 1:
+            kept = {n for c in chosen for n in protect.get(c[0].name, ())}
+            trials = [(cv_rms(self._stack(s, Xb, chosen[:i] + chosen[i + 1:]), y, self.folds), i)
+                      for i in range(len(chosen)) if chosen[i][0].name not in kept]
+            if not trials:
+                break
+            cv_r, i = min(trials)
+            if cv_r > cv2 * (1 + self.min_gain):
+                break
+            note.setdefault("dropped_beside_data_driven", []).append(chosen[i][0].name)
+            chosen, cv2 = chosen[:i] + chosen[i + 1:], cv_r
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
         return self._stack(s, Xb, chosen), chosen, cv2, note
@@ -289,14 +312,15 @@ def augmented_profile(profile, fragment: dict) -> dict:
     d["description"] = f"{profile.name} with the effects nanopos diagnose found."
     eff = dict(d.get("effects") or {})
     eff.update(fragment.get("effects", {}))
-    fm = eff.get("friction_map")
-    if fm and fragment.get("friction", {}).get("coulomb"):
-        # the map's factors are relative to the diagnosis's own Coulomb friction; the profile
-        # keeps its declared one, so the factors carry the ratio and the levels stay measured
-        from nanopos_cli.units import parse
-        ratio = parse(fragment["friction"]["coulomb"], "force") / profile.friction.coulomb
-        eff["friction_map"] = {"positions": fm["positions"],
-                               "factors": [round(v * ratio, 5) for v in fm["factors"]]}
+    for key in ("friction_map", "friction_drift"):
+        fm = eff.get(key)
+        if fm and fragment.get("friction", {}).get("coulomb"):
+            # the factors are relative to the diagnosis's own Coulomb friction; the profile
+            # keeps its declared one, so the factors carry the ratio and the levels stay
+            # measured
+            from nanopos_cli.units import parse
+            ratio = parse(fragment["friction"]["coulomb"], "force") / profile.friction.coulomb
+            eff[key] = {**fm, "factors": [round(v * ratio, 5) for v in fm["factors"]]}
     d["effects"] = eff
     from nanopos_cli.config.profile import StageProfile
     StageProfile.model_validate(d)          # it must load back

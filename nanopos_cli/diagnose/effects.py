@@ -289,14 +289,19 @@ class FrictionMap(Candidate):
     def n_params_for(self, k) -> int:
         return int(k) - 1
 
+    @staticmethod
+    def variable(s) -> np.ndarray:
+        """The variable the friction is a function of, at full rate: position."""
+        return s.q_raw_full
+
     def knots(self, s, k) -> np.ndarray:
-        return np.linspace(float(np.min(s.q_raw_full[s.idx])), float(np.max(s.q_raw_full[s.idx])),
-                           int(k))
+        u = self.variable(s)[s.idx]
+        return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
 
     def columns(self, s, k):
         from nanopos_cli.diagnose.attribution import hats
         knots = self.knots(s, k)
-        h = hats(s.q_raw_full, knots)
+        h = hats(self.variable(s), knots)
         self._means[int(k)] = h[s.idx].mean(axis=0)
         self._positions[int(k)] = knots
         # knot 0 is the base model's Coulomb friction: the others are relative to it
@@ -319,3 +324,31 @@ class FrictionMap(Candidate):
             return None
         return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
                 "factors": [round(v, 5) for v in f]}
+
+
+class FrictionDrift(FrictionMap):
+    """Friction that changed during the record with no named form (lubrication, temperature):
+    F_c m(t) sign(v), m linear between k knots over the record's time (k by blocked
+    cross-validation), relative to the fitted Coulomb friction (m = 1 at the first knot).  The
+    windowed re-identification of the Coulomb friction against time, as one least-squares fit.
+    Tried with the friction map, after the named candidates; the named time form (time_drift)
+    is preferred when it does as well held out (core.py)."""
+    name = "friction_drift"
+    profile_key = "friction_drift"
+    KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
+
+    @staticmethod
+    def variable(s) -> np.ndarray:
+        return s.t_full
+
+    def params(self, coef, cov, k, base):
+        p, sd = super().params(coef, cov, k, base)
+        p["times_s"] = p.pop("positions_m")
+        return p, sd
+
+    def fragment(self, p):
+        f = p["factors"]
+        if min(f) <= 0:
+            return None
+        return {"times": [f"{t:.6g} s" for t in p["times_s"]], "factors": [round(v, 5) for v in f]}
+

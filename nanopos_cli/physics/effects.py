@@ -23,6 +23,17 @@ class PositionPeriodic:
         return 1.0 + self.amplitude * math.cos(2 * math.pi * x / self.period_m + self.phase_rad)
 
 
+def piecewise_linear(xs: tuple, fs: tuple, x: float) -> float:
+    """fs interpolated linearly between the knots xs (increasing), constant beyond the ends."""
+    if x <= xs[0]:
+        return fs[0]
+    if x >= xs[-1]:
+        return fs[-1]
+    j = bisect.bisect_right(xs, x) - 1
+    w = (x - xs[j]) / (xs[j + 1] - xs[j])
+    return fs[j] + w * (fs[j + 1] - fs[j])
+
+
 @dataclass(frozen=True)
 class FrictionMap:
     """Friction that varies along the travel with no named form: F_c, F_s times a factor
@@ -32,14 +43,24 @@ class FrictionMap:
     factors: tuple
 
     def friction_factor(self, x: float) -> float:
-        xs, fs = self.positions_m, self.factors
-        if x <= xs[0]:
-            return fs[0]
-        if x >= xs[-1]:
-            return fs[-1]
-        j = bisect.bisect_right(xs, x) - 1
-        w = (x - xs[j]) / (xs[j + 1] - xs[j])
-        return fs[j] + w * (fs[j + 1] - fs[j])
+        return piecewise_linear(self.positions_m, self.factors, x)
+
+    @property
+    def min_factor(self) -> float:
+        return min(self.factors)
+
+
+@dataclass(frozen=True)
+class FrictionDrift:
+    """Friction that changes with time with no named form (lubrication, temperature): F_c, F_s
+    times a factor interpolated linearly between knots in time (s on the stage's clock, from
+    the start of the world or record; constant beyond the ends).  What ``diagnose`` fits when
+    the residual is a function of time along the direction of motion."""
+    times_s: tuple
+    factors: tuple
+
+    def friction_factor(self, t: float) -> float:
+        return piecewise_linear(self.times_s, self.factors, t)
 
     @property
     def min_factor(self) -> float:
@@ -101,6 +122,7 @@ class ThermalDrift:
 class Effects:
     position_periodic: PositionPeriodic | None = None
     friction_map: FrictionMap | None = None
+    friction_drift: FrictionDrift | None = None
     cogging: Cogging | None = None
     preload_spring: PreloadSpring | None = None
     backlash: Backlash | None = None

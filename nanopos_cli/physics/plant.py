@@ -79,7 +79,7 @@ class PlantParams:
         """No position- or time-dependent forces: slip segments can be integrated in one go."""
         e = self.effects
         return (self.presliding is None and self.macro_scatter == 0 and e.position_periodic is None
-                and e.friction_map is None
+                and e.friction_map is None and e.friction_drift is None
                 and e.cogging is None and e.preload_spring is None and e.stribeck_rise is None
                 and self.friction.stribeck_velocity_m_per_s is None)
 
@@ -131,9 +131,10 @@ class Plant:
         self._ff_val = 1.0
         # no friction state can hold less than this: a smaller force never breaks away
         pp = params.effects.position_periodic
-        fm = params.effects.friction_map
+        fm, fd = params.effects.friction_map, params.effects.friction_drift
         self._static_min = params.friction.static_N * (1 - params.macro_scatter) * (
-            1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0)
+            1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0) * (
+            fd.min_factor if fd else 1.0)
 
     # ---- forces ------------------------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:
@@ -147,6 +148,9 @@ class Plant:
         fm = self.p.effects.friction_map
         if fm is not None:
             f *= fm.friction_factor(x)
+        fd = self.p.effects.friction_drift
+        if fd is not None:
+            f *= fd.friction_factor(t)
         self._ff_key, self._ff_val = key, f
         return f
 

@@ -35,36 +35,38 @@ def piecewise_linear(xs: tuple, fs: tuple, x: float) -> float:
 
 
 @dataclass(frozen=True)
-class FrictionMap:
-    """Friction that varies along the travel with no named form: F_c, F_s times a factor
-    interpolated linearly between knots (constant beyond the ends).  What ``diagnose`` fits
-    from data when no named effect explains a position dependence."""
-    positions_m: tuple
+class _Knotted:
+    """A friction factor linear between knots (constant beyond the ends)."""
+    knots: tuple
     factors: tuple
 
-    def friction_factor(self, x: float) -> float:
-        return piecewise_linear(self.positions_m, self.factors, x)
+    def friction_factor(self, u: float) -> float:
+        return piecewise_linear(self.knots, self.factors, u)
 
     @property
     def min_factor(self) -> float:
         return min(self.factors)
 
 
-@dataclass(frozen=True)
-class FrictionDrift:
+class FrictionMap(_Knotted):
+    """Friction that varies along the travel with no named form: F_c, F_s times a factor
+    interpolated linearly between knots in position (m).  What ``diagnose`` fits from data
+    when no named effect explains a position dependence."""
+
+    @property
+    def positions_m(self) -> tuple:
+        return self.knots
+
+
+class FrictionDrift(_Knotted):
     """Friction that changes with time with no named form (lubrication, temperature): F_c, F_s
     times a factor interpolated linearly between knots in time (s on the stage's clock, from
-    the start of the world or record; constant beyond the ends).  What ``diagnose`` fits when
-    the residual is a function of time along the direction of motion."""
-    times_s: tuple
-    factors: tuple
-
-    def friction_factor(self, t: float) -> float:
-        return piecewise_linear(self.times_s, self.factors, t)
+    the start of the world or record).  What ``diagnose`` fits when the residual is a function
+    of time along the direction of motion."""
 
     @property
-    def min_factor(self) -> float:
-        return min(self.factors)
+    def times_s(self) -> tuple:
+        return self.knots
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from nanopos_cli import __version__
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
+from nanopos_cli.physics.interpolation import hermite
 from nanopos_cli.physics.motor import DriveParams, Motor
 from nanopos_cli.physics.plant import Plant, PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
@@ -159,11 +160,7 @@ class SimStage(Stage):
             t1, x1, v1 = plant.t, plant.xs, plant.v
             j = int(np.searchsorted(times, t1 + 1e-12, side="right"))
             if j > done:
-                h = t1 - t0
-                s = (times[done:j] - t0) / h if h > 0 else np.ones(j - done)
-                s2, s3 = s * s, s * s * s
-                true[done:j] = ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0
-                                + (3 * s2 - 2 * s3) * x1 + (s3 - s2) * h * v1)
+                true[done:j] = hermite((t0, t1), (x0, x1), (v0, v1), times[done:j])
                 done = j
             if times[-1] - plant.t <= 1e-12:
                 break

@@ -42,6 +42,7 @@ import numpy as np
 
 from nanopos_cli.config.params import plant_params
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.physics.interpolation import hermite
 from nanopos_cli.physics.plant import STICK, Plant
 
 SHAPE_DT_S = 0.01        # the model's spring-back is tabulated at this step (interpolated)
@@ -143,26 +144,14 @@ class RestModel:
         while plant.t - t_stop < tau[-1] - 1e-12:
             plant.step(0.0, t_stop + tau[-1] - plant.t)
             knots.append((plant.t - t_stop, plant.xs, plant.v))
-        xs = _hermite(np.array(knots), tau)
+        tk, xk, vk = np.array(knots).T
+        xs = hermite(tk, xk, vk, tau)
         plant.advance(0.0, self.horizon_s - (plant.t - t_stop))
         x_rest = plant.xs
         amp = xs[0] - x_rest
         if abs(amp) < 1e-15 or not shape:
             return SpringBack(t_stop - t_end, tau[:0], tau[:0], float(amp))
         return SpringBack(t_stop - t_end, tau, (xs - x_rest) / amp, float(amp))
-
-
-def _hermite(knots: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Positions at times t from knots (time, position, velocity): a cubic Hermite per step."""
-    tk, xk, vk = knots[:, 0], knots[:, 1], knots[:, 2]
-    if tk.size == 1:
-        return np.full(t.shape, xk[0])
-    i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
-    h = tk[i + 1] - tk[i]
-    s = np.where(h > 0, (t - tk[i]) / np.where(h > 0, h, 1.0), 1.0)
-    s2, s3 = s * s, s * s * s
-    return ((2 * s3 - 3 * s2 + 1) * xk[i] + (s3 - 2 * s2 + s) * h * vk[i]
-            + (3 * s2 - 2 * s3) * xk[i + 1] + (s3 - s2) * h * vk[i + 1])
 
 
 _SPREADS: dict[tuple, float] = {}

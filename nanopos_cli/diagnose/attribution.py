@@ -93,56 +93,69 @@ def term_columns(s, term: tuple, k: int, full: dict) -> np.ndarray:
     return s.project(cols)
 
 
-def _cv_fraction(X: np.ndarray, r: np.ndarray, folds: list) -> tuple[float, list[float]]:
-    """Held-out explained fraction of ``r`` by X (with an intercept), pooled and per fold.
-    Normal equations on the training part (the Gram matrix less the fold's), solved by least
-    squares: the bases are small (at most 33 columns)."""
-    Xi = np.column_stack([np.ones(len(r)), X])
-    G, g = Xi.T @ Xi, Xi.T @ r
-    n, total = len(r), float(r.sum())
-    sse_m = sse_0 = 0.0
-    per = []
-    for test in folds:
-        Xt, rt = Xi[test], r[test]
-        beta = np.linalg.lstsq(G - Xt.T @ Xt, g - Xt.T @ rt, rcond=None)[0]
-        e = rt - Xt @ beta
-        e0 = rt - (total - float(rt.sum())) / (n - len(rt))
-        sse_m += float(e @ e)
-        sse_0 += float(e0 @ e0)
-        per.append(1 - float(e @ e) / max(float(e0 @ e0), 1e-300))
-    return 1 - sse_m / max(sse_0, 1e-300), per
+def _cv_fractions(X: np.ndarray, rs: list, folds: list) -> list[tuple[float, list[float]]]:
+    """Held-out explained fraction of each residual in ``rs`` by X (with an intercept), pooled
+    and per fold.  Normal equations on the training part (the Gram matrix less the fold's),
+    solved by least squares: the bases are small (at most 33 columns).  The Gram matrices
+    depend on X alone, so they are formed once for all the residuals."""
+    Xi = np.column_stack([np.ones(len(X)), X])
+    G = Xi.T @ Xi
+    parts = [(test, Xi[test]) for test in folds]
+    grams = [G - Xt.T @ Xt for _test, Xt in parts]
+    out = []
+    for r in rs:
+        g = Xi.T @ r
+        n, total = len(r), float(r.sum())
+        sse_m = sse_0 = 0.0
+        per = []
+        for (test, Xt), Gt in zip(parts, grams):
+            rt = r[test]
+            beta = np.linalg.lstsq(Gt, g - Xt.T @ rt, rcond=None)[0]
+            e = rt - Xt @ beta
+            e0 = rt - (total - float(rt.sum())) / (n - len(rt))
+            sse_m += float(e @ e)
+            sse_0 += float(e0 @ e0)
+            per.append(1 - float(e @ e) / max(float(e0 @ e0), 1e-300))
+        out.append((1 - sse_m / max(sse_0, 1e-300), per))
+    return out
 
 
-def attribute(s, r: np.ndarray, folds: int = 5, terms=TERMS, knots=KNOTS,
-              reference: np.ndarray | None = None, full: dict | None = None) -> list[dict]:
-    """The ranked attribution table of residual ``r`` (best first).  Fractions are of the
-    variance of ``reference`` (default ``r``: the residual before any effect was added).
-    ``full``: variables_full(s), when the caller has it already."""
+def attribute(s, rs: list, folds: int = 5, terms=TERMS, knots=KNOTS,
+              reference: np.ndarray | None = None, full: dict | None = None) -> list[list]:
+    """The ranked attribution tables (best first) of the residuals ``rs`` of one record, each
+    term's basis built and filtered once for all.  Fractions are of the variance of
+    ``reference`` (default: each residual's own).  ``full``: variables_full(s), when the caller
+    has it already."""
     full = full if full is not None else variables_full(s)
-    blocks = fold_blocks(len(r), folds)
-    scale = float(np.var(r)) / max(float(np.var(reference)), 1e-300) \
-        if reference is not None else 1.0
-    rows = []
+    blocks = fold_blocks(len(rs[0]), folds)
+    best: list[dict] = [{} for _ in rs]
     for term in terms:
-        best = None
         for k in TERM_KNOTS.get(term[0], knots):
             X = term_columns(s, term, k, full)
             if X.shape[1] == 0:
                 continue
-            frac, per = _cv_fraction(X, r, blocks)
-            if best is None or frac > best[0]:
-                best = (frac, per, k)
-        if best is None:
-            continue
-        frac, per, k = best
-        rows.append({"variables": list(term),
-                     "explained_rms": float(np.sqrt(max(frac, 0.0) * np.var(r))),
-                     "heldout_explained_fraction": float(max(frac, 0.0) * scale),
-                     "heldout_explained_fraction_raw": float(frac),
-                     "folds_explaining": int(sum(p >= MIN_FRACTION for p in per)),
-                     "knots": int(k)})
-    rows.sort(key=lambda d: d["heldout_explained_fraction"], reverse=True)
-    return rows
+            for j, (frac, per) in enumerate(_cv_fractions(X, rs, blocks)):
+                b = best[j].get(term)
+                if b is None or frac > b[0]:
+                    best[j][term] = (frac, per, k)
+    tables = []
+    for r, bj in zip(rs, best):
+        scale = float(np.var(r)) / max(float(np.var(reference)), 1e-300) \
+            if reference is not None else 1.0
+        rows = []
+        for term in terms:
+            if term not in bj:
+                continue
+            frac, per, k = bj[term]
+            rows.append({"variables": list(term),
+                         "explained_rms": float(np.sqrt(max(frac, 0.0) * np.var(r))),
+                         "heldout_explained_fraction": float(max(frac, 0.0) * scale),
+                         "heldout_explained_fraction_raw": float(frac),
+                         "folds_explaining": int(sum(p >= MIN_FRACTION for p in per)),
+                         "knots": int(k)})
+        rows.sort(key=lambda d: d["heldout_explained_fraction"], reverse=True)
+        tables.append(rows)
+    return tables
 
 
 def structured(rows: list[dict], floor_N: float = 0.0) -> bool:

@@ -150,10 +150,10 @@ class Diagnosis:
         self.rms_after_ = float(np.sqrt(np.mean(r ** 2)))
         self.cv_after_ = cur_cv
         self.structure_after_ = residual_structure(s, r)
-        from nanopos_cli.diagnose.attribution import attribute, variables_full
-        full = variables_full(s)
-        self.attribution_ = attribute(s, r0, self.folds, full=full)
-        self.attribution_after_ = attribute(s, r, self.folds, reference=r0, full=full)
+        from nanopos_cli.diagnose.attribution import attribute
+        # before and after, one table each, both as fractions of the residual before
+        self.attribution_, self.attribution_after_ = attribute(s, [r0, r], self.folds,
+                                                               reference=r0)
         from nanopos_cli.diagnose.reversal import diagnose_reversals
         self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain)
         self._X_cols = [(c[0], c[1]) for c in chosen]

@@ -13,8 +13,8 @@ import pytest
 from clirun import nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track", "recover",
-            "diagnose", "paper", "bench", "plot", "emulate"]
+COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
+            "breakaway", "recover", "diagnose", "paper", "bench", "plot", "emulate"]
 
 
 def _tracked(folder: str, pattern: str) -> list[Path]:

@@ -17,7 +17,8 @@ PROFILES = ["paper", "paper-macro", "paper-slide", "paper-ripple", "paper-map", 
 # the shortened forms keep the derived defaults (widths, speeds, windows, gains) but run
 # fewer repeats and positions: the full shipped runs are measured for the README
 COMMANDS = {"pulse": (), "position": (), "track": (), "sweep": ("--repeats", "1"),
-            "identify": ("--positions", "1")}
+            "identify": ("--positions", "1"),
+            "breakaway": ("--dwells", "0.5s,2s,5s", "--repeats", "2")}
 
 
 def test_the_shipped_profiles_are_the_ones_tested():

@@ -147,6 +147,7 @@ E2E = [
     ("sweep", ["sweep", "--widths", "10ms,50ms,200ms", "--repeats", "4", "--workers", "1"]),
     ("identify", ["identify", "--positions", "2"]),
     ("presliding", ["presliding"]),
+    ("breakaway", ["breakaway", "--dwells", "0.5s,2s,5s", "--repeats", "2"]),
 ]
 
 

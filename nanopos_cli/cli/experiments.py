@@ -1,4 +1,4 @@
-"""The experiment commands: pulse, position, sweep, identify, presliding, track.  Each parses
+"""The experiment commands: pulse, position, sweep, identify, presliding, track, breakaway.  Each parses
 its options, plans (refused before anything moves or is written), runs one procedure, shows."""
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ PLOT_POSITION = o.plot_option("PNG plots of the run")
 PLOT_SWEEP = o.plot_option("sweep.png (the paper's Fig. 10)")
 PLOT_FRICTION = o.plot_option("friction.png (the paper's Fig. 3)")
 PLOT_PRESLIDING = o.plot_option("presliding.png (Fig. 7)")
+PLOT_BREAKAWAY = o.plot_option("breakaway.png (breakaway force against the dwell)")
 
 
 def _plot(enabled: bool, fn_name: str):
@@ -317,3 +318,42 @@ def track(spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
         summary["samples_file"] = str(rw.dir / name)
         finish(rw, summary)
     show(summary, json_out, render.track_report, provenance=prep.provenance)
+
+
+@app.command(help="Breakaway force against the dwell at rest and the previous slide's direction "
+                  "(slide-hold-slide trials), and the dwell law fitted.\n\n"
+                  "Example: `nanopos breakaway --dwells 0.5s,2s,10s,50s --repeats 3`")
+def breakaway(dwells: Optional[str] = typer.Option(None, help='Dwells, e.g. "0.5s,2s,10s".'),
+              repeats: Optional[int] = typer.Option(
+                  None, help="Trials per dwell, previous direction and direction (default 2)."),
+              ramp_rate: Optional[str] = typer.Option(None, help='Force ramp, e.g. "100N/s".'),
+              spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
+              backend: o.Backend = None, out: o.Out = None, plot: PLOT_BREAKAWAY = None,
+              dry_run: o.DryRun = False, json_out: o.Json = False):
+    from nanopos_cli.backends.factory import open_stage
+    from nanopos_cli.procedures.breakaway import plan_breakaway, run_breakaway
+    listed = None if dwells is None else [o.quantity(v.strip(), "time", "--dwells")
+                                          for v in dwells.split(",") if v.strip()]
+    prep = o.prepare("breakaway", spec_path, stage, seed, backend, out, plot,
+                     dwells=(listed, "--dwells"),
+                     repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"),
+                     ramp_rate=(o.quantity(ramp_rate, "force_rate", "--ramp-rate"), "--ramp-rate"))
+    spec, profile = prep.spec, prep.profile
+    plan = plan_breakaway(spec, profile)         # refused here, before anything moves
+    if dry_run:
+        return show_plan(plan, json_out)
+    with open_stage(profile, spec.backend, spec.seed, start_m=plan["centre_m"]) as st, \
+            recording("breakaway", prep, st.identity) as rw:
+        with render.progress_bar("trials", len(plan["trials"])) as prog:
+            result = run_breakaway(spec, profile, plan, rw.append, prog, st)
+        augmented = result.pop("augmented_profile")
+        if augmented is not None:
+            result["augmented_model"] = str(rw.fragment(
+                "augmented_model.yaml", f"{profile.name} (declared) plus the dwell stiction "
+                "nanopos breakaway measured.\nUse: nanopos position --stage STAGE --model "
+                "augmented_model.yaml", augmented))
+        finish(rw, result, ("dwell_stiction.yaml", "Measured by nanopos breakaway; add to a "
+                            "stage profile (friction.static, effects.dwell_stiction)."),
+               tables=("trial_rows",))
+    show(result, json_out, render.breakaway_report, _plot(spec.output.plot, "plot_breakaway"),
+         prep.provenance)

@@ -47,6 +47,25 @@ def pulse_report(s: dict) -> None:
           ("", "displacement", "measured vs"))
 
 
+def breakaway_report(s: dict) -> None:
+    f = s["fit"]
+    rows = [("trials (broke away)", f"{s['trials']} ({s['broke_away']})"),
+            ("static friction at zero dwell", f"{f['static_at_zero_dwell_N']:.2f} N "
+                                              f"(profile {s['profile_static_friction_N']:.2f} N)")]
+    for law, v in f["laws"].items():
+        extra = (f", extra {v['extra_N']:.2f} +- {v['extra_sd_N']:.2f} N, tau "
+                 f"{si(v['time_constant_s'], 's')}") if "extra_N" in v else ""
+        rows.append((f"law {law}", f"held out {v['heldout_rms_N']:.3f} N{extra}"))
+    rows.append(("chosen", f["law"]))
+    if f["reversal_N"] is not None:
+        rows.append(("against the previous slide", f"{f['reversal_N']:+.2f} +- "
+                     f"{f['reversal_sd_N']:.2f} N" + (" (found)" if f["reversal_found"] else "")))
+    table(f"breakaway against dwell on {s['stage']}, ramp {s['ramp_rate_N_per_s']:g} N/s", rows,
+          ("", ""))
+    if s.get("augmented_model"):
+        err.print(f"augmented model: {s['augmented_model']}")
+
+
 def position_report(s: dict) -> None:
     rows = [("controller", s["controller"]), ("target", si(s["target_m"], "m")),
             ("final error (measured)", si(s["final_error_m"], "m"))]

@@ -1,11 +1,11 @@
 """Experiment specs, one closed model per command (pulse, position, sweep, identify, presliding,
-track); SPEC_KINDS maps a spec's ``kind`` to its model."""
+track, breakaway); SPEC_KINDS maps a spec's ``kind`` to its model."""
 
 from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.quantities import (
@@ -233,5 +233,42 @@ class TrackSpec(Common):
     max_force: Force | None = Field(default=None, gt=0)
 
 
+class BreakawaySpec(Common):
+    """Slide-hold-slide breakaway tests (diagnosis.md 1.1): slide with a pulse, stop, rest for a
+    dwell with no drive, then ramp the force until the stage moves; every dwell, after a slide
+    the same way and the opposite way, in both directions, in a random order (seeded)."""
+    kind: Literal["breakaway"] = "breakaway"
+    dwells: list[Time] = Field(default=[0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0], min_length=2)
+    previous: list[Literal["same", "opposite"]] = Field(default=["same", "opposite"],
+                                                        min_length=1)
+    directions: Literal["both", "positive", "negative"] = "both"
+    repeats: int = Field(default=2, ge=1, le=1000)
+    slide_amplitude: RelForce = "1.25 Fs"
+    slide_width: RelTime = "50 ms"
+    coast: Time = Field(default=0.3, gt=0)     # after the slide: the stop is found in it
+    ramp_rate: Annotated[float, quantity("force_rate")] = Field(default=500.0, gt=0)
+    ramp_max_force: RelForce = "0.6 limit"
+    motion_tol: RelLength = "3 resolution"     # sliding: this far within 10 ms
+    ramp_stop: RelLength = "0.5 um"           # the ramp ends once the stage has slid this far
+    order: Literal["random", "sequential"] = "random"
+
+    @field_validator("dwells")
+    @classmethod
+    def _positive(cls, v):
+        if any(d <= 0 for d in v):
+            raise ValueError("dwells must be positive")
+        return v
+
+    @field_validator("coast")
+    @classmethod
+    def _coast(cls, v, info):
+        dwells = info.data.get("dwells")
+        if dwells and min(dwells) < v:
+            raise ValueError(f"coast ({v:g} s), in which the slide's stop is found, is longer "
+                             f"than the shortest dwell ({min(dwells):g} s)")
+        return v
+
+
 SPEC_KINDS = {"pulse": PulseSpec, "position": PositionSpec, "sweep": SweepSpec,
-              "identify": IdentifySpec, "presliding": PreslidingTestSpec, "track": TrackSpec}
+              "identify": IdentifySpec, "presliding": PreslidingTestSpec, "track": TrackSpec,
+              "breakaway": BreakawaySpec}

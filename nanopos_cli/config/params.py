@@ -40,6 +40,9 @@ def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects
                        if u.stribeck_rise else None),
         thermal_drift=(fx.ThermalDrift(u.thermal_drift.rate, u.thermal_drift.time_constant)
                        if u.thermal_drift else None),
+        dwell_stiction=(fx.DwellStiction(u.dwell_stiction.extra, u.dwell_stiction.time_constant,
+                                         u.dwell_stiction.law, u.dwell_stiction.reversal)
+                        if u.dwell_stiction else None),
     )
 
 

@@ -3,7 +3,7 @@ and undeclared effects), as closed pydantic models in SI units."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -141,6 +141,16 @@ class StribeckRiseSpec(Closed):
     velocity: Velocity = Field(gt=0)
 
 
+class DwellStictionSpec(Closed):
+    """Static friction rising with the dwell at rest: saturating F_s + extra t / (t + tau) or
+    log F_s + extra log10(1 + t / tau) (extra per decade); ``reversal``: more to break away
+    against the previous slide's direction."""
+    extra: Force = Field(gt=0)
+    time_constant: Time = Field(gt=0)
+    law: Literal["saturating", "log"] = "saturating"
+    reversal: Force = Field(default=0.0, ge=0)
+
+
 class ThermalDriftSpec(Closed):
     rate: Drift
     time_constant: Time | None = Field(default=None, gt=0)
@@ -155,6 +165,7 @@ class UndeclaredSpec(Closed):
     backlash: BacklashSpec | None = None
     stribeck_rise: StribeckRiseSpec | None = None
     thermal_drift: ThermalDriftSpec | None = None
+    dwell_stiction: DwellStictionSpec | None = None
 
 
 class PulseModelSpec(Closed):

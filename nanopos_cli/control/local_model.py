@@ -1,5 +1,6 @@
 """What a controller's model predicts at one position: static and Coulomb friction scaled by
-the declared position-periodic modulation, and the conservative force (cogging, preload
+the declared position-periodic modulation (and the static friction's rise with the dwell at
+rest, where the model declares one), and the conservative force (cogging, preload
 spring) the drive must cancel there.  Only declared effects (``effects:`` in the profile)
 count: an undeclared effect is, by definition, unknown to the controller."""
 
@@ -9,6 +10,7 @@ from dataclasses import dataclass
 
 from nanopos_cli.config.params import effects_of
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.physics.effects import DwellStiction
 
 
 @dataclass(frozen=True)
@@ -19,6 +21,14 @@ class LocalModel:
     coulomb_N: float
     external_N: float           # cogging + spring acting on the stage at x (drive must add -F)
     declared: tuple[str, ...]
+    dwell: DwellStiction | None = None
+
+    def static_after(self, dwell_s: float) -> float:
+        """Static friction after ``dwell_s`` at rest, against either direction of the last
+        slide (a declared dwell stiction's rise and its reversal term; F_s without one)."""
+        if self.dwell is None:
+            return self.static_N
+        return self.static_N + self.dwell.extra(dwell_s, reversed_=True)
 
     @property
     def bias_N(self) -> float:
@@ -37,4 +47,5 @@ def local_model(profile: StageProfile, x_m: float) -> LocalModel:
     if e.preload_spring:
         ext += e.preload_spring.force(x_m)
     f = profile.friction
-    return LocalModel(x_m, factor, f.static * factor, f.coulomb * factor, ext, tuple(e.names()))
+    return LocalModel(x_m, factor, f.static * factor, f.coulomb * factor, ext, tuple(e.names()),
+                      e.dwell_stiction)

@@ -288,7 +288,9 @@ class Diagnosis:
                                        "note": "no rest of 2 s or more: reading drift not tested"},
                 "processing": self.processing.__dict__,
                 "data_driven": self.data_driven_,
-                "not_in_library": ["dwell_stiction"]}
+                # a motion log's stops are the servo's, not zero-force dwells: the dwell law is
+                # measured by slide-hold-slide trials (nanopos breakaway)
+                "not_in_library": {"dwell_stiction": "nanopos breakaway"}}
 
     def validate(self, t, q, f) -> dict:
         """Error before and after on a second record, with the parameters fixed."""

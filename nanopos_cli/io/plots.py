@@ -77,6 +77,33 @@ def plot_pulse(run_dir: str | Path) -> list[Path]:
     return [out]
 
 
+def plot_breakaway(run_dir: str | Path) -> list[Path]:
+    """Breakaway force against the dwell (log axis), per previous direction, with the law."""
+    import pandas as pd
+    d = Path(run_dir)
+    summary = json.loads((d / "summary.json").read_text())
+    df = pd.read_csv(d / "trial_rows.csv")
+    f = summary["fit"]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    for prev, m in (("same", "o"), ("opposite", "s")):
+        sel = df["previous"] == prev
+        ax.semilogx(df["age_s"][sel], df["breakaway_force_N"][sel], m, ms=4, alpha=0.7,
+                    label=f"after a slide the {prev} way")
+    if f["law"] != "none":
+        c = f["curve"]
+        ax.semilogx(c["dwell_s"], c["force_N"], "k-", lw=1, label=f"{f['law']} law")
+    ax.set_xlabel("age of the contact at breakaway: dwell + ramp (s)")
+    ax.set_ylabel("breakaway force (N)")
+    ax.set_title(f"breakaway against dwell, {summary['stage']}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    out = d / "breakaway.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return [out]
+
+
 def plot_mc(run_dir: str | Path) -> list[Path]:
     import pandas as pd
     d = Path(run_dir)

@@ -107,6 +107,28 @@ class StribeckRise:
 
 
 @dataclass(frozen=True)
+class DwellStiction:
+    """Static friction that rises with the time at rest before a start (diagnosis.md 1.1).
+
+    saturating (Armstrong-Helouvry's t / (t + gamma)): F_s + extra t_d / (t_d + tau);
+    log (Dieterich, with a short-time cutoff): F_s + extra log10(1 + t_d / tau), ``extra`` per
+    decade.  ``reversal_N``: breakaway against the previous motion needs this much more (a
+    stand-in for frictional memory of the last slide: none of the sources gives a stage law)."""
+    extra_N: float
+    time_constant_s: float
+    law: str = "saturating"
+    reversal_N: float = 0.0
+
+    def extra(self, dwell_s: float, reversed_: bool = False) -> float:
+        d = max(dwell_s, 0.0)
+        if self.law == "log":
+            rise = self.extra_N * math.log10(1.0 + d / self.time_constant_s)
+        else:
+            rise = self.extra_N * d / (d + self.time_constant_s)
+        return rise + (self.reversal_N if reversed_ else 0.0)
+
+
+@dataclass(frozen=True)
 class ThermalDrift:
     """Drift of the reading (metrology loop): rate, optionally saturating with time constant."""
     rate_m_per_s: float
@@ -130,6 +152,7 @@ class Effects:
     backlash: Backlash | None = None
     stribeck_rise: StribeckRise | None = None
     thermal_drift: ThermalDrift | None = None
+    dwell_stiction: DwellStiction | None = None
 
     def names(self) -> list[str]:
         return [k for k, v in self.__dict__.items() if v is not None]

@@ -118,6 +118,7 @@ class Plant:
         self.v = 0.0
         self.mode = STICK
         self.direction = 0.0   # sign of motion while slipping
+        self.last_direction = 0.0   # of the last slide (0: none yet)
         self.last_stop_t = 0.0
         self.breakaways = 0
         self._stick_dt, self._slip_dt = params.stick_step_s, params.slip_step_s
@@ -163,10 +164,15 @@ class Plant:
             f += e.preload_spring.force(x)
         return f
 
-    def static_friction(self) -> float:
+    def static_friction(self, direction: float = 0.0) -> float:
+        """What holds the stage stuck against a drive in ``direction`` (0: either way)."""
         f = self.p.friction.static_N * self.friction_factor(self.x, self.t)
         if self.p.effects.stribeck_rise is not None:
             f += self.p.effects.stribeck_rise.extra_N
+        ds = self.p.effects.dwell_stiction
+        if ds is not None and self.mode == STICK:
+            f += ds.extra(self.t - self.last_stop_t,
+                          direction * self.last_direction < 0)
         return f
 
     def contact_force(self) -> float:
@@ -208,7 +214,7 @@ class Plant:
         M, c = p.mass_kg, p.friction.viscous_Ns_per_m + extra_damping
         drive = force_N + self.external_force(self.x)
         if self.mode == STICK:
-            if abs(drive) > self._static_min and abs(drive) > self.static_friction():
+            if abs(drive) > self._static_min and abs(drive) > self.static_friction(drive):
                 self.mode, self.direction = SLIP, math.copysign(1.0, drive)
                 self.breakaways += 1
             elif self.is_quiet():
@@ -247,6 +253,7 @@ class Plant:
             self.v = 0.0
             drive = force_N + self.external_force(self.x)
             if abs(drive) <= self.static_friction():
+                self.last_direction = self.direction
                 self.mode, self.direction = STICK, 0.0
                 self.last_stop_t = self.t
             else:

@@ -104,13 +104,16 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     ctrl = controller or spec.controller
     a = spec.adaptive
     here = local_model(profile, spec.target)
-    amp = force_value(a.amplitude, profile, "adaptive.amplitude", here.static_N)
+    # a pulse follows a rest of about the settle window: a declared dwell stiction has raised
+    # the static friction by then ("k Fs" amplitudes are of that)
+    static = here.static_after(resolved(spec.settle_window, "time", profile, "settle_window"))
+    amp = force_value(a.amplitude, profile, "adaptive.amplitude", static)
     lim.check_force(amp, "pulse amplitude")
     lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
     lim.check_force(p_force, "p_control.max_force")
-    if amp <= here.static_N:
+    if amp <= static:
         raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
-                         f"{here.static_N:g} N: the stage would never break away")
+                         f"{static:g} N: the stage would never break away")
     b0 = a.b0 or _preset_b(profile, amp, here.coulomb_N)
     q = _quantities(spec, profile, here.static_N, b0, tolerance)
     q.update(tolerance_m=tolerance, p_max_force_N=p_force, amplitude_N=amp, b0_m_per_s2=b0)

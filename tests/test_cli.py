@@ -108,3 +108,15 @@ def test_paper_reproduction_smoke(tmp_path):
         assert all((tmp_path / p).exists() or __import__("os").path.exists(p)
                    for p in s["figures"][key])
     assert (tmp_path / "claims.md").read_text().startswith("| the paper |")
+
+
+@pytest.mark.parametrize("command", ["pulse", "position", "sweep", "identify", "presliding",
+                                     "track", "breakaway"])
+def test_dry_run_json_is_the_plan_as_json(command, tmp_path):
+    """--dry-run --json prints the plan as JSON (the position plan carries the controller's
+    rest model, which is not part of what is printed) and writes nothing."""
+    r = nanopos(command, "--dry-run", "--json", "--out", tmp_path / "runs")
+    assert r.returncode == 0, r.stderr[-400:]
+    d = json.loads(r.stdout)
+    assert d["dry_run"] is True and d["plan"]
+    assert not (tmp_path / "runs").exists()

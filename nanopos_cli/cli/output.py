@@ -58,13 +58,23 @@ def show(summary: dict, json_out: bool, report, plot_fn=None, provenance: dict |
         render.err.print(f"run: {run_dir}{extra}")
 
 
+def _printable(obj):
+    """A plan as plain data: dataclasses as dicts, without the fields marked internal (the
+    model objects a plan carries for the run, such as the controller's rest model)."""
+    import dataclasses
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _printable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if not f.metadata.get("internal")}
+    if isinstance(obj, dict):
+        return {k: _printable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_printable(v) for v in obj]
+    return obj
+
+
 def show_plan(plan, json_out: bool) -> None:
     """--dry-run: the plan, checked against the limits; nothing moved, nothing written."""
-    import dataclasses
-    if dataclasses.is_dataclass(plan):
-        plan = dataclasses.asdict(plan)
-    plan = {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
-            for k, v in plan.items()}
+    plan = _printable(plan)
     if json_out:
         return render.emit_json({"dry_run": True, "plan": plan})
     render.err.print("dry run: the plan passed every limit check; nothing moved")

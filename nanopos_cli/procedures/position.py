@@ -4,7 +4,7 @@ control until the stage rests and adaptive pulse width until the reading is with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,7 +52,8 @@ class PositionPlan:
     confirm_windows: int = 0          # rest windows waited again before a stop is final
     sensor_step_m: float = 10e-9
     rest_rule: str = "predict"        # predict (control/rest.py) or window (settle windows)
-    rest_model: RestModel | None = None
+    # the controller's model of the rest (not part of the printed plan)
+    rest_model: RestModel | None = field(default=None, metadata={"internal": True})
     record_dt_s: float = 1e-3         # the predict rule's captures: the sensor's rate, 1 ms at most
 
 

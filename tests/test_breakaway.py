@@ -101,6 +101,9 @@ def test_breakaway_command_writes_trials_fragment_and_plot(tmp_path):
     assert s["plots"] and s["plots"][0].endswith("breakaway.png")
     frag = yaml.safe_load(open(s["profile_fragment_file"]))
     assert "static" in frag["friction"]
+    r = nanopos("plot", run, "--json")                  # the run's plot again, from its files
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["plots"][0].endswith("breakaway.png")
 
 
 @pytest.mark.parametrize("args,field", [

@@ -94,6 +94,12 @@ def _truth_key(name):
 # 7.648 mm) the cogging fit is right (3.90 N, 7.648 mm) but leaves 0.249 N held out against the
 # clean 0.217 N floor, and a same-period position_periodic of 0.6 % takes 6 % of that, just over
 # the 5 % bar: the "wrong candidate soaks up part of the residual" of issue 14, left for it.
+# The cause (measured in session 6): the record pairs each force with the position at the start
+# of the sample it is held over, so the cogging acts half a sample (42 um at 83 mm/s, 1 kHz)
+# further on; the quadrature term that leaves, proportional to the speed, is what a
+# sign(v) cos ripple of the same period takes.  Fitting at the held midpoints removes it (the
+# cogging 3.868 N, the clean floor 0.217 -> 0.031 N, the EMPS record's held-out residual after
+# 0.79 -> 0.49 N) but changes every diagnosis's scale; not adopted yet.
 KNOWN_FAILURES = {"cogging": "a same-period position_periodic soaks up the residual the "
                              "cogging fit leaves (issue 14)"}
 

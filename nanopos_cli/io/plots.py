@@ -340,6 +340,8 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         return plot_presliding(d)
     if cmd == "diagnose":
         return plot_diagnose(d)
+    if cmd == "breakaway":
+        return plot_breakaway(d)
     if cmd == "identify" and (d / "samples.csv").exists() and (d / "samples.csv").stat().st_size:
         return plot_friction(d)
     raise DataError(f"{d}: no plot for runs of {cmd!r}")

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nanopos_cli.config.params import plant_params
+from nanopos_cli.config.params import effects_of, plant_params
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.physics.interpolation import hermite
 from nanopos_cli.physics.plant import STICK, Plant
@@ -77,11 +77,18 @@ class RestEstimate:
 
 
 class RestModel:
-    """The controller's model of what follows a pulse (the profile without scatter)."""
+    """The controller's model of what follows a pulse at the target ``at_m``: the profile
+    without scatter and with its declared effects only (an undeclared one is unknown to the
+    controller); its pulses carry the feed-forward ``bias_N`` the controller adds (which
+    cancels the declared conservative force there while the pulse lasts; during the coast the
+    force acts, as on the stage)."""
 
-    def __init__(self, profile: StageProfile, observe_s: float = 5.0):
+    def __init__(self, profile: StageProfile, observe_s: float = 5.0, at_m: float = 0.0,
+                 bias_N: float = 0.0):
         self.params = dataclasses.replace(plant_params(profile), macro_scatter=0.0,
-                                          micro_scatter=0.0)
+                                          micro_scatter=0.0,
+                                          effects=effects_of(profile, declared_only=True))
+        self.at_m, self.bias_N = at_m, bias_N
         s = profile.sensor
         # one reading's spread: noise and the quantiser (q^2 / 12)
         self.reading_sd_m = math.sqrt(s.noise_rms ** 2 + s.resolution ** 2 / 12.0)
@@ -99,7 +106,7 @@ class RestModel:
         if key not in self._cache:
             if len(self._cache) > 512:
                 self._cache.clear()
-            self._cache[key] = self._simulate(Plant(self.params), *key)
+            self._cache[key] = self._simulate(Plant(self.params, x0_m=self.at_m), *key)
         return self._cache[key]
 
     def largest_amplitude_m(self, force_N: float, max_width_s: float) -> float:
@@ -110,7 +117,8 @@ class RestModel:
         """See history_spread (which caches it)."""
         if self.params.presliding is None:
             return 0.0
-        starts = [Plant(self.params), self._preloaded(1.0), self._preloaded(-1.0)]
+        starts = [Plant(self.params, x0_m=self.at_m), self._preloaded(1.0),
+                  self._preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
             amps = [self._simulate(copy.deepcopy(p), force_N, w, shape=False).amplitude_m
@@ -122,15 +130,15 @@ class RestModel:
 
     def _preloaded(self, direction: float) -> Plant:
         """A plant at rest after a long pulse in ``direction`` (its contact fully slipped)."""
-        p = Plant(self.params)
-        p.advance(direction * 1.25 * self.params.friction.static_N,
+        p = Plant(self.params, x0_m=self.at_m)
+        p.advance(direction * 1.25 * self.params.friction.static_N + self.bias_N,
                   PRELOAD_WIDTH_TAU * self.tau_m_s)
         p.advance(0.0, self.horizon_s)
         return p
 
     def _simulate(self, plant: Plant, force_N: float, width_s: float,
                   shape: bool = True) -> SpringBack:
-        plant.advance(force_N, width_s)
+        plant.advance(force_N + self.bias_N, width_s)
         t_end = plant.t
         limit = t_end + 100 * max(width_s, 1e-3) + 10.0
         while plant.mode != STICK and plant.t < limit:
@@ -162,12 +170,12 @@ def history_spread(model: RestModel, force_N: float, widths_s) -> float:
     largest range of the amplitudes from three histories (virgin, fully slipped with the
     pulse, against it), as a fraction of the largest amplitude (0 without pre-sliding).
     Cached per model and widths (a Monte Carlo plans the same run many times)."""
-    key = (model.params, model.horizon_s, float(f"{abs(force_N):.4g}"),
+    key = (model.params, model.at_m, model.bias_N, model.horizon_s, float(f"{abs(force_N):.4g}"),
            tuple(float(f"{w:.4g}") for w in widths_s))
     if key not in _SPREADS:
         if len(_SPREADS) > 64:
             _SPREADS.clear()
-        _SPREADS[key] = model._spread(key[2], key[3])
+        _SPREADS[key] = model._spread(key[4], key[5])
     return _SPREADS[key]
 
 

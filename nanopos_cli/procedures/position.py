@@ -120,7 +120,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     q.update(tolerance_m=tolerance, p_max_force_N=p_force, amplitude_N=amp, b0_m_per_s2=b0)
     lim.check_width(q["min_width_s"])
     lim.check_width(q["max_width_s"])
-    rest_model = RestModel(profile, observe_s=REST_OBSERVE_WINDOWS * q["settle_window_s"])
+    rest_model = RestModel(profile, observe_s=REST_OBSERVE_WINDOWS * q["settle_window_s"],
+                           at_m=spec.target, bias_N=here.bias_N)
     q["rest_rule"], q["rest_history_spread"] = _rest_rule(spec.rest, rest_model, amp, q)
     settle = Settle(q["settle_window_s"], q["settle_tol_m"], 30.0)
     p_settle = Settle(q["p_settle_window_s"], q["p_settle_tol_m"], 30.0)

@@ -70,6 +70,44 @@ def test_an_unnamed_friction_along_the_travel_is_attributed_and_mapped(seed):
     assert not s["structured"]
 
 
+def smooth_force(seed: int, lo: float, hi: float, bumps: int = 4, height: float = 3.0):
+    """A random smooth conservative force along the travel (N): a level and a few Gaussian
+    bumps (a cable's drag, a magnet: no period, no spring)."""
+    rng = np.random.default_rng([seed, 15])
+    xs = np.linspace(lo, hi, 41)
+    f = np.zeros_like(xs) + rng.normal(0, 1.0)
+    for _ in range(bumps):
+        c = rng.uniform(lo, hi)
+        w = rng.uniform(0.03, 0.08) * (hi - lo)
+        f += rng.normal(0, height) * np.exp(-0.5 * ((xs - c) / w) ** 2)
+    return {"positions": [float(x) for x in xs], "forces": [float(v) for v in f]}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_unnamed_conservative_force_is_attributed_and_mapped(seed):
+    base = load_profile("emps-like").model
+    fmap = smooth_force(seed, -0.01, 0.3)
+    world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"force_map": fmap})})
+    ref = emps_reference()
+    s = _fit(record_motion(world, ref, seed=seed))
+    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]
+    assert s["attribution"][0]["variables"] == ["position"]     # not with the direction
+    assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
+    assert [e["name"] for e in s["effects"]] == ["force_map"]   # and no named candidate
+    eff = s["effects"][0]
+    assert eff["variables"] == ["position"]
+    assert s["heldout_rms_after"] <= 1.10 * floor
+    assert s["heldout_rms_before"] > 1.3 * floor
+    assert not s["structured"]
+    # the fitted force follows the world's within 5 % of its range over the record
+    xs, f = np.array(fmap["positions"]), np.array(fmap["forces"])
+    p = eff["params"]
+    inside = (xs >= min(p["positions_m"])) & (xs <= max(p["positions_m"]))
+    got = np.interp(xs[inside], p["positions_m"], p["forces_N"])
+    assert np.max(np.abs(got - f[inside])) <= 0.05 * np.ptp(f)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_clean_records_with_coloured_noise_are_not_structured(seed):
     log = record_motion(load_profile("emps-like").model, emps_reference(), seed=seed)

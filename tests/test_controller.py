@@ -133,3 +133,22 @@ def test_a_confirmation_window_keeps_the_result_after_the_hold():
     assert sure["stop_reason"] == "within_tolerance"
     assert abs(sure["held_error_true_m"]) <= 10e-9
     assert sure["settle_time_s"] > plain["settle_time_s"]
+
+
+def test_a_declared_force_map_is_simulated_and_fed_forward():
+    """The plant feels a force map's force where it is; a model that declares it feeds its
+    opposite forward at the target, and its rest model starts there."""
+    from nanopos_cli.config.loading import load_profile
+    from nanopos_cli.config.params import plant_params
+    from nanopos_cli.config.profile import StageProfile
+    from nanopos_cli.control.local_model import local_model
+    from nanopos_cli.physics.plant import Plant
+    paper = load_profile("paper").model
+    d = paper.model_dump(mode="json", by_alias=True, exclude_none=True)
+    d["effects"] = {"force_map": {"positions": ["0 mm", "2 mm"], "forces": ["-10 N", "30 N"]}}
+    prof = StageProfile.model_validate(d)
+    plant = Plant(plant_params(prof), x0_m=1e-3)
+    assert plant.external_force(1e-3) == pytest.approx(10.0)
+    assert plant.external_force(5e-3) == pytest.approx(30.0)       # constant beyond the ends
+    assert local_model(prof, 1.5e-3).bias_N == pytest.approx(-20.0)
+    assert local_model(paper, 1.5e-3).bias_N == 0.0

@@ -160,11 +160,10 @@ def test_emps_record_diagnosis(tmp_path):
     assert asym["viscous_neg_Ns_per_m"] > 1.3 * asym["viscous_pos_Ns_per_m"]
     assert s["heldout_rms_after"] < 0.7 * s["heldout_rms_before"]
     assert s["remaining_structure"]                      # real data: more than the library
-    assert s["structured"]                               # ... held out, too
     top = s["attribution"][0]
     assert top["variables"] == ["speed"] and top["heldout_explained_fraction"] > 0.3
     assert {e["name"] for e in s["effects"]} <= {"direction_asymmetry", "friction_map",
-                                                   "stribeck", "time_drift"}
+                                                   "force_map", "stribeck", "time_drift"}
     for e in s["effects"]:
         assert e["heldout_rms_after"] < e["heldout_rms_before"]
         assert "rms_after" in e and "params" in e

@@ -30,6 +30,8 @@ def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects
         friction_drift=(fx.FrictionDrift(tuple(u.friction_drift.times),
                                          tuple(u.friction_drift.factors))
                         if u.friction_drift else None),
+        force_map=(fx.ForceMap(tuple(u.force_map.positions), tuple(u.force_map.forces))
+                   if u.force_map else None),
         cogging=(fx.Cogging(u.cogging.amplitude, u.cogging.period, u.cogging.phase)
                  if u.cogging else None),
         preload_spring=(fx.PreloadSpring(u.preload_spring.stiffness,

@@ -121,6 +121,22 @@ class FrictionDriftSpec(Closed):
         return self
 
 
+class ForceMapSpec(Closed):
+    """The force on the stage against position (linear between knots, N; positive pushes
+    towards larger positions): what diagnose writes as a data-driven conservative force, or a
+    test world's."""
+    positions: list[Length] = Field(min_length=2)
+    forces: list[Force] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _knots(self):
+        if len(self.positions) != len(self.forces):
+            raise ValueError("positions and forces must have the same length")
+        if any(b <= a for a, b in zip(self.positions, self.positions[1:])):
+            raise ValueError("positions must increase")
+        return self
+
+
 class CoggingSpec(Closed):
     amplitude: Force = Field(gt=0)
     period: Length = Field(gt=0)
@@ -160,6 +176,7 @@ class UndeclaredSpec(Closed):
     position_periodic: PositionPeriodicSpec | None = None
     friction_map: FrictionMapSpec | None = None
     friction_drift: FrictionDriftSpec | None = None
+    force_map: ForceMapSpec | None = None
     cogging: CoggingSpec | None = None
     preload_spring: PreloadSpringSpec | None = None
     backlash: BacklashSpec | None = None

@@ -1,7 +1,7 @@
 """What a controller's model predicts at one position: static and Coulomb friction scaled by
 the declared position-periodic modulation (and the static friction's rise with the dwell at
-rest, where the model declares one), and the conservative force (cogging, preload
-spring) the drive must cancel there.  Only declared effects (``effects:`` in the profile)
+rest, where the model declares one), and the conservative force (cogging, preload spring,
+force map) the drive must cancel there.  Only declared effects (``effects:`` in the profile)
 count: an undeclared effect is, by definition, unknown to the controller."""
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ def local_model(profile: StageProfile, x_m: float) -> LocalModel:
         ext += e.cogging.force(x_m)
     if e.preload_spring:
         ext += e.preload_spring.force(x_m)
+    if e.force_map:
+        ext += e.force_map.force(x_m)
     f = profile.friction
     return LocalModel(x_m, factor, f.static * factor, f.coulomb * factor, ext, tuple(e.names()),
                       e.dwell_stiction)

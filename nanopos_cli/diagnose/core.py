@@ -66,12 +66,14 @@ def diagnosis_processing() -> Processing:
 
 
 MIN_CYCLES = 5      # a named ripple needs this many periods over the record beside a map
-DATA_DRIVEN = ("friction_map", "friction_drift")
+# the map that describes a ripple of few periods as well: friction (sign-dependent) and force
+SMOOTH_PARTNER = {"position_periodic": "friction_map", "cogging": "force_map"}
+DATA_DRIVEN = ("friction_map", "friction_drift", "force_map")
 
 # what each effect is a function of (the attribution's variable names)
 EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
                     "position_linear": ["position"], "friction_map": ["position", "direction"],
-                    "friction_drift": ["time", "direction"],
+                    "friction_drift": ["time", "direction"], "force_map": ["position"],
                     "direction_asymmetry": ["speed", "direction"],
                     "stribeck": ["speed", "direction"],
                     "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"]}
@@ -172,22 +174,24 @@ class Diagnosis:
         position effects alone do within half of min_gain as well held out (a named form is
         preferred).  Returns the design, the chosen effects, the held-out RMS and the
         comparison for the report."""
-        from nanopos_cli.diagnose.effects import FrictionDrift, FrictionMap
-        X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift()],
+        from nanopos_cli.diagnose.effects import ForceMap, FrictionDrift, FrictionMap
+        X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
+                                                        ForceMap()],
                                               self.hints, self.min_gain, self.folds, BASE_NAMES)
-        note = {"tried": ["friction_map", "friction_drift"], "accepted": bool(extra),
+        note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
             return X, chosen, cur_cv, note
         chosen = chosen + extra
         position_named = ("position_periodic", "cogging", "position_linear")
-        # a friction ripple of fewer than MIN_CYCLES periods over the record is a smooth
-        # friction along the travel too, which the map describes without a period: it is
-        # dropped when the map alone does as well held out (a few cycles of a long "period"
-        # are what a periodic candidate makes of an unnamed friction map)
+        # a friction ripple (or a cogging) of fewer than MIN_CYCLES periods over the record is
+        # a smooth friction (force) along the travel too, which the friction (force) map
+        # describes without a period: it is dropped when the map alone does as well held out
+        # (a few cycles of a long "period" are what a periodic candidate makes of a map)
         span = float(np.ptp(s.q))
+        accepted = {c[0].name for c in extra}
         for i, (cand, shape, *_r) in enumerate(chosen):
-            if cand.name == "position_periodic" and span / shape < MIN_CYCLES:
+            if SMOOTH_PARTNER.get(cand.name) in accepted and span / shape < MIN_CYCLES:
                 rest = chosen[:i] + chosen[i + 1:]
                 cv_r = cv_rms(self._stack(s, Xb, rest), y, self.folds)
                 if cv_r <= cv2 * (1 + self.min_gain):
@@ -196,7 +200,8 @@ class Diagnosis:
                     chosen, cv2 = rest, cv_r
                     break
         # a named form of the same variable is preferred when it does as well held out
-        families = {"friction_map": position_named, "friction_drift": ("time_drift",)}
+        families = {"friction_map": position_named, "friction_drift": ("time_drift",),
+                    "force_map": ("cogging", "position_linear")}
         for data_driven, family in families.items():
             named = [c for c in chosen if c[0].name != data_driven]
             if len(named) == len(chosen) or not any(c[0].name in family for c in named):
@@ -205,17 +210,28 @@ class Diagnosis:
             if cv_named <= cv2 * (1 + 0.5 * self.min_gain):
                 note["preferred"] = "named"
                 chosen, cv2 = named, cv_named
-        # beside a data-driven effect, an effect taken earlier may no longer earn its place
-        # (a named candidate that soaked up part of a friction change with time, say, since the
-        # excitation's speeds come one after another): backward elimination, weakest first,
-        # of every effect whose removal costs less than min_gain held out; the named position
-        # effects stay beside a map (a named form is preferred, above; time_drift is a force
-        # that drifts, not a friction, so nothing is kept for the drift's sake)
-        protect = {"friction_map": position_named}
+        # beside a data-driven effect, an effect taken earlier may no longer earn its place:
+        # backward elimination, weakest first, of every such effect whose removal costs less
+        # than min_gain held out.  Which may go: beside a drift, any named effect (one that
+        # soaked up part of a friction change with time, since the excitation's speeds come
+        # one after another) but the named position effects beside a friction map (a named
+        # form is preferred, above); beside a position map alone, a data-driven effect or a
+        # spring (which a force map describes too), not a speed effect (a record visits each
+        # position at several speeds, so no position function stands in for one)
+        names = {c[0].name for c in chosen}
+        kept = set(position_named) if "friction_map" in names else set()
+
+        def may_go(name: str) -> bool:
+            if name in DATA_DRIVEN:
+                return True
+            if "friction_drift" in names:
+                return name not in kept
+            return name == "position_linear" and "force_map" in names
+
         while any(c[0].name in DATA_DRIVEN for c in chosen) and len(chosen) > 1:
-            kept = {n for c in chosen for n in protect.get(c[0].name, ())}
+            names = {c[0].name for c in chosen}
             trials = [(cv_rms(self._stack(s, Xb, chosen[:i] + chosen[i + 1:]), y, self.folds), i)
-                      for i in range(len(chosen)) if chosen[i][0].name not in kept]
+                      for i in range(len(chosen)) if may_go(chosen[i][0].name)]
             if not trials:
                 break
             cv_r, i = min(trials)

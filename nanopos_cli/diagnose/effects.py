@@ -352,3 +352,34 @@ class FrictionDrift(FrictionMap):
             return None
         return {"times": [f"{t:.6g} s" for t in p["times_s"]], "factors": [round(v, 5) for v in f]}
 
+
+
+class ForceMap(FrictionMap):
+    """A conservative force along the travel with no named form, data-driven: f(x) linear
+    between k knots over the record's positions (k by blocked cross-validation), the same in
+    both directions of motion.  The drive supplies -f(x); the base model's constant offset is
+    attributed to the map (as to a spring), so ``forces_N`` is the force on the stage at each
+    knot.  Tried with the friction map, after the named candidates; cogging and a spring are
+    preferred when they do as well held out (core.py)."""
+    name = "force_map"
+    profile_key = "force_map"
+    KNOTS = (4, 6, 12, 24, 48)
+
+    def columns(self, s, k):
+        from nanopos_cli.diagnose.attribution import hats
+        knots = self.knots(s, k)
+        self._positions[int(k)] = knots
+        # knot 0 is the base model's offset: the others are relative to it
+        return s.project(hats(self.variable(s), knots)[:, 1:])
+
+    def params(self, coef, cov, k, base):
+        drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])
+        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
+        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
+        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+                 "forces_N": [float(-v) for v in drive]},
+                {"forces_N": [float(v) for v in sd]})
+
+    def fragment(self, p):
+        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
+                "forces": [f"{v:.6g} N" for v in p["forces_N"]]}

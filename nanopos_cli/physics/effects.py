@@ -70,6 +70,19 @@ class FrictionDrift(_Knotted):
 
 
 @dataclass(frozen=True)
+class ForceMap:
+    """A conservative force along the travel with no named form (a cable's drag, gravity on a
+    tilted axis, a magnet): the force on the stage linear between knots in position (m), N,
+    constant beyond the ends.  What ``diagnose`` fits when the residual is a function of
+    position that does not change sign with the motion."""
+    positions_m: tuple
+    forces_N: tuple
+
+    def force(self, x: float) -> float:
+        return piecewise_linear(self.positions_m, self.forces_N, x)
+
+
+@dataclass(frozen=True)
 class Cogging:
     """A conservative, sign-independent force periodic in motor angle: -A sin(2 pi x / P + phi)."""
     amplitude_N: float
@@ -147,6 +160,7 @@ class Effects:
     position_periodic: PositionPeriodic | None = None
     friction_map: FrictionMap | None = None
     friction_drift: FrictionDrift | None = None
+    force_map: ForceMap | None = None
     cogging: Cogging | None = None
     preload_spring: PreloadSpring | None = None
     backlash: Backlash | None = None

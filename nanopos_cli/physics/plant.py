@@ -162,6 +162,8 @@ class Plant:
             f += e.cogging.force(x)
         if e.preload_spring is not None:
             f += e.preload_spring.force(x)
+        if e.force_map is not None:
+            f += e.force_map.force(x)
         return f
 
     def static_friction(self, direction: float = 0.0) -> float:

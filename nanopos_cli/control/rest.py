@@ -85,9 +85,11 @@ class RestModel:
 
     def __init__(self, profile: StageProfile, observe_s: float = 5.0, at_m: float = 0.0,
                  bias_N: float = 0.0):
+        # a declared dwell stiction only delays a breakaway, and the controller's amplitude is
+        # above the aged static friction by design (position.py): the model's pulses break away
+        e = dataclasses.replace(effects_of(profile, declared_only=True), dwell_stiction=None)
         self.params = dataclasses.replace(plant_params(profile), macro_scatter=0.0,
-                                          micro_scatter=0.0,
-                                          effects=effects_of(profile, declared_only=True))
+                                          micro_scatter=0.0, effects=e)
         self.at_m, self.bias_N = at_m, bias_N
         s = profile.sensor
         # one reading's spread: noise and the quantiser (q^2 / 12)

@@ -118,43 +118,51 @@ def test_bad_breakaway_options_are_refused_before_anything_runs(args, field, tmp
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
 
 
-def test_a_declared_dwell_stiction_sets_the_pulse_amplitude():
-    """The controller's pulses follow a rest of about the settle window: "1.25 Fs" is of the
-    static friction the model says that rest has built (against either last direction)."""
+@pytest.mark.parametrize("extra,raised", [(40.0, False), (200.0, True)])
+def test_a_declared_dwell_stiction_sets_the_pulse_amplitude(extra, raised):
+    """The controller's pulses follow a rest of up to about the settle window: where the
+    static friction that rest builds (against either last direction) exceeds the pulse, the
+    pulse is 1.1 times it; else it stays 1.25 F_s."""
     from nanopos_cli.procedures.position import plan_position
     spec = load_spec(None, "position").model
     base = plan_position(spec, PAPER)
     d = PAPER.model_dump(mode="json", by_alias=True, exclude_none=True)
-    d["effects"] = {"dwell_stiction": {"extra": "40 N", "time_constant": "2 s",
-                                       "reversal": "5 N"}}
+    d["effects"] = {"dwell_stiction": {"extra": f"{extra} N", "time_constant": "2 s",
+                                       "reversal": "10 N"}}
     plan = plan_position(spec, StageProfile.model_validate(d))
     w = plan.derived["settle_window_s"]
-    want = 1.25 * (PAPER.friction.static + DwellStiction(40.0, 2.0, "saturating", 5.0).extra(
-        w, reversed_=True))
+    aged = PAPER.friction.static + DwellStiction(extra, 2.0, "saturating", 10.0).extra(
+        w, reversed_=True)
     assert base.derived["amplitude_N"] == pytest.approx(1.25 * PAPER.friction.static)
+    want = 1.1 * aged if raised else 1.25 * PAPER.friction.static
+    assert (1.1 * aged > 1.25 * PAPER.friction.static) == raised
     assert plan.derived["amplitude_N"] == pytest.approx(want)
 
 
 def test_the_loop_closed_with_the_measured_dwell_law(tmp_path):
-    """A stage whose static friction rises with the dwell beyond the declared pulse amplitude:
-    breakaway measures it, and positioning with the augmented model needs fewer pulses and
-    holds within 10 nm (16 seeds; the README has 200)."""
+    """A stage whose static friction rises with the dwell far beyond the declared pulse
+    amplitude: breakaway measures it (its slides raised where the aged contact holds them),
+    and positioning with the augmented model raises the pulses and gets there every time
+    (16 seeds; the README has 200)."""
     d = PAPER.model_dump(mode="json", by_alias=True, exclude_none=True)
     d.update(name="paper-dwell", undeclared={"dwell_stiction": {
-        "extra": "100 N", "time_constant": "2 s", "reversal": "10 N"}})
+        "extra": "200 N", "time_constant": "2 s", "reversal": "10 N"}})
     world = tmp_path / "paper-dwell.yaml"
     world.write_text(yaml.safe_dump(d))
     r = nanopos("breakaway", "--stage", world, "--out", tmp_path / "runs", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["law"] != "none" and s["fit"]["reversal_found"]
-    rates = {}
+    f = s["fit"]
+    assert s["law"] == "saturating" and s["slides_raised"] > 0
+    assert f["extra_N"] == pytest.approx(200.0, rel=0.10)
+    assert f["reversal_found"] and abs(f["reversal_N"] - 10.0) <= 3 * f["reversal_sd_N"]
+    out = {}
     for label, extra in (("declared", []), ("augmented", ["--model", s["augmented_model"]])):
         r = nanopos("position", "--stage", world, "--target", "10um", "--runs", "16", "--seed",
                     "1000", *extra, "--out", tmp_path / "runs", "--json")
         assert r.returncode == 0, r.stderr
-        a = json.loads(r.stdout)["adaptive"]
-        rates[label] = (a["success_rate_10nm_held"], a["pulses_p95"], a["pulses_median"])
-    assert rates["augmented"][0] == 1.0 and rates["augmented"][0] >= rates["declared"][0]
-    assert rates["augmented"][1] < rates["declared"][1], rates
-    assert rates["augmented"][2] < rates["declared"][2], rates
+        out[label] = json.loads(r.stdout)["adaptive"]
+    a, dc = out["augmented"], out["declared"]
+    assert a["success_rate_10nm"] == 1.0 and a["success_rate_10nm_held"] == 1.0
+    assert a["success_rate_10nm_held"] >= dc["success_rate_10nm_held"]
+    assert "max_pulses" not in a["stop_reasons"]

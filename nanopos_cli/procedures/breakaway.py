@@ -32,10 +32,12 @@ from nanopos_cli.estimators.breakaway_fit import BreakawayFit
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Progress, Sink, approach, frame_of, noop
 
-TRIAL_COLUMNS = ("trial", "time_s", "dwell_s", "age_s", "dwell_requested_s", "previous", "direction",
-                 "slide_m", "breakaway_force_N", "position_m")
+TRIAL_COLUMNS = ("trial", "time_s", "dwell_s", "age_s", "dwell_requested_s", "previous",
+                 "direction", "slide_m", "slide_force_N", "slide_attempts", "breakaway_force_N",
+                 "position_m")
 STOP_WINDOW_S = 0.01       # the reading's change over this window tells sliding from rest
 MAX_COASTS = 20            # a slide that has not stopped after this many coast windows: error
+SLIDE_ATTEMPTS, SLIDE_RAISE = 4, 1.25    # a slide the aged contact holds: again, 25 % stronger
 
 
 def plan_breakaway(spec: BreakawaySpec, profile: StageProfile) -> dict:
@@ -121,6 +123,22 @@ def slip_onset(samples: dict, tol_m: float) -> tuple[float, float] | None:
     return float(t[k]), float(np.asarray(samples["force_N"], float)[k])
 
 
+def _slide(stage: Stage, force_N: float, width_s: float, coast_s: float, tol_m: float,
+           i: int) -> tuple[list, float | None]:
+    """A slide pulse and the coast after it, until the readings show the stop (None: the stage
+    did not move)."""
+    ops = [stage.pulse(force_N, width_s, None)]
+    for _ in range(MAX_COASTS):
+        ops.append(stage.hold_force(0.0, coast_s, record_dt_s=1e-3))
+        t = np.concatenate([o.samples["time_s"] for o in ops])
+        x = np.concatenate([o.samples["position_m"] for o in ops])
+        t_stop = stop_time(t, x, tol_m)
+        if t_stop is None or t_stop < t[-1] - STOP_WINDOW_S:
+            return ops, t_stop
+    raise BackendError(f"trial {i}: the slide had not stopped after {MAX_COASTS} coasts "
+                       f"of {coast_s:g} s")
+
+
 def run_breakaway(spec: BreakawaySpec, profile: StageProfile, plan: dict, sink: Sink = noop,
                   progress: Progress = noop, stage: Stage | None = None) -> dict:
     stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["centre_m"])
@@ -141,6 +159,7 @@ def run_breakaway(spec: BreakawaySpec, profile: StageProfile, plan: dict, sink: 
     frag = fit.fragment()
     return {"augmented_profile": augmented_profile(profile, frag) if "effects" in frag else None,"stage": profile.name, "trials": len(rows), "law": res["law"],
             "broke_away": int(sum(np.isfinite(r["breakaway_force_N"]) for r in rows)),
+            "slides_raised": int(sum(r["slide_attempts"] > 1 for r in rows)),
             "ramp_rate_N_per_s": spec.ramp_rate, "fit": res,
             "profile_fragment": frag,
             "profile_static_friction_N": profile.friction.static,
@@ -152,23 +171,18 @@ def _trial(stage: Stage, spec, plan, i: int, tr: dict, sink: Sink) -> dict:
     slide_dir = s if tr["previous"] == "same" else -s
     tol = plan["motion_tol_m"]
     x_before = stage.read_position()
-    ops = [stage.pulse(slide_dir * plan["slide_amplitude_N"], plan["slide_width_s"], None)]
-    t_stop = None
-    for _ in range(MAX_COASTS):
-        ops.append(stage.hold_force(0.0, spec.coast, record_dt_s=1e-3))
-        t = np.concatenate([o.samples["time_s"] for o in ops])
-        x = np.concatenate([o.samples["position_m"] for o in ops])
-        t_stop = stop_time(t, x, tol)
-        if t_stop is None or t_stop < t[-1] - STOP_WINDOW_S:
+    force = plan["slide_amplitude_N"]
+    for attempt in range(SLIDE_ATTEMPTS):
+        ops, t_stop = _slide(stage, slide_dir * force, plan["slide_width_s"], spec.coast, tol, i)
+        for k, o in enumerate(ops):
+            sink(frame_of(o, phase="slide" if k == 0 else "coast", trial=i))
+        if t_stop is not None:
             break
+        # the aged contact held against the slide: a stronger one (within the ramp's limit)
+        force = min(force * SLIDE_RAISE, plan["ramp_max_force_N"])
     else:
-        raise BackendError(f"trial {i}: the slide had not stopped after {MAX_COASTS} coasts "
-                           f"of {spec.coast:g} s")
-    for k, o in enumerate(ops):
-        sink(frame_of(o, phase="slide" if k == 0 else "coast", trial=i))
-    if t_stop is None:                       # the slide did not move the stage
-        t_stop = float(ops[0].samples["time_s"][-1]) if len(ops[0].samples["time_s"]) \
-            else stage.now()
+        raise BackendError(f"trial {i}: {SLIDE_ATTEMPTS} slides up to {force:.4g} N did not "
+                           "move the stage; raise slide_amplitude")
     wait = tr["dwell_requested_s"] - (stage.now() - t_stop)
     if wait > 1e-9:
         sink(frame_of(stage.hold_force(0.0, wait, record_dt_s=0.05), phase="dwell", trial=i))
@@ -181,6 +195,7 @@ def _trial(stage: Stage, spec, plan, i: int, tr: dict, sink: Sink) -> dict:
         else None
     t_b, f = onset if onset else (float("nan"), None)
     return {"trial": i, "time_s": t0, "dwell_s": t0 - t_stop, "age_s": t_b - t_stop,
+            "slide_force_N": force, "slide_attempts": attempt + 1,
             "dwell_requested_s": tr["dwell_requested_s"], "previous": tr["previous"],
             "direction": s, "slide_m": x_slid - x_before,
             "breakaway_force_N": abs(float(f)) if f is not None else float("nan"),

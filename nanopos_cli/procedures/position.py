@@ -58,6 +58,7 @@ class PositionPlan:
 
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
+AGED_MARGIN = 1.1       # a pulse's amplitude over a declared dwell stiction's aged friction
 REST_OBSERVE_WINDOWS = 4   # predict rule: at most this many settle windows, then the window rule
 
 
@@ -105,10 +106,13 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     ctrl = controller or spec.controller
     a = spec.adaptive
     here = local_model(profile, spec.target)
-    # a pulse follows a rest of about the settle window: a declared dwell stiction has raised
-    # the static friction by then ("k Fs" amplitudes are of that)
+    # a pulse follows a rest of up to about the settle window: where a declared dwell
+    # stiction has raised the static friction above the pulse by then, the pulse is raised to
+    # AGED_MARGIN times it (a larger pulse than needed costs resolution, so only then)
     static = here.static_after(resolved(spec.settle_window, "time", profile, "settle_window"))
-    amp = force_value(a.amplitude, profile, "adaptive.amplitude", static)
+    amp = force_value(a.amplitude, profile, "adaptive.amplitude", here.static_N)
+    if static > here.static_N:
+        amp = max(amp, AGED_MARGIN * static)
     lim.check_force(amp, "pulse amplitude")
     lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
     lim.check_force(p_force, "p_control.max_force")

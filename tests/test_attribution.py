@@ -3,6 +3,7 @@ motion's variables, the data-driven friction map, and `structured` that holds un
 noise.  Test worlds: random smooth friction along the travel (a few Gaussian bumps of random
 place, width and height: no period, so no named candidate has its form), and clean records
 with AR(1) force noise (drive current ripple correlated over a few samples)."""
+import functools
 import json
 
 import numpy as np
@@ -44,6 +45,14 @@ def _fit(log, noise_N=0.0, seed=0):
     return Diagnosis().fit(np.asarray(log["time_s"]), np.asarray(log["position_m"]), f).report()
 
 
+@functools.lru_cache(maxsize=None)
+def _floor(seed: int) -> float:
+    """The clean EMPS-like record's held-out RMS after diagnosis for a seed (the same noise as
+    a test world of that seed): computed once per process for the tests that compare with it."""
+    base = load_profile("emps-like").model
+    return _fit(record_motion(base, emps_reference(), seed=seed))["heldout_rms_after"]
+
+
 def test_hat_basis_interpolates_linearly():
     knots = np.array([0.0, 1.0, 3.0])
     x = np.array([-1.0, 0.0, 0.5, 1.0, 2.0, 3.0, 4.0])
@@ -59,7 +68,7 @@ def test_an_unnamed_friction_along_the_travel_is_attributed_and_mapped(seed):
         {"friction_map": smooth_map(seed, -0.01, 0.3)})})
     ref = emps_reference()
     s = _fit(record_motion(world, ref, seed=seed))
-    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]   # same noise, no map
+    floor = _floor(seed)                                     # same noise, no map
     assert s["attribution"][0]["variables"] == ["position", "direction"]
     assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
     names = [e["name"] for e in s["effects"]]
@@ -91,7 +100,7 @@ def test_an_unnamed_conservative_force_is_attributed_and_mapped(seed):
         {"force_map": fmap})})
     ref = emps_reference()
     s = _fit(record_motion(world, ref, seed=seed))
-    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]
+    floor = _floor(seed)
     assert s["attribution"][0]["variables"] == ["position"]     # not with the direction
     assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
     assert [e["name"] for e in s["effects"]] == ["force_map"]   # and no named candidate
@@ -170,7 +179,7 @@ def test_friction_that_changes_with_time_is_attributed_and_fitted(seed):
     world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
         {"friction_drift": smooth_drift(seed, t_end)})})
     s = _fit(record_motion(world, ref, seed=seed))
-    floor = _fit(record_motion(base, ref, seed=seed))["heldout_rms_after"]
+    floor = _floor(seed)
     # the EMPS excitation's directions alternate within seconds and its speed plateaus come in
     # time order: a slow friction change is largely a function of time alone, and partly of
     # speed, for the attribution; time leads it

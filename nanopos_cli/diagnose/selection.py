@@ -63,6 +63,18 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     cur_cv, cur_bic = cv_rms(X0, y, folds), bic(float(r0 @ r0), len(y), X0.shape[1])
     resid, rejected = r0, None
     remaining = list(library)
+    # a basis-size candidate's columns depend on the data and the size only: built and
+    # filtered once, not again in every round (they are the costly ones: up to 48 columns)
+    made: dict = {}
+
+    def columns(cand, shape):
+        if not getattr(cand, "shape_by_cv", False):
+            return cand.columns(data, shape)
+        key = (id(cand), shape)
+        if key not in made:
+            made[key] = cand.columns(data, shape)
+        return made[key]
+
     while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
         # each candidate's shape by the training fit (RSS), then all scored held out
         scored = []
@@ -70,7 +82,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             best = None
             by_cv = getattr(cand, "shape_by_cv", False)    # a basis size: held out, not RSS
             for shape in cand.shapes(data, resid, hints):
-                Xc = np.column_stack([X, cand.columns(data, shape)])
+                Xc = np.column_stack([X, columns(cand, shape)])
                 rss = float(np.sum((y - Xc @ lstsq(Xc, y)) ** 2))
                 crit = cv_rms(Xc, y, folds) if by_cv else rss
                 if best is None or crit < best[0]:
@@ -79,7 +91,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
                 continue
             _crit, shape, Xc, rss = best
             if by_cv:                      # columns of the chosen size, last computed
-                Xc = np.column_stack([X, cand.columns(data, shape)])
+                Xc = np.column_stack([X, columns(cand, shape)])
             if shape is not None and cand.refine_span > 1:
                 rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
             scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))

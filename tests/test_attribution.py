@@ -13,8 +13,8 @@ import pytest
 from clirun import nanopos
 from nanopos_cli.config.loading import load_profile
 from nanopos_cli.config.profile import UndeclaredSpec
-from nanopos_cli.diagnose.attribution import hats
 from nanopos_cli.diagnose.core import Diagnosis
+from nanopos_cli.physics.interpolation import hats
 from nanopos_cli.procedures.track import emps_reference, record_motion
 
 pytestmark = pytest.mark.slow

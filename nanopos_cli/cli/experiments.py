@@ -1,5 +1,6 @@
-"""The experiment commands: pulse, position, sweep, identify, presliding, track, breakaway.  Each parses
-its options, plans (refused before anything moves or is written), runs one procedure, shows."""
+"""The experiment commands: pulse, position, sweep, identify, presliding, track, breakaway.
+Each parses its options, plans (refused before anything moves or is written), runs one
+procedure, shows."""
 
 from __future__ import annotations
 
@@ -141,8 +142,7 @@ def widths_option(text: str | None) -> dict | None:
     if text is None:
         return None
     if ":" not in text:
-        return {"values": [o.quantity(v.strip(), "time", "--widths") for v in text.split(",")
-                           if v.strip()]}
+        return {"values": o.quantities(text, "time", "--widths")}
     parts = text.split(":")
     if len(parts) not in (3, 4):
         raise SpecError("give FROM:TO:COUNT[:log|linear], e.g. 1ms:1000ms:50", field="--widths")
@@ -332,10 +332,8 @@ def breakaway(dwells: Optional[str] = typer.Option(None, help='Dwells, e.g. "0.5
               dry_run: o.DryRun = False, json_out: o.Json = False):
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.procedures.breakaway import plan_breakaway, run_breakaway
-    listed = None if dwells is None else [o.quantity(v.strip(), "time", "--dwells")
-                                          for v in dwells.split(",") if v.strip()]
     prep = o.prepare("breakaway", spec_path, stage, seed, backend, out, plot,
-                     dwells=(listed, "--dwells"),
+                     dwells=(o.quantities(dwells, "time", "--dwells"), "--dwells"),
                      repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"),
                      ramp_rate=(o.quantity(ramp_rate, "force_rate", "--ramp-rate"), "--ramp-rate"))
     spec, profile = prep.spec, prep.profile

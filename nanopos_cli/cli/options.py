@@ -52,6 +52,13 @@ def quantity(value: str | None, dimension: str, option: str) -> float | None:
         raise SpecError(str(exc), field=option) from None
 
 
+def quantities(text: str | None, dimension: str, option: str) -> list[float] | None:
+    """A comma-separated list of quantities in SI ("5ms,10ms" -> [0.005, 0.01]), or None."""
+    if text is None:
+        return None
+    return [quantity(v.strip(), dimension, option) for v in text.split(",") if v.strip()]
+
+
 def at_least(value: int | None, minimum: int, option: str) -> int | None:
     if value is not None and value < minimum:
         raise SpecError(f"must be at least {minimum}", field=option)

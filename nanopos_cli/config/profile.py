@@ -87,11 +87,15 @@ class PositionPeriodicSpec(Closed):
     phase: float = 0.0
 
 
-def _check_knots(knots: list, factors: list, name: str) -> None:
-    if len(knots) != len(factors):
-        raise ValueError(f"{name} and factors must have the same length")
+def _check_knots(knots: list, values: list, name: str, values_name: str = "factors") -> None:
+    """A knotted function's knots increase and carry one value each."""
+    if len(knots) != len(values):
+        raise ValueError(f"{name} and {values_name} must have the same length")
     if any(b <= a for a, b in zip(knots, knots[1:])):
         raise ValueError(f"{name} must increase")
+
+
+def _check_factors(factors: list) -> None:
     if any(not (0 < f < 10) for f in factors):
         raise ValueError("factors must be between 0 and 10")
 
@@ -105,6 +109,7 @@ class FrictionMapSpec(Closed):
     @model_validator(mode="after")
     def _knots(self):
         _check_knots(self.positions, self.factors, "positions")
+        _check_factors(self.factors)
         return self
 
 
@@ -118,6 +123,7 @@ class FrictionDriftSpec(Closed):
     @model_validator(mode="after")
     def _knots(self):
         _check_knots(self.times, self.factors, "times")
+        _check_factors(self.factors)
         return self
 
 
@@ -130,10 +136,7 @@ class ForceMapSpec(Closed):
 
     @model_validator(mode="after")
     def _knots(self):
-        if len(self.positions) != len(self.forces):
-            raise ValueError("positions and forces must have the same length")
-        if any(b <= a for a, b in zip(self.positions, self.positions[1:])):
-            raise ValueError("positions must increase")
+        _check_knots(self.positions, self.forces, "positions", "forces")
         return self
 
 

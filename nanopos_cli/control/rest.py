@@ -172,12 +172,13 @@ def history_spread(model: RestModel, force_N: float, widths_s) -> float:
     largest range of the amplitudes from three histories (virgin, fully slipped with the
     pulse, against it), as a fraction of the largest amplitude (0 without pre-sliding).
     Cached per model and widths (a Monte Carlo plans the same run many times)."""
-    key = (model.params, model.at_m, model.bias_N, model.horizon_s, float(f"{abs(force_N):.4g}"),
-           tuple(float(f"{w:.4g}") for w in widths_s))
+    force = float(f"{abs(force_N):.4g}")
+    widths = tuple(float(f"{w:.4g}") for w in widths_s)
+    key = (model.params, model.at_m, model.bias_N, model.horizon_s, force, widths)
     if key not in _SPREADS:
         if len(_SPREADS) > 64:
             _SPREADS.clear()
-        _SPREADS[key] = model._spread(key[4], key[5])
+        _SPREADS[key] = model._spread(force, widths)
     return _SPREADS[key]
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.diagnose.selection import fold_blocks
+from nanopos_cli.physics.interpolation import hats
 
 TERMS = (("position", "direction"), ("position",), ("speed", "direction"), ("speed",),
          ("time", "direction"), ("time",), ("dwell", "direction"), ("acceleration",))
@@ -38,20 +39,6 @@ TERM_KNOTS = {"acceleration": (2,)}
 MIN_FRACTION = 0.02      # a term explains at least this much, held out, in every fold ...
 MIN_FOLDS = 5            # ... (of 5) to count as structure,
 FLOOR_FRACTION = 0.01    # and at least this fraction of the Coulomb friction in RMS
-
-
-def hats(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
-    """Piecewise-linear hat functions on ``knots`` (sorted): a smooth-enough basis whose
-    columns are local, so a function along the travel is fitted where the data are."""
-    x = np.clip(np.asarray(x, float), knots[0], knots[-1])
-    out = np.zeros((len(x), len(knots)))
-    j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
-    lo, hi = knots[j], knots[j + 1]
-    w = np.where(hi > lo, (x - lo) / np.where(hi > lo, hi - lo, 1.0), 0.0)
-    rows = np.arange(len(x))
-    out[rows, j] = 1 - w
-    out[rows, j + 1] += w
-    return out
 
 
 def dwell_full(t: np.ndarray, sgn: np.ndarray) -> np.ndarray:

@@ -70,6 +70,19 @@ MIN_CYCLES = 5      # a named ripple needs this many periods over the record bes
 SMOOTH_PARTNER = {"position_periodic": "friction_map", "cogging": "force_map"}
 DATA_DRIVEN = ("friction_map", "friction_drift", "force_map")
 
+POSITION_NAMED = ("position_periodic", "cogging", "position_linear")
+
+
+def _may_go(name: str, chosen: set) -> bool:
+    """Whether backward elimination beside the data-driven effects in ``chosen`` may drop
+    effect ``name`` (the rule is in Diagnosis._data_driven)."""
+    if name in DATA_DRIVEN:
+        return True
+    if "friction_drift" in chosen:
+        return not (name in POSITION_NAMED and "friction_map" in chosen)
+    return name == "position_linear" and "force_map" in chosen
+
+
 # what each effect is a function of (the attribution's variable names)
 EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
                     "position_linear": ["position"], "friction_map": ["position", "direction"],
@@ -183,7 +196,6 @@ class Diagnosis:
         if not extra:
             return X, chosen, cur_cv, note
         chosen = chosen + extra
-        position_named = ("position_periodic", "cogging", "position_linear")
         # a friction ripple (or a cogging) of fewer than MIN_CYCLES periods over the record is
         # a smooth friction (force) along the travel too, which the friction (force) map
         # describes without a period: it is dropped when the map alone does as well held out
@@ -200,7 +212,7 @@ class Diagnosis:
                     chosen, cv2 = rest, cv_r
                     break
         # a named form of the same variable is preferred when it does as well held out
-        families = {"friction_map": position_named, "friction_drift": ("time_drift",),
+        families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
                     "force_map": ("cogging", "position_linear")}
         for data_driven, family in families.items():
             named = [c for c in chosen if c[0].name != data_driven]
@@ -218,20 +230,10 @@ class Diagnosis:
         # form is preferred, above); beside a position map alone, a data-driven effect or a
         # spring (which a force map describes too), not a speed effect (a record visits each
         # position at several speeds, so no position function stands in for one)
-        names = {c[0].name for c in chosen}
-        kept = set(position_named) if "friction_map" in names else set()
-
-        def may_go(name: str) -> bool:
-            if name in DATA_DRIVEN:
-                return True
-            if "friction_drift" in names:
-                return name not in kept
-            return name == "position_linear" and "force_map" in names
-
         while any(c[0].name in DATA_DRIVEN for c in chosen) and len(chosen) > 1:
             names = {c[0].name for c in chosen}
             trials = [(cv_rms(self._stack(s, Xb, chosen[:i] + chosen[i + 1:]), y, self.folds), i)
-                      for i in range(len(chosen)) if may_go(chosen[i][0].name)]
+                      for i in range(len(chosen)) if _may_go(chosen[i][0].name, names)]
             if not trials:
                 break
             cv_r, i = min(trials)

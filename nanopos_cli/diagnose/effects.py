@@ -299,7 +299,7 @@ class FrictionMap(Candidate):
         return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
 
     def columns(self, s, k):
-        from nanopos_cli.diagnose.attribution import hats
+        from nanopos_cli.physics.interpolation import hats
         knots = self.knots(s, k)
         h = hats(self.variable(s), knots)
         self._means[int(k)] = h[s.idx].mean(axis=0)
@@ -366,7 +366,7 @@ class ForceMap(FrictionMap):
     KNOTS = (4, 6, 12, 24, 48)
 
     def columns(self, s, k):
-        from nanopos_cli.diagnose.attribution import hats
+        from nanopos_cli.physics.interpolation import hats
         knots = self.knots(s, k)
         self._positions[int(k)] = knots
         # knot 0 is the base model's offset: the others are relative to it

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.errors import DataError
+from nanopos_cli.physics.interpolation import hats
 
 LAWS = ("saturating", "log")
 DRIFT_KNOTS = (2, 3, 5)      # the drift: linear between knots over the experiment
@@ -43,12 +44,6 @@ def law_column(law: str, dwell_s: np.ndarray, tau_s: float) -> np.ndarray:
     if law == "log":
         return np.log10(1.0 + d / tau_s)
     raise ValueError(f"unknown dwell law {law!r}")
-
-
-def _hats(u: np.ndarray, k: int) -> np.ndarray:
-    """Piecewise-linear hat functions on k equally spaced knots of u in [0, 1]."""
-    knots = np.linspace(0.0, 1.0, k)
-    return np.clip(1.0 - np.abs(u[:, None] - knots[None, :]) * (k - 1), 0.0, None)
 
 
 def _lstsq(X, y):
@@ -162,7 +157,8 @@ class BreakawayFit:
         span = float(np.ptp(t))
         if span > 0 and len(t) >= 12:
             u = (t - t.min()) / span
-            for j, c in enumerate(_hats(u, knots)[:, 1:].T):     # the first is the intercepts'
+            # the first hat is in the intercepts; the others centred
+            for j, c in enumerate(hats(u, np.linspace(0.0, 1.0, knots))[:, 1:].T):
                 cols.append(c - float(c.mean()))
                 names.append(f"drift_{j}_N")
         return np.column_stack(cols), names

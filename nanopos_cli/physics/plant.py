@@ -81,6 +81,7 @@ class PlantParams:
         return (self.presliding is None and self.macro_scatter == 0 and e.position_periodic is None
                 and e.friction_map is None and e.friction_drift is None
                 and e.cogging is None and e.preload_spring is None and e.stribeck_rise is None
+                and e.force_map is None
                 and self.friction.stribeck_velocity_m_per_s is None)
 
 
@@ -236,16 +237,19 @@ class Plant:
             return dt
         # SLIP
         s = self.direction
-        level = p.friction.sliding_level(self.v) * self.friction_factor(self.x, self.t)
-        if p.effects.stribeck_rise is not None:
-            level += p.effects.stribeck_rise.level(self.v)
-        A = drive - s * level - Q
+        A = self._slip_force(force_N, self.x, self.v, self.t) - Q
         K = self._tangent(s)
         dt = dt_max
         if not p.smooth:
             dt = min(dt, self._slip_dt)
             if abs(self.v) > 0:
                 dt = min(dt, max(p.max_slip_travel_m / abs(self.v), 2e-4))
+            # forces that change along the step are taken at its midpoint (predicted from the
+            # start): held at the start, a position function lags half a step, which shows as
+            # a ripple in quadrature, proportional to the speed
+            a0 = (A - (c + cs) * self.v) / M
+            A = self._slip_force(force_N, self.x + 0.5 * dt * self.v + 0.125 * a0 * dt * dt,
+                                 self.v + 0.5 * a0 * dt, self.t + 0.5 * dt) - Q
         x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
         if v1 * s <= 0.0:
             # the stage stops inside this step: find the instant v = 0
@@ -263,6 +267,15 @@ class Plant:
             return t0
         self._commit(x1, v1, dt)
         return dt
+
+    def _slip_force(self, force_N: float, x: float, v: float, t: float) -> float:
+        """The drive, the external forces and the sliding friction against the direction of
+        slip, at (x, v, t)."""
+        e = self.p.effects
+        level = self.p.friction.sliding_level(v) * self.friction_factor(x, t)
+        if e.stribeck_rise is not None:
+            level += e.stribeck_rise.level(v)
+        return force_N + self.external_force(x) - self.direction * level
 
     def _stop_time(self, A, K, c, M, dt) -> float:
         if K <= 1e-9 * (c * c / M + 1.0) and c > 0:

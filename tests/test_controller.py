@@ -121,15 +121,16 @@ def test_undeclared_friction_above_the_amplitude_is_escalated_through():
 
 
 def test_a_confirmation_window_keeps_the_result_after_the_hold():
-    """The window rule (rest: window), paper stage, 10 um, seed 1120: at the stop 5.8 nm, after 60 s with no drive 12.8 nm
-    (the contact went on springing back).  With one more rest window and reading before the
+    """The window rule (rest: window), paper stage, 10 um, seed 1211: at the stop 6.1 nm, after
+    60 s with no drive 13.2 nm (the contact went on springing back; 10 of seeds 1000-1299 are
+    such, found by search).  With one more rest window and reading before the
     stop is final (confirm_windows: 1) the run goes on and stays within 10 nm."""
     from nanopos_cli.config.loading import load_profile, load_spec
     prof = load_profile("paper").model
     spec = load_spec(None, "position").model.model_copy(update={"rest": "window"})
-    plain = position_once(spec, prof, 1120)
+    plain = position_once(spec, prof, 1211)
     assert abs(plain["final_error_true_m"]) <= 10e-9 < abs(plain["held_error_true_m"])
-    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1120)
+    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1211)
     assert sure["stop_reason"] == "within_tolerance"
     assert abs(sure["held_error_true_m"]) <= 10e-9
     assert sure["settle_time_s"] > plain["settle_time_s"]

@@ -193,8 +193,10 @@ def test_lost_garbled_and_late_replies_change_nothing(fault, tmp_path):
     faults = {"drop": Faults(drop=0.2, seed=1), "corrupt": Faults(corrupt=0.2, seed=2),
               "delay": Faults(delay_s=0.02)}[fault]
     with emulator(faults=faults) as (address, device):
-        wire = _run("position", "--target", "10um", "--backend", address,
-                    "--out", tmp_path / "wire")
+        # a lost reply costs the reply timeout: 200 ms here instead of 0.5 s (the tries of a
+        # request still cover 2 s, so a busy machine's stalls are ridden out)
+        wire = _run("position", "--target", "10um", "--backend",
+                    address + "?reply_timeout=200ms", "--out", tmp_path / "wire")
         pulses_run = device.executed["pulse"]
     local = _run("position", "--target", "10um", "--out", tmp_path / "local")
     assert _strip(wire) == _strip(local)
@@ -371,3 +373,17 @@ def test_damped_p_move_over_the_wire_equals_in_process():
                        atol=1e-12)
     assert wire.end_position_m == pytest.approx(local.end_position_m, abs=1e-12)
     assert np.max(local.samples["position_m"]) < np.max(plain.samples["position_m"]) - 20e-6
+
+
+def test_the_reply_timeout_is_read_from_the_address():
+    from nanopos_cli.backends.serial_stage import QUERY_TIMEOUT_S, split_address
+    from nanopos_cli.errors import SpecError
+    assert split_address("/dev/ttyUSB0") == ("/dev/ttyUSB0", QUERY_TIMEOUT_S)
+    assert split_address("/dev/pts/3?reply_timeout=200ms") == ("/dev/pts/3", 0.2)
+    # pyserial's own options stay in the address
+    assert split_address("spy:///dev/pts/3?file=t.txt&reply_timeout=1 s") == (
+        "spy:///dev/pts/3?file=t.txt", 1.0)
+    for bad in ("/dev/x?reply_timeout=5mm", "/dev/x?reply_timeout=0s",
+                "/dev/x?reply_timeout=1min"):
+        with pytest.raises(SpecError, match="reply_timeout"):
+            split_address(bad)

@@ -10,7 +10,7 @@ import numpy as np
 
 from nanopos_cli.backends.base import LoadRig
 from nanopos_cli.backends.protocol import number, to_float
-from nanopos_cli.backends.serial_stage import Link, checked, open_port
+from nanopos_cli.backends.serial_stage import checked, open_link
 from nanopos_cli.errors import LimitError
 
 LOAD_TIMEOUT_FACTOR = 1.5
@@ -19,7 +19,7 @@ LOAD_TIMEOUT_FACTOR = 1.5
 class SerialLoadRig(LoadRig):
     def __init__(self, url: str, seed: int = 0, port=None):
         self.url = url
-        self.link = Link(port if port is not None else open_port(url), url)
+        self.link = open_link(url, port)
         try:
             ident = checked(self.link.transact("id"), "id")
             self.simulated = ident.get("simulated") == "1"

@@ -8,6 +8,11 @@ a second time, so a retry never moves the stage twice.  Operations are accepted 
 polled until the device is idle; the polls are the heartbeat the device's watchdog waits for.
 Reads use finite timeouts in a loop, so Ctrl-C gets through: the first stops the stage (and
 confirms the stop) before the interrupt goes on.
+
+The wait for a reply (0.5 s) is the address's ``reply_timeout`` when it has one, with units
+(``/dev/ttyUSB0?reply_timeout=200ms``; stripped before pyserial sees the address): a lost reply
+costs that long.  The tries of one request then cover at least 2 s, and the acceptance of an
+operation at least 5.5 s, whatever the timeout.
 """
 
 from __future__ import annotations
@@ -21,7 +26,15 @@ import numpy as np
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.backends.protocol import Reply, Request, number, parse_reply, split_lines, to_float
 from nanopos_cli.config.limits import Limits
-from nanopos_cli.errors import BackendError, LimitError, ProtocolError, StageFault
+from nanopos_cli.errors import (
+    BackendError,
+    LimitError,
+    ProtocolError,
+    SpecError,
+    StageFault,
+    UnitError,
+)
+from nanopos_cli.units import parse
 
 BAUDRATE = 115200
 QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when accepted)
@@ -33,6 +46,40 @@ OP_ACCEPT_RETRIES = 10      # the reply that accepts an operation: 5.5 s in all 
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 CHUNK_ROWS = 40              # sample rows per readback request
+
+
+REPLY_TIMEOUT_KEY = "reply_timeout"
+MIN_RETRY_SPAN_S = 2.0        # the tries of one request cover at least this long
+MIN_ACCEPT_SPAN_S = 5.5       # ... and of an operation's acceptance
+
+
+def split_address(url: str) -> tuple[str, float]:
+    """(the address pyserial opens, the reply timeout in s): ``reply_timeout=...`` is taken
+    out of the address's query, the rest of it is left for pyserial."""
+    base, sep, query = url.partition("?")
+    if not sep:
+        return url, QUERY_TIMEOUT_S
+    timeout, rest = QUERY_TIMEOUT_S, []
+    for part in query.split("&"):
+        key, _eq, value = part.partition("=")
+        if key != REPLY_TIMEOUT_KEY:
+            rest.append(part)
+            continue
+        try:
+            timeout = parse(value, "time")
+        except UnitError as exc:
+            raise SpecError(f"{url}: {REPLY_TIMEOUT_KEY}={value!r} is not a time "
+                            f"(e.g. 200ms)", field="backend") from exc
+        if not 0 < timeout <= 10.0:
+            raise SpecError(f"{url}: {REPLY_TIMEOUT_KEY} must be above 0 and at most 10 s",
+                            field="backend")
+    return (base + "?" + "&".join(rest) if rest else base), timeout
+
+
+def open_link(url: str, port=None) -> "Link":
+    """The link to the device at ``url`` (its reply timeout from the address)."""
+    address, timeout = split_address(url)
+    return Link(port if port is not None else open_port(address), url, timeout_s=timeout)
 
 
 def open_port(url: str, timeout_s: float = 0.05):
@@ -52,7 +99,10 @@ class Link:
 
     def __init__(self, port, url: str, timeout_s: float = QUERY_TIMEOUT_S,
                  retries: int = RETRIES):
-        self.port, self.url, self.timeout_s, self.retries = port, url, timeout_s, retries
+        self.port, self.url, self.timeout_s = port, url, timeout_s
+        self.retries = max(retries, math.ceil(MIN_RETRY_SPAN_S / timeout_s) - 1)
+        self.accept_retries = max(OP_ACCEPT_RETRIES,
+                                  math.ceil(MIN_ACCEPT_SPAN_S / timeout_s) - 1)
         self._id = -1
         self._buf = b""
         self._lines: list[bytes] = []
@@ -135,7 +185,7 @@ class SerialStage(Stage):
     def __init__(self, url: str, limits: Limits, resolution_m: float, port=None,
                  poll_s: float = POLL_S):
         self.url, self.limits, self.resolution_m, self.poll_s = url, limits, resolution_m, poll_s
-        self.link = Link(port if port is not None else open_port(url), url)
+        self.link = open_link(url, port)
         try:
             ident = checked(self.link.transact("id"), "id")
             self._identity = {"backend": "serial", "url": url, **ident.values}
@@ -228,7 +278,7 @@ class SerialStage(Stage):
         """Start an operation, poll until it ends (Ctrl-C: stop, confirm, re-raise), read its
         result and capture back."""
         rep = checked(self.link.transact(command, *(number(a) for a in args),
-                                         retries=OP_ACCEPT_RETRIES), command)
+                                         retries=self.link.accept_retries), command)
         allowed = bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
         deadline = time.monotonic() + allowed
         try:

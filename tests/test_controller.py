@@ -60,6 +60,30 @@ def test_spring_back_pulse_grows_width():
     assert c2.width_s > c1.width_s
 
 
+def test_a_pulse_against_the_previous_one_learns_its_own_b():
+    """Where a pulse reverses the previous one the contact it starts from is strained the
+    other way, and the same width moves the stage less (paper stage with a 55 N force at the
+    target: 22 nm for 16 ms after a reversal, 60 nm for 14 ms after a pulse the same way).
+    Such pulses have their own model: learning from them leaves the same-direction one."""
+    ctrl = AdaptivePulseWidth(b0=3e-4, amplitude_N=342.5)
+    up = ctrl.command(50e-9)
+    ctrl.update(up, 50e-9)
+    b_up = ctrl.b_estimate(1.0)
+    down = ctrl.command(-50e-9)            # against the last pulse: its own model, started
+    assert ctrl.b_estimate(-1.0) == pytest.approx(ctrl.b_[1.0])   # from the + one
+    ctrl.update(down, -10e-9)             # it moved a fifth of what was asked
+    assert ctrl.b_[-2.0] < 0.5 * ctrl.b_[1.0]
+    b_reversal = ctrl.b_[-2.0]
+    again = ctrl.command(-40e-9)          # the same way as the last: the other model
+    ctrl.update(again, -80e-9)            # (it moved twice what was asked)
+    assert ctrl.b_[-2.0] == b_reversal    # untouched by a pulse the same way
+    assert ctrl.b_[-1.0] > ctrl.b_[-2.0]
+    assert ctrl.b_[1.0] == pytest.approx(b_up)
+    # off: one model per direction, as before
+    one = AdaptivePulseWidth(b0=3e-4, amplitude_N=342.5, after_reversal=False)
+    assert set(one.b_) == {1.0, -1.0}
+
+
 @pytest.mark.parametrize("target", [10e-6, 1e-3])
 def test_adaptive_reaches_tolerance_on_paper_stage(paper, target):
     r = position_once(PositionSpec(target=target), paper, seed=2)

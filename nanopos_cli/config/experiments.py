@@ -59,6 +59,8 @@ class AdaptiveSpec(Closed):
     b0: Annotated[float, quantity("acceleration")] | None = Field(default=None, gt=0)
     b_floor_fraction: float = Field(default=0.02, gt=0, lt=1)
     per_direction: bool = True
+    # a b of its own for a pulse against the last one; auto: with the predict rest rule
+    after_reversal: bool | Literal["auto"] = "auto"
     forgetting: float = Field(default=0.8, gt=0, le=1)
     dead_zone: RelLength = "0.5 resolution"   # moves smaller than this do not adapt b
     min_width: RelTime = "auto"     # auto: eq. (2)'s width for 0.12 sensor step (2 ms, paper)

@@ -54,6 +54,7 @@ class AdaptivePulseWidth:
     forgetting: float = 0.8
     dead_zone_m: float = 0.0
     per_direction: bool = True
+    after_reversal: bool = True
     adapt: bool = True
     exponent_prior_sd: float = 0.7
     t_ref_s: float = 0.02
@@ -64,29 +65,43 @@ class AdaptivePulseWidth:
 
     def __post_init__(self) -> None:
         keys = (1.0, -1.0) if self.per_direction else (0.0,)
+        if self.per_direction and self.after_reversal:
+            keys = (1.0, -1.0, 2.0, -2.0)
         for k in keys:
             self.theta_[k] = np.array([math.log(self.b0 * self.t_ref_s ** 2), 2.0])
             self.P_[k] = self._P0()
         self._used: set = set()
         self._amplitude0 = self.amplitude_N
+        self._last_direction = 0.0
 
     def _P0(self) -> np.ndarray:
         # ln b' prior sd 3 (a factor 20: a preset is a guess), p prior sd exponent_prior_sd
         return np.diag([9.0, self.exponent_prior_sd ** 2])
 
-    def _key(self, direction: float) -> float:
-        return direction if self.per_direction else 0.0
+    def _key(self, direction: float, last: float | None = None) -> float:
+        """The model a pulse in ``direction`` uses: one per direction, and with
+        ``after_reversal`` one more for a pulse against the previous one (keys +-2): the
+        contact it starts from is strained the other way and takes more of the pulse."""
+        if not self.per_direction:
+            return 0.0
+        last = self._last_direction if last is None else last
+        if self.after_reversal and last * direction < 0:
+            return 2.0 * direction
+        return direction
 
     @property
     def b_(self) -> dict:
-        """Quadratic-equivalent b at t_ref for each direction key, m/s^2 (for reports)."""
-        return {k: self.b_estimate(k if k else 1.0) for k in self.theta_}
+        """Quadratic-equivalent b at t_ref for each key, m/s^2 (for reports)."""
+        return {k: self._b_of(k, self.t_ref_s) for k in self.theta_}
+
+    def _b_of(self, k: float, t: float) -> float:
+        lnb, p = self.theta_[k]
+        return math.exp(lnb + p * math.log(t / self.t_ref_s)) / t ** 2
 
     def b_estimate(self, direction: float, width_s: float | None = None) -> float:
-        """b of X = b t^2 that the model implies at ``width_s`` (default t_ref), m/s^2."""
-        lnb, p = self.theta_[self._key(direction)]
-        t = width_s or self.t_ref_s
-        return math.exp(lnb + p * math.log(t / self.t_ref_s)) / t ** 2
+        """b of X = b t^2 that the model implies at ``width_s`` (default t_ref) for the next
+        pulse in ``direction``, m/s^2."""
+        return self._b_of(self._key(direction), width_s or self.t_ref_s)
 
     def exponent(self, direction: float) -> float:
         return float(self.theta_[self._key(direction)][1])
@@ -119,7 +134,11 @@ class AdaptivePulseWidth:
         d = 1.0 if error_m >= 0 else -1.0
         k = self._key(d)
         if self.per_direction and k not in self._used and self._used:
-            other = self._key(-d)
+            # a key's first pulse starts from the same direction's other key, else from the
+            # other direction's (the same kind first)
+            twin = math.copysign(3.0 - abs(k), k) if self.after_reversal else None
+            order = [twin, -k, -twin if twin else None]
+            other = next((j for j in order if j in self._used), next(iter(self._used)))
             self.theta_[k] = self.theta_[other].copy()
             self.P_[k] = self.P_[other].copy()
         self._used.add(k)
@@ -132,10 +151,9 @@ class AdaptivePulseWidth:
         """Feed the measured displacement of the pulse; True when the model was adapted."""
         k = self._key(cmd.direction)
         moved = displacement_m * cmd.direction
-        expected = self.predict(cmd.direction, cmd.width_s)
+        expected = self._b_of(k, cmd.width_s) * cmd.width_s ** 2
         rec = {"width_s": cmd.width_s, "moved_m": moved, "expected_m": expected,
-               "b_before": self.b_estimate(cmd.direction, cmd.width_s),
-               "p_before": self.exponent(cmd.direction)}
+               "b_before": self._b_of(k, cmd.width_s), "p_before": float(self.theta_[k][1])}
         adapted = False
         sprang_back = moved < 0.25 * expected
         if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
@@ -159,7 +177,8 @@ class AdaptivePulseWidth:
             th[0] = max(th[0], floor)
             self.theta_[k], self.P_[k] = th, P
             adapted = True
-        rec["b_after"] = self.b_estimate(cmd.direction, cmd.width_s)
-        rec["p_after"] = self.exponent(cmd.direction)
+        rec["b_after"] = self._b_of(k, cmd.width_s)
+        rec["p_after"] = float(self.theta_[k][1])
         self.history_.append(rec)
+        self._last_direction = cmd.direction
         return adapted

@@ -59,6 +59,9 @@ class PositionPlan:
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
 AGED_MARGIN = 1.1       # a pulse's amplitude over a declared dwell stiction's aged friction
+# b_final's keys: per direction, and after a reversal (a pulse against the previous one)
+B_LABELS = {1.0: "+", -1.0: "-", 0.0: "shared", 2.0: "+ after reversal",
+            -2.0: "- after reversal"}
 REST_OBSERVE_WINDOWS = 4   # predict rule: at most this many settle windows, then the window rule
 
 
@@ -129,10 +132,12 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     q["rest_rule"], q["rest_history_spread"] = _rest_rule(spec.rest, rest_model, amp, q)
     settle = Settle(q["settle_window_s"], q["settle_tol_m"], 30.0)
     p_settle = Settle(q["p_settle_window_s"], q["p_settle_tol_m"], 30.0)
+    q["after_reversal"] = _after_reversal(a.after_reversal, q["rest_rule"])
     adaptive = AdaptivePulseWidth(
         b0=b0, amplitude_N=amp, min_width_s=q["min_width_s"], max_width_s=q["max_width_s"],
         b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,
         dead_zone_m=q["dead_zone_m"], per_direction=a.per_direction,
+        after_reversal=q["after_reversal"],
         adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
     pc = spec.p_control
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
@@ -282,10 +287,16 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             out["hold_s"] = plan.hold_s
         out["sensor_step_m"] = plan.sensor_step_m
     if plan.adaptive is not None:
-        out["b_final"] = {("+" if k > 0 else "-" if k < 0 else "shared"): v
-                          for k, v in plan.adaptive.b_.items()}
+        out["b_final"] = {B_LABELS[k]: v for k, v in plan.adaptive.b_.items()}
         out["b0"] = plan.adaptive.b0
     return out
+
+
+def _after_reversal(asked, rest_rule: str) -> bool:
+    """``after_reversal: auto`` -> on with the predict rule: its pulses start before the
+    spring-back of the last one has ended, so what a width does depends on whether it goes
+    the same way (measured in the README); a pulse after a rest window starts from rest."""
+    return rest_rule == "predict" if asked == "auto" else bool(asked)
 
 
 def _rest_rule(asked: str, model: RestModel, amplitude_N: float, q: dict) -> tuple[str, float]:

@@ -24,7 +24,10 @@ ln b, so the model still passes through the latest point); a pulse that moved (a
 backwards, because the contact only deformed and sprang back, counts as a quarter of the
 predicted move, so the width grows instead of repeating a useless pulse; moves within the dead
 zone are not used otherwise; P is bounded.  With per_direction, a direction's first pulse
-starts from the other direction's estimate.  With a frozen estimate, e_{k+1} = (1 - d/d_hat) e_k:
+starts from the other direction's estimate.  With after_reversal as well, a pulse against the
+previous one has a model of its own (keys +-2): fired before the last pulse's spring-back has
+ended (the predict rest rule), the same width moves the stage less after a reversal, which
+undoes the contact's strain first, than after a pulse the same way.  With a frozen estimate, e_{k+1} = (1 - d/d_hat) e_k:
 the loop converges for 0 < d/d_hat < 2.  ``adapt=False`` is the fixed-b baseline (p = 2, b = b0)
 on the same code path.
 """

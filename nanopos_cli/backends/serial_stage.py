@@ -41,8 +41,6 @@ QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when acc
 RETRIES = 3                  # further tries of one request (same id) before giving up
 POLL_S = 0.02                # status polls while an operation runs (the heartbeat)
 WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
-OP_ACCEPT_RETRIES = 10      # the reply that accepts an operation: 5.5 s in all (the emulator
-                             # simulates the whole operation first: seconds on a loaded machine)
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 CHUNK_ROWS = 40              # sample rows per readback request
@@ -50,7 +48,9 @@ CHUNK_ROWS = 40              # sample rows per readback request
 
 REPLY_TIMEOUT_KEY = "reply_timeout"
 MIN_RETRY_SPAN_S = 2.0        # the tries of one request cover at least this long
-MIN_ACCEPT_SPAN_S = 5.5       # ... and of an operation's acceptance
+MIN_ACCEPT_SPAN_S = 5.5       # ... and of the reply that accepts an operation (the emulator
+                              # simulates the whole operation first: seconds on a loaded
+                              # machine; 10 retries at 0.5 s)
 
 
 def split_address(url: str) -> tuple[str, float]:
@@ -101,8 +101,7 @@ class Link:
                  retries: int = RETRIES):
         self.port, self.url, self.timeout_s = port, url, timeout_s
         self.retries = max(retries, math.ceil(MIN_RETRY_SPAN_S / timeout_s) - 1)
-        self.accept_retries = max(OP_ACCEPT_RETRIES,
-                                  math.ceil(MIN_ACCEPT_SPAN_S / timeout_s) - 1)
+        self.accept_retries = math.ceil(MIN_ACCEPT_SPAN_S / timeout_s) - 1
         self._id = -1
         self._buf = b""
         self._lines: list[bytes] = []

@@ -27,8 +27,8 @@ zone are not used otherwise; P is bounded.  With per_direction, a direction's fi
 starts from the other direction's estimate.  With after_reversal as well, a pulse against the
 previous one has a model of its own (keys +-2): fired before the last pulse's spring-back has
 ended (the predict rest rule), the same width moves the stage less after a reversal, which
-undoes the contact's strain first, than after a pulse the same way.  With a frozen estimate, e_{k+1} = (1 - d/d_hat) e_k:
-the loop converges for 0 < d/d_hat < 2.  ``adapt=False`` is the fixed-b baseline (p = 2, b = b0)
+undoes the contact's strain first, than after a pulse the same way.  With a frozen estimate,
+e_{k+1} = (1 - d/d_hat) e_k: the loop converges for 0 < d/d_hat < 2.  ``adapt=False`` is the fixed-b baseline (p = 2, b = b0)
 on the same code path.
 """
 
@@ -38,6 +38,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+# the models' keys, as reports name them: per direction (or one shared), and per direction
+# after a reversal
+KEY_LABELS = {1.0: "+", -1.0: "-", 0.0: "shared", 2.0: "+ after reversal",
+              -2.0: "- after reversal"}
 
 
 @dataclass(frozen=True)
@@ -81,21 +86,33 @@ class AdaptivePulseWidth:
         # ln b' prior sd 3 (a factor 20: a preset is a guess), p prior sd exponent_prior_sd
         return np.diag([9.0, self.exponent_prior_sd ** 2])
 
-    def _key(self, direction: float, last: float | None = None) -> float:
-        """The model a pulse in ``direction`` uses: one per direction, and with
+    def _key(self, direction: float) -> float:
+        """The model the next pulse in ``direction`` uses: one per direction, and with
         ``after_reversal`` one more for a pulse against the previous one (keys +-2): the
         contact it starts from is strained the other way and takes more of the pulse."""
         if not self.per_direction:
             return 0.0
-        last = self._last_direction if last is None else last
-        if self.after_reversal and last * direction < 0:
+        if self.after_reversal and self._last_direction * direction < 0:
             return 2.0 * direction
         return direction
+
+    def _relatives(self, k: float) -> list:
+        """Where a key's first pulse starts from, nearest first: the same direction's other
+        key, then the other direction's of the same kind, then its other one."""
+        if not self.after_reversal:
+            return [-k]
+        twin = math.copysign(3.0 - abs(k), k)
+        return [twin, -k, -twin]
 
     @property
     def b_(self) -> dict:
         """Quadratic-equivalent b at t_ref for each key, m/s^2 (for reports)."""
         return {k: self._b_of(k, self.t_ref_s) for k in self.theta_}
+
+    @property
+    def b_labelled(self) -> dict:
+        """b_ keyed by KEY_LABELS ("+", "- after reversal", ...)."""
+        return {KEY_LABELS[k]: v for k, v in self.b_.items()}
 
     def _b_of(self, k: float, t: float) -> float:
         lnb, p = self.theta_[k]
@@ -110,8 +127,7 @@ class AdaptivePulseWidth:
         return float(self.theta_[self._key(direction)][1])
 
     def predict(self, direction: float, width_s: float) -> float:
-        lnb, p = self.theta_[self._key(direction)]
-        return math.exp(lnb + p * math.log(width_s / self.t_ref_s))
+        return self._b_of(self._key(direction), width_s) * width_s ** 2
 
     def escalate(self, factor: float, coulomb_N: float, max_amplitude_N: float) -> bool:
         """Raise the amplitude by ``factor`` (at most ``max_amplitude_N``): where the local
@@ -137,11 +153,7 @@ class AdaptivePulseWidth:
         d = 1.0 if error_m >= 0 else -1.0
         k = self._key(d)
         if self.per_direction and k not in self._used and self._used:
-            # a key's first pulse starts from the same direction's other key, else from the
-            # other direction's (the same kind first)
-            twin = math.copysign(3.0 - abs(k), k) if self.after_reversal else None
-            order = [twin, -k, -twin if twin else None]
-            other = next((j for j in order if j in self._used), next(iter(self._used)))
+            other = next(j for j in self._relatives(k) if j in self._used)
             self.theta_[k] = self.theta_[other].copy()
             self.P_[k] = self.P_[other].copy()
         self._used.add(k)

@@ -59,9 +59,6 @@ class PositionPlan:
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
 AGED_MARGIN = 1.1       # a pulse's amplitude over a declared dwell stiction's aged friction
-# b_final's keys: per direction, and after a reversal (a pulse against the previous one)
-B_LABELS = {1.0: "+", -1.0: "-", 0.0: "shared", 2.0: "+ after reversal",
-            -2.0: "- after reversal"}
 REST_OBSERVE_WINDOWS = 4   # predict rule: at most this many settle windows, then the window rule
 
 
@@ -287,7 +284,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             out["hold_s"] = plan.hold_s
         out["sensor_step_m"] = plan.sensor_step_m
     if plan.adaptive is not None:
-        out["b_final"] = {B_LABELS[k]: v for k, v in plan.adaptive.b_.items()}
+        out["b_final"] = plan.adaptive.b_labelled
         out["b0"] = plan.adaptive.b0
     return out
 

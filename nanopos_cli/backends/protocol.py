@@ -115,7 +115,7 @@ def _frame(line: bytes, lead: str) -> tuple[str, list[str]]:
     body, sep, cc = text[1:].rpartition(":")
     if not sep or len(cc) != 2:
         raise ProtocolError("no checksum")
-    if cc.upper() != lrc(body):
+    if cc != lrc(body):       # two upper-case hex digits (serial.md): "d6" is a changed byte
         raise ProtocolError("bad checksum")
     tokens = body.split(" ")
     if any(not _TOKEN.match(t) for t in tokens):

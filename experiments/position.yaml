@@ -24,8 +24,11 @@ p_settle_window: 0.5 tau  # rest at the end of the P phase (0.5 s)
 p_settle_tol: 1 resolution
 p_control:
   gain: auto              # F_s / (0.9 p_threshold), stable at the rate (1.03e8 N/m)
-  max_force: 0.6 limit    # of the profile's force limit (600 N)
+  max_force: auto         # the force limit with the braking curve (1000 N), else 0.6 of it
   rate: auto              # 200 Hz, faster where the gain needs it
+  brake: auto             # braking curve: 0.8 (F_max + F_c) / M (1.17e-3 m/s^2); 0: the paper's P
+  brake_gain: auto        # M / 20 ms (3.6e7 N s/m)
+  brake_standoff: auto    # it stops 0.3 p_threshold before the target (0.89 um)
   timeout: 60 s
 adaptive:
   amplitude: 1.25 Fs      # (342.5 N)

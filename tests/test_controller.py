@@ -147,11 +147,14 @@ def test_undeclared_friction_above_the_amplitude_is_escalated_through():
 def test_a_confirmation_window_keeps_the_result_after_the_hold():
     """The window rule (rest: window), paper stage, 10 um, seed 1211: at the stop 6.1 nm, after
     60 s with no drive 13.2 nm (the contact went on springing back; 10 of seeds 1000-1299 are
-    such, found by search).  With one more rest window and reading before the
-    stop is final (confirm_windows: 1) the run goes on and stays within 10 nm."""
+    such, found by search; the P phase as it was then, the paper's law at 600 N).  With one
+    more rest window and reading before the stop is final (confirm_windows: 1) the run goes on
+    and stays within 10 nm."""
+    from nanopos_cli.config.experiments import PControlSpec
     from nanopos_cli.config.loading import load_profile, load_spec
     prof = load_profile("paper").model
-    spec = load_spec(None, "position").model.model_copy(update={"rest": "window"})
+    spec = load_spec(None, "position").model.model_copy(update={
+        "rest": "window", "p_control": PControlSpec(max_force="0.6 limit", brake=0)})
     plain = position_once(spec, prof, 1211)
     assert abs(plain["final_error_true_m"]) <= 10e-9 < abs(plain["held_error_true_m"])
     sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1211)

@@ -29,8 +29,9 @@ def test_the_shipped_position_spec_plans_on_each_stage():
     spec = load_spec(packaged_experiments() / "position.yaml", "position").model
     plans = {name: plan_position(spec, load_profile(name).model)
              for name in ("paper", "emps-like", "paper-macro")}
-    assert plans["paper"].p.max_force_N == 600.0 and plans["paper"].tolerance_m == 10e-9
-    assert plans["emps-like"].p.max_force_N == pytest.approx(240.0)       # 0.6 x 400 N
+    assert plans["paper"].p.max_force_N == 1000.0 and plans["paper"].tolerance_m == 10e-9
+    # the force limit: the braking curve brakes it (the predict rest rule)
+    assert plans["emps-like"].p.max_force_N == pytest.approx(400.0)
     assert plans["emps-like"].tolerance_m == pytest.approx(50e-9)         # its encoder step
     assert plans["paper-macro"].tolerance_m == pytest.approx(10e-9)       # an ideal sensor
 

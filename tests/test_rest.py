@@ -77,6 +77,24 @@ def test_decisions():
     assert K_SIGMA >= 3
 
 
+def test_a_rest_at_the_tolerance_edge_is_pulsed_from_once_the_watch_has_waited():
+    """8.7 nm at rest, known to 0.07 nm (the fit's floor): 8.7 + 1.4 + 3 x 0.07 > 10 nm, no stop
+    can be shown, nor is it outside by 3 standard errors.  Read on at first; once the watch has
+    waited a rest window, and no stop could be shown by its end either, pulse."""
+    tol, guard = 10e-9, 1.4e-9
+    edge = RestEstimate(8.7e-9, 8.7e-9, 0.07e-9, 4000, True)
+    assert decide(edge, 0.0, tol, guard) is None
+    assert decide(edge, 0.0, tol, guard, se_at_end_m=0.05e-9) == "pulse"
+    # a stop that more reading can still show is waited for
+    soon = RestEstimate(8.0e-9, 8.0e-9, 0.4e-9, 800, True)     # known to plan a pulse
+    assert decide(soon, 0.0, tol, guard) is None
+    assert decide(soon, 0.0, tol, guard, se_at_end_m=0.15e-9) is None   # 9.85 nm by the end
+    assert decide(soon, 0.0, tol, guard, se_at_end_m=0.25e-9) == "pulse"  # 10.15 nm
+    # and a rest not known well enough to plan a pulse is read on, patient or not
+    vague = RestEstimate(9.5e-9, 9.5e-9, 1.0e-9, 800, True)
+    assert decide(vague, 0.0, tol, guard, se_at_end_m=0.5e-9) is None
+
+
 def test_the_prediction_is_calibrated_on_the_simulated_stage(paper, model):
     """Paper stage, 6 seeds x 5 pulses of 2 to 60 ms from a P-phase rest: the rest position
     predicted from the first 0.8 s of 1 kHz readings after the pulse, against the true rest

@@ -352,27 +352,38 @@ def test_commission_over_the_wire(tmp_path):
     assert wire["check"]["commissioned"]["success_rate_2step"] == 1.0
 
 
-def test_damped_p_move_over_the_wire_equals_in_process():
-    """pmove's optional damping argument (issue 15) reaches the device: the same approach, the
-    same samples, over the pty and in process."""
+def test_damped_and_braked_p_moves_over_the_wire_equal_in_process():
+    """pmove's optional damping and braking-curve arguments (issue 15) reach the device: the
+    same approach, the same samples, over the pty and in process."""
     import numpy as np
 
-    from nanopos_cli.backends.base import Settle
+    from nanopos_cli.backends.base import Brake, Settle
     from nanopos_cli.backends.factory import open_stage
     from nanopos_cli.config.derived import p_damping
     prof = load_profile("paper").model
     args = (1e-3, 1.03e8, 600.0, Settle(0.5, 10e-9, 30.0), 60.0, 200.0)
-    kd = p_damping(prof, 1.03e8)
+    kinds = {"damped": {"damping_Ns_per_m": p_damping(prof, 1.03e8)},
+             "braked": {"brake": Brake(8e-4, 3.6e7, 1e-6)}}
+    wire = {}
     with emulator() as (address, device):
         stage = open_stage(prof, address, 0)
-        wire = stage.p_move(*args, damping_Ns_per_m=kd)
+        for kind, kw in kinds.items():
+            stage.settle(Settle(0.5, 10e-9, 30.0))
+            wire[kind] = stage.p_move(*args, **kw)
+            stage.p_move(0.0, *args[1:])       # back to the start for the next one
         stage.link.close()
-    local = open_stage(prof, "sim", 0).p_move(*args, damping_Ns_per_m=kd)
+    local = open_stage(prof, "sim", 0)
     plain = open_stage(prof, "sim", 0).p_move(*args)
-    assert np.allclose(wire.samples["position_m"], local.samples["position_m"], rtol=0,
-                       atol=1e-12)
-    assert wire.end_position_m == pytest.approx(local.end_position_m, abs=1e-12)
-    assert np.max(local.samples["position_m"]) < np.max(plain.samples["position_m"]) - 20e-6
+    for kind, kw in kinds.items():
+        local.settle(Settle(0.5, 10e-9, 30.0))
+        here = local.p_move(*args, **kw)
+        local.p_move(0.0, *args[1:])
+        assert np.allclose(wire[kind].samples["position_m"], here.samples["position_m"],
+                           rtol=0, atol=1e-12), kind
+        assert wire[kind].end_position_m == pytest.approx(here.end_position_m, abs=1e-12)
+        assert np.max(here.samples["position_m"]) < np.max(plain.samples["position_m"]) - 20e-6
+    # the braked move stops short of the target, by about its standoff
+    assert 0.5e-6 < 1e-3 - wire["braked"].end_position_m < 1.2e-6
 
 
 def test_the_reply_timeout_is_read_from_the_address():

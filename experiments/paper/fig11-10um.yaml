@@ -9,6 +9,8 @@ seed: 1000
 target: 10 um
 start: 0 um
 controller: adaptive
+p_control:
+  brake: 0     # the paper's P law (no braking curve; 0.6 of the force limit), as in Fig. 11
 output:
   dir: data/runs
   plot: true

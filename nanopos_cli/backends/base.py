@@ -14,6 +14,7 @@ simulator channel: empty on a real stage.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
@@ -30,6 +31,33 @@ class Settle:
     window_s: float = 1.0
     tol_m: float = 5e-9
     timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class Brake:
+    """The braking curve of a P move's approach (docs/protocol.md, ``pmove``): moving towards
+    the target faster than sqrt(2 a (|e| - d)), the speed from which a deceleration
+    ``decel_m_per_s2`` stops the stage ``standoff_m`` (d) before the target, the force follows
+    that curve with gain ``gain_Ns_per_m`` instead of pushing on."""
+    decel_m_per_s2: float
+    gain_Ns_per_m: float
+    standoff_m: float = 0.0
+
+
+def braked(u: float, error_m: float, v: float, brake: Brake) -> float:
+    """The P force ``u`` under the braking curve, s = sgn(e): moving towards the target faster
+    than the curve's speed sqrt(2 a (|e| - d)), s min(s u, G (sqrt(2 a (|e| - d)) - s v));
+    within the standoff (|e| <= d), -G v: braked to rest, no push on; else (slower than the
+    curve, at rest or moving away) the P law itself, so the stage never stalls short of the
+    curve for want of force."""
+    s = 1.0 if error_m >= 0 else -1.0
+    reach = abs(error_m) - brake.standoff_m
+    if reach <= 0:
+        return -brake.gain_Ns_per_m * v
+    v_curve = math.sqrt(2.0 * brake.decel_m_per_s2 * reach)
+    if s * v <= v_curve:
+        return u
+    return s * min(s * u, brake.gain_Ns_per_m * (v_curve - s * v))
 
 
 REASONS = ("rested", "done", "timeout", "limit", "fault", "aborted")
@@ -114,18 +142,23 @@ class Stage(ABC):
 
     def p_move(self, target_m: float, gain_N_per_m: float, max_force_N: float,
                settle: Settle = Settle(window_s=0.5, tol_m=10e-9), timeout_s: float = 60.0,
-               rate_Hz: float = 200.0, damping_Ns_per_m: float = 0.0) -> OpResult:
+               rate_Hz: float = 200.0, damping_Ns_per_m: float = 0.0,
+               brake: Brake | None = None) -> OpResult:
         """P control towards target on the device until the stage rests (or timeout):
         F = clip(K (target - x) - D v, +-F_max), v the measured velocity (D = 0: the paper's
-        P law)."""
+        P law); with ``brake``, limited by its braking curve (``braked``)."""
         self.limits.check_position(target_m)
         self.limits.check_force(max_force_N, "P-control force limit")
         if gain_N_per_m <= 0:
             raise LimitError("P gain must be positive")
         if damping_Ns_per_m < 0:
             raise LimitError("P damping must not be negative")
+        if brake is not None and not (brake.decel_m_per_s2 > 0 and brake.gain_Ns_per_m > 0
+                                      and brake.standoff_m >= 0):
+            raise LimitError("a braking curve needs a positive deceleration and gain and a "
+                             "standoff of at least 0")
         return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz,
-                                 damping_Ns_per_m)
+                                 damping_Ns_per_m, brake)
 
     def hold_force(self, force_N: float, duration_s: float, record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant force for a duration (force mode)."""
@@ -197,7 +230,7 @@ class Stage(ABC):
 
     @abstractmethod
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
-                     damping=0.0) -> OpResult: ...
+                     damping=0.0, brake=None) -> OpResult: ...
 
     @abstractmethod
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult: ...

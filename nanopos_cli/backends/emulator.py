@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import OpResult, Settle
+from nanopos_cli.backends.base import Brake, OpResult, Settle
 from nanopos_cli.backends.protocol import Reply, number, parse_request, reply, to_float
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.config.profile import StageProfile
@@ -248,8 +248,10 @@ class Device:
                 settle = Settle(a[2], a[3], a[4]) if a[2] > 0 else None
                 return st.pulse(a[0], a[1], settle)
             if cmd == "pmove":
+                # optional: Kd, then the braking curve (deceleration, gain, standoff)
+                brake = Brake(a[8], a[9], a[10]) if len(a) > 10 else None
                 return st.p_move(a[0], a[1], a[2], Settle(a[3], a[4]), a[5], a[6],
-                                 a[7] if len(a) > 7 else 0.0)
+                                 a[7] if len(a) > 7 else 0.0, brake)
             if cmd == "holdf":
                 return st.hold_force(a[0], a[1], a[2])
             if cmd == "holdv":

@@ -240,10 +240,15 @@ class SerialStage(Stage):
                         width_s + s.timeout_s)
 
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
-                     damping=0.0) -> OpResult:
-        # the damping is an optional last argument: a P-only move reads as before
+                     damping=0.0, brake=None) -> OpResult:
+        # the damping and the braking curve are optional last arguments: a P-only move reads
+        # as before
         args = (target_m, gain, max_force, settle.window_s, settle.tol_m, timeout_s, rate_Hz)
-        return self._op("pmove", args + ((damping,) if damping > 0 else ()), timeout_s)
+        if brake is not None:
+            args += (damping, brake.decel_m_per_s2, brake.gain_Ns_per_m, brake.standoff_m)
+        elif damping > 0:
+            args += (damping,)
+        return self._op("pmove", args, timeout_s)
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         if voltage_V is not None:

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
+from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult, braked
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.interpolation import hermite
@@ -209,7 +209,7 @@ class SimStage(Stage):
                         {"force_N": force_N, "width_s": width_s}, self._reason(rested))
 
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
-                     damping=0.0) -> OpResult:
+                     damping=0.0, brake=None) -> OpResult:
         rec = self._start_op()
         plant, motor = self.plant, self.motor
         x0 = self._read_position_impl(20)
@@ -230,15 +230,17 @@ class SimStage(Stage):
                 break
             xm = self.sensor.scalar(plant.xs, plant.t)
             u = gain * (target_m - xm)
-            if damping > 0:
+            if damping > 0 or brake is not None:
                 past.append(xm)
                 if len(past) > lag:
                     v = (xm - past.pop(0)) / (lag * dt)
                     # the approach only: near the target (|K e| within the force limit) the
                     # law is the paper's P, which stalls once (damping there makes a stage
                     # crawl towards the stall in stick-slip steps)
-                    if abs(u) > max_force:
+                    if damping > 0 and abs(u) > max_force:
                         u -= damping * v
+                    if brake is not None:
+                        u = braked(u, target_m - xm, v, brake)
             f = max(-max_force, min(max_force, u))
             motor.force_mode(f, plant.v)
             self._force = f

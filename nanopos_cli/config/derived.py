@@ -117,6 +117,30 @@ def p_damping(p: StageProfile, gain: float) -> float:
     return max(0.0, 2.0 * math.sqrt(gain * p.mass) - p.friction.viscous)
 
 
+BRAKE_MARGIN = 0.8      # the braking curve's deceleration: this part of the force limit's own
+BRAKE_RESPONSE_S = 0.02  # the curve's velocity loop, M / gain: one span of the device's 20 ms
+#                          velocity difference (its 10 ms lag costs the loop ~30 deg of phase)
+BRAKE_STANDOFF = 0.3     # the curve stops this part of the P threshold before the target
+
+
+def brake_decel(p: StageProfile, max_force_N: float, coulomb_N: float) -> float:
+    """The braking curve's deceleration, m/s^2: BRAKE_MARGIN of what the force limit reversed
+    and Coulomb friction give at once, (F_max + F_c) / M; viscous friction, which brakes too, is
+    left as margin (paper stage, 600 N: 8.3e-4 m/s^2; it brakes from 0.46 mm/s in 130 um)."""
+    return BRAKE_MARGIN * (max_force_N + coulomb_N) / p.mass
+
+
+def brake_gain(p: StageProfile) -> float:
+    """The braking curve's velocity gain, N s/m: M / BRAKE_RESPONSE_S."""
+    return p.mass / BRAKE_RESPONSE_S
+
+
+def brake_standoff(p_threshold_m: float) -> float:
+    """Where the braking curve stops, m before the target: BRAKE_STANDOFF of the P threshold,
+    where the first pulse is a short one (paper stage: 0.89 um, a 55 ms pulse)."""
+    return BRAKE_STANDOFF * p_threshold_m
+
+
 def default_b(p: StageProfile, amplitude_N: float) -> float:
     """eq. (2)'s b for a pulse of ``amplitude_N`` from the profile (mass, Coulomb friction)."""
     return closed.b_coefficient(amplitude_N, p.mass, p.friction.coulomb)

@@ -69,12 +69,26 @@ class AdaptiveSpec(Closed):
 
 class PControlSpec(Closed):
     gain: RelStiffness = "auto"     # auto: F_s over 0.9 of the P threshold (config/derived.py)
-    max_force: RelForce = "0.6 limit"     # a force, or relative: "0.6 limit", "2 Fs"
+    # a force, or relative ("0.6 limit", "2 Fs"); auto: the force limit with a braking curve,
+    # 0.6 of it without (the paper's law)
+    max_force: RelForce = "auto"
     rate: RelFrequency = "auto"   # auto: 200 Hz, faster where the gain needs it
     # velocity damping of the approach, N s/m; auto: critical damping of the loop,
     # 2 sqrt(gain M) - c (config/derived.py); 0 (default): the paper's pure P law
     damping: RelDamping = 0.0
+    # the approach's braking curve (control/pcontrol.py): its deceleration, auto: 0.8 of the
+    # force limit's and Coulomb friction's, (F_max + F_c) / M; 0: none, the paper's P law
+    brake: RelAcceleration = "auto"
+    brake_gain: RelDamping = "auto"   # auto: M / 20 ms
+    brake_standoff: RelLength = "auto"   # where it stops before the target; auto: 0.3 p_threshold
     timeout: Time = Field(default=60.0, gt=0)
+
+
+class ApproachSpec(PControlSpec):
+    """The identification's P move to each position: the paper's law at 0.6 of the force
+    limit (it does not use a braking curve)."""
+    max_force: RelForce = "0.6 limit"
+    brake: RelAcceleration = 0.0
 
 
 class PositionSpec(Common):
@@ -180,8 +194,7 @@ class IdentifySpec(Common):
     ramp_max_force: RelForce = "0.6 limit"
     motion_tol: RelLength = "3 resolution"
     stribeck: Literal["auto", "on", "off"] = "auto"
-    # the P move to each identification position (checked against the profile's limits)
-    approach: PControlSpec = PControlSpec()
+    approach: ApproachSpec = ApproachSpec()
     approach_settle_window: RelTime = "0.5 tau"
     approach_settle_tol: RelLength = "2 resolution"
     # rest before each breakaway ramp

@@ -26,3 +26,8 @@ class PControl:
     rate_Hz: float = 200.0
     timeout_s: float = 60.0
     damping_Ns_per_m: float = 0.0     # F = clip(K e - D v): D = 0 is the paper's law
+    # the approach's braking curve (backends/base.py, Brake): deceleration 0 is none, the
+    # paper's law
+    brake_m_per_s2: float = 0.0
+    brake_gain_Ns_per_m: float = 0.0
+    brake_standoff_m: float = 0.0

@@ -213,10 +213,15 @@ def fit_rest(sb: SpringBack, tau_s: np.ndarray, position_m: np.ndarray,
 
 
 def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,
-           guard_m: float) -> str | None:
+           guard_m: float, se_at_end_m: float | None = None) -> str | None:
     """"stop" (within tolerance at rest and now, with K_SIGMA standard errors to spare),
     "pulse" (outside by more than K_SIGMA standard errors, and known to PLAN_PRECISION), or
-    None: read on."""
+    None: read on.  With ``se_at_end_m`` (the watch has read for a rest window; the standard
+    error it would reach by its end): "pulse" also where a stop cannot be shown even then and
+    the rest is known to PLAN_PRECISION.  A rest just inside the guarded tolerance (within
+    K_SIGMA standard errors of its edge) is otherwise undecidable: the standard error stops
+    shrinking at the fit's floor (0.07 nm on the paper stage), and such rests are common,
+    since short pulses there only strain the contact."""
     if est is None or not est.consistent:
         return None
     margin = K_SIGMA * est.se_m
@@ -224,6 +229,10 @@ def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,
     e_now = abs(target_m - est.now_m)
     if e_rest + guard_m + margin <= tolerance_m and e_now + guard_m + margin <= tolerance_m:
         return "stop"
-    if e_rest - margin > tolerance_m - guard_m and margin <= PLAN_PRECISION * e_rest:
+    if margin > PLAN_PRECISION * e_rest:
+        return None
+    if e_rest - margin > tolerance_m - guard_m:
+        return "pulse"
+    if se_at_end_m is not None and e_rest + guard_m + K_SIGMA * se_at_end_m > tolerance_m:
         return "pulse"
     return None

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nanopos_cli.backends.base import OpResult, Settle, Stage
+from nanopos_cli.backends.base import Brake, OpResult, Settle, Stage
 from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import force_value
@@ -98,7 +98,6 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     lim.check_position(spec.start, "start")
     lim.check_position(spec.target, "target")
     tolerance = resolved(spec.tolerance, "length", profile, "tolerance")
-    p_force = resolved(spec.p_control.max_force, "force", profile, "p_control.max_force")
     if tolerance < profile.sensor.resolution:
         raise SpecError(f"{tolerance * 1e9:g} nm is below the sensor resolution "
                         f"({profile.sensor.resolution * 1e9:g} nm): no reading could show it",
@@ -115,13 +114,12 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
         amp = max(amp, AGED_MARGIN * static)
     lim.check_force(amp, "pulse amplitude")
     lim.check_force(amp + abs(here.bias_N), "pulse amplitude with feed-forward")
-    lim.check_force(p_force, "p_control.max_force")
     if amp <= static:
         raise LimitError(f"pulse amplitude {amp:g} N does not exceed static friction "
                          f"{static:g} N: the stage would never break away")
     b0 = a.b0 or _preset_b(profile, amp, here.coulomb_N)
     q = _quantities(spec, profile, here.static_N, b0, tolerance)
-    q.update(tolerance_m=tolerance, p_max_force_N=p_force, amplitude_N=amp, b0_m_per_s2=b0)
+    q.update(tolerance_m=tolerance, amplitude_N=amp, b0_m_per_s2=b0)
     lim.check_width(q["min_width_s"])
     lim.check_width(q["max_width_s"])
     rest_model = RestModel(profile, observe_s=REST_OBSERVE_WINDOWS * q["settle_window_s"],
@@ -130,6 +128,9 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     settle = Settle(q["settle_window_s"], q["settle_tol_m"], 30.0)
     p_settle = Settle(q["p_settle_window_s"], q["p_settle_tol_m"], 30.0)
     q["after_reversal"] = _after_reversal(a.after_reversal, q["rest_rule"])
+    q.update(_approach(spec, profile, q, here.coulomb_N))
+    p_force = q["p_max_force_N"]
+    lim.check_force(p_force, "p_control.max_force")
     adaptive = AdaptivePulseWidth(
         b0=b0, amplitude_N=amp, min_width_s=q["min_width_s"], max_width_s=q["max_width_s"],
         b_floor=a.b_floor_fraction * b0, forgetting=a.forgetting,
@@ -146,7 +147,8 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         settle, here.bias_N,
                         PControl(q["p_gain_N_per_m"], p_force, q["p_rate_Hz"], pc.timeout,
-                                 q["p_damping_Ns_per_m"]),
+                                 q["p_damping_Ns_per_m"], q["p_brake_m_per_s2"],
+                                 q["p_brake_gain_Ns_per_m"], q["p_brake_standoff_m"]),
                         adaptive, p_settle, q, hold_s=spec.hold,
                         sensor_step_m=derived.sensor_step_m(profile),
                         coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N),
@@ -196,6 +198,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     pulses = 0
     escalations = 0
     confirmed = False
+    must_pulse = False      # the rest watch decided "pulse": its estimate is no stop
     watched = {"observed_s": 0.0, "decided": 0, "fallbacks": 0}
 
     def overshoot_track(op: OpResult):
@@ -209,7 +212,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         progress({"phase": "p", "error_m": target - x, "pulses": 0})
         op = stage.p_move(target, plan.p.gain_N_per_m, plan.p.max_force_N,
                           plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz,
-                          plan.p.damping_Ns_per_m)
+                          plan.p.damping_Ns_per_m, brake_of(plan.p))
         sink(frame_of(op, phase="p", pulse_index=-1, width_s=float("nan"),
                       b_estimate=float("nan")))
         overshoot_track(op)
@@ -228,7 +231,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         while True:
             e = target - x
             progress({"phase": "pulses", "error_m": e, "pulses": pulses})
-            if abs(e) + plan.guard_m <= plan.tolerance_m:
+            if abs(e) + plan.guard_m <= plan.tolerance_m and not must_pulse:
                 if plan.confirm_windows and not confirmed:
                     # the result must stay: rest again and read again before stopping
                     for _k in range(plan.confirm_windows):
@@ -248,7 +251,8 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
             pulses += 1
-            x_new, ops = _pulse_to_rest(plan, stage, cmd, b_used, sink, pulses, watched)
+            x_new, ops, must_pulse = _pulse_to_rest(plan, stage, cmd, b_used, sink, pulses,
+                                                    watched)
             ctrl.update(cmd, x_new - x)
             if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
                     ctrl.at_floor(cmd.direction, cmd.width_s):
@@ -289,6 +293,41 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     return out
 
 
+def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: float) -> dict:
+    """The P phase's force limit and braking curve.  ``brake: auto``: the curve where the rest
+    rule predicts; with the window rule (the contact's history matters) the approach ends as
+    the paper's P ends, since a braked stop leaves the contact strained the other way
+    (paper-slide, 100 seeds: 66 % within 10 nm after the hold, 92 % without the curve).
+    ``max_force: auto``: the force limit with the curve, which brakes it; without, the paper's
+    law at 0.6 of it (at the full limit it overshoots further: nano-slide 10 um, settle p95
+    4.5 -> 5.5 s)."""
+    pc = spec.p_control
+
+    def rel(value, dim, field, auto=None, positive=True):
+        return resolved(value, dim, profile, field, auto=auto, positive=positive)
+    if pc.brake == "auto":
+        braking = q["rest_rule"] == "predict"
+    else:
+        braking = rel(pc.brake, "acceleration", "p_control.brake", positive=False) > 0
+    force = rel(pc.max_force, "force", "p_control.max_force",
+                auto=lambda: (1.0 if braking else 0.6) * profile.limits.max_force)
+    brake = rel(pc.brake, "acceleration", "p_control.brake", positive=False,
+                auto=lambda: derived.brake_decel(profile, force, coulomb_N)) if braking else 0.0
+    return {"p_max_force_N": force, "p_brake_m_per_s2": brake,
+            "p_brake_gain_Ns_per_m": rel(pc.brake_gain, "damping", "p_control.brake_gain",
+                                         auto=lambda: derived.brake_gain(profile)),
+            "p_brake_standoff_m": rel(pc.brake_standoff, "length", "p_control.brake_standoff",
+                                      positive=False,
+                                      auto=lambda: derived.brake_standoff(q["p_threshold_m"]))}
+
+
+def brake_of(p: PControl) -> Brake | None:
+    """The device's braking curve of the P phase; None: the paper's law."""
+    if p.brake_m_per_s2 <= 0:
+        return None
+    return Brake(p.brake_m_per_s2, p.brake_gain_Ns_per_m, p.brake_standoff_m)
+
+
 def _after_reversal(asked, rest_rule: str) -> bool:
     """``after_reversal: auto`` -> on with the predict rule: its pulses start before the
     spring-back of the last one has ended, so what a width does depends on whether it goes
@@ -320,29 +359,32 @@ def _rest_known_after_p(plan: PositionPlan, stage: Stage) -> bool:
 
 
 def _pulse_to_rest(plan: PositionPlan, stage: Stage, cmd, b_used: float, sink: Sink,
-                   index: int, watched: dict) -> tuple[float, list[OpResult]]:
+                   index: int, watched: dict) -> tuple[float, list[OpResult], bool]:
     """One pulse, then the reading at rest: the window rule waits for a settle window on the
     device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
-    to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows."""
+    to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows.  The
+    flag: the watch decided to pulse again (its estimate may lie inside the tolerance without
+    the margin a stop needs)."""
     from nanopos_cli.procedures.rest_watch import watch_rest
     predict = plan.rest_rule == "predict" and plan.rest_model is not None
     op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
     sink(frame_of(op, phase="pulse", pulse_index=index, width_s=cmd.width_s,
                   b_estimate=b_used))
     if not predict:
-        return stage.read_position(plan.average_samples), [op]
+        return stage.read_position(plan.average_samples), [op], False
     sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
     w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
-                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index)
+                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
+                   patience_s=plan.settle.window_s)
     watched["observed_s"] += w.observed_s
     if w.decision is not None:
         watched["decided"] += 1
-        return w.estimate.position_m, [op] + w.ops
+        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse"
     watched["fallbacks"] += 1
     rest = stage.settle(plan.settle)
     sink(frame_of(rest, phase="settle", pulse_index=index, width_s=float("nan"),
                   b_estimate=float("nan")))
-    return stage.read_position(plan.average_samples), [op] + w.ops + [rest]
+    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False
 
 
 def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:

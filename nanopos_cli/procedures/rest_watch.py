@@ -25,11 +25,14 @@ class Watch:
 
 def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: float,
                target_m: float, tolerance_m: float, guard_m: float, max_s: float,
-               record_dt_s: float, sink: Sink = noop, pulse_index: int = 0) -> Watch:
+               record_dt_s: float, sink: Sink = noop, pulse_index: int = 0,
+               patience_s: float = float("inf")) -> Watch:
     """Hold no drive in CHUNK_S pieces from the pulse's end until ``decide`` answers or
     ``max_s`` has passed.  Readings from before the model's stop plus a margin are left out
     (the stage may coast longer than the model: the margin doubles while the fit is not
-    consistent with the sensor's noise)."""
+    consistent with the sensor's noise).  After ``patience_s`` (a rest window: as long as the
+    window rule would wait) a rest that cannot be shown within tolerance by ``max_s`` either
+    is pulsed from."""
     t_stop = pulse_end_s + sb.stop_after_s
     skip = 0.3 * sb.stop_after_s + 5e-3
     times: list[np.ndarray] = []
@@ -49,7 +52,10 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
         est = fit_rest(sb, t[keep], x[keep], model.reading_sd_m)
         if est is not None and not est.consistent and t[-1] > 2 * skip:
             skip *= 2
-        d = decide(est, target_m, tolerance_m, guard_m)
         elapsed = stage.now() - pulse_end_s
+        # patient: the standard error falls as 1 / sqrt(reading time) at best
+        se_end = est.se_m * (elapsed / max_s) ** 0.5 if est is not None and \
+            elapsed >= patience_s else None
+        d = decide(est, target_m, tolerance_m, guard_m, se_at_end_m=se_end)
         if d is not None or elapsed >= max_s or op.reason != "done":
             return Watch(d, est, elapsed, ops)

@@ -12,6 +12,11 @@ stick-slip steps; paper-macro took the whole 60 s timeout).  Not the default: th
 1 mm move takes 3.6 s instead of 5.5 s, but it ends nearer the target (0.3 um instead of 1.5),
 where pulses are slower, and the positioning as a whole is not faster.  A friction-
 limited stage stalls with |e| < F_s / K_p: the steady error the pulses must remove.
+
+The default approach brakes instead (issue 15; the curve itself is ``braked`` in
+backends/base.py): the force follows sqrt(2 a (|e| - d)) down where the stage is faster than
+it, so a long move runs at the force limit and stops a standoff d short of the target, never
+past it (1 mm: 2.65 s instead of 5.5 s); the pulses then start from d, the same way.
 """
 
 from __future__ import annotations

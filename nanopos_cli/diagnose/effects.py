@@ -39,7 +39,7 @@ class Signals:
         self._hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
 
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
-        from nanopos_cli.estimators.inverse_dynamics import zero_phase_filter
+        from nanopos_cli.estimators.inverse_dynamics import zero_phase_filter_islands
         c = np.asarray(cols_full, float)
         if c.ndim == 1:
             c = c[:, None]
@@ -47,7 +47,8 @@ class Signals:
         c = c[lo:hi]
         if filtered and self.ba is not None:
             b, a = self.ba
-            c = np.column_stack([zero_phase_filter(b, a, c[:, i]) for i in range(c.shape[1])])
+            c = np.column_stack([zero_phase_filter_islands(b, a, c[:, i])
+                                 for i in range(c.shape[1])])
         return c[self.idx - lo]
 
 

@@ -32,6 +32,39 @@ def zero_phase_filter(b, a, x):
     return signal.filtfilt(b, a, x, padtype="odd", padlen=3 * (max(len(a), len(b)) - 1))
 
 
+TAIL_DECADES = 200       # a filtered island's response is cut where it has decayed by 1e-200
+
+
+def zero_phase_filter_islands(b, a, x):
+    """``zero_phase_filter`` of a column that is zero over long stretches (a spline's hat, a
+    speed column at rest), the same to within 1e-200 of its scale: filtfilt is linear, so the
+    column is the sum of its non-zero islands, each filtered over itself and the samples its
+    response needs to decay by 1e-200 (padded as the whole record is where it touches an end).
+    Filtered whole, the exponentially decaying response in the zero stretches reaches the
+    subnormal floats, which the CPU handles about 20 times slower: on a diagnosis, most of its
+    filtering time."""
+    x = np.asarray(x, float)
+    n = len(x)
+    r = float(np.max(np.abs(np.roots(a)))) if len(a) > 1 else 0.0
+    if not 0.0 < r < 1.0:
+        return zero_phase_filter(b, a, x)
+    m = int(math.ceil(TAIL_DECADES * math.log(10) / -math.log(r))) + 3 * len(a)
+    nz = np.flatnonzero(x)
+    if nz.size == 0:
+        return np.zeros(n)
+    # islands: non-zero samples closer than 2 m belong together
+    cuts = np.flatnonzero(np.diff(nz) > 2 * m)
+    starts = np.r_[nz[0], nz[cuts + 1]]
+    ends = np.r_[nz[cuts], nz[-1]] + 1
+    if np.sum(np.minimum(ends + m, n) - np.maximum(starts - m, 0)) > 0.8 * n:
+        return zero_phase_filter(b, a, x)
+    y = np.zeros(n)
+    for lo, hi in zip(starts, ends):
+        wa, wb = max(int(lo) - m, 0), min(int(hi) + m, n)
+        y[wa:wb] += zero_phase_filter(b, a, x[wa:wb])
+    return y
+
+
 def decimate_matlab(x: np.ndarray, r: int) -> np.ndarray:
     """MATLAB's decimate(x, r): order-8 Chebyshev I (0.05 dB, 0.8/r), zero phase, then every
     r-th sample aligned to the end of the record."""

@@ -26,7 +26,7 @@ p_control:
   gain: auto              # F_s / (0.9 p_threshold), stable at the rate (1.03e8 N/m)
   max_force: auto         # the force limit with the braking curve (1000 N), else 0.6 of it
   rate: auto              # 200 Hz, faster where the gain needs it
-  brake: auto             # braking curve: 0.8 (F_max + F_c) / M (1.17e-3 m/s^2); 0: the paper's P
+  brake: auto             # braking curve: 0.8 (F_max + F_c) / M (1.27e-3 m/s^2); 0: the paper's P
   brake_gain: auto        # M / 20 ms (3.6e7 N s/m)
   brake_standoff: auto    # it stops 0.3 p_threshold before the target (0.89 um)
   timeout: 60 s

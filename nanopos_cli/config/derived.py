@@ -126,7 +126,7 @@ BRAKE_STANDOFF = 0.3     # the curve stops this part of the P threshold before t
 def brake_decel(p: StageProfile, max_force_N: float, coulomb_N: float) -> float:
     """The braking curve's deceleration, m/s^2: BRAKE_MARGIN of what the force limit reversed
     and Coulomb friction give at once, (F_max + F_c) / M; viscous friction, which brakes too, is
-    left as margin (paper stage, 600 N: 8.3e-4 m/s^2; it brakes from 0.46 mm/s in 130 um)."""
+    left as margin (paper stage, 1000 N: 1.27e-3 m/s^2; it brakes from 0.88 mm/s in 300 um)."""
     return BRAKE_MARGIN * (max_force_N + coulomb_N) / p.mass
 
 

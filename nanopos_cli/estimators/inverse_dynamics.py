@@ -18,6 +18,7 @@ Processing (stated, settable):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -35,20 +36,29 @@ def zero_phase_filter(b, a, x):
 TAIL_DECADES = 200       # a filtered island's response is cut where it has decayed by 1e-200
 
 
-def zero_phase_filter_islands(b, a, x):
-    """``zero_phase_filter`` of a column that is zero over long stretches (a spline's hat, a
-    speed column at rest), the same to within 1e-200 of its scale: filtfilt is linear, so the
-    column is the sum of its non-zero islands, each filtered over itself and the samples its
-    response needs to decay by 1e-200 (padded as the whole record is where it touches an end).
-    Filtered whole, the exponentially decaying response in the zero stretches reaches the
-    subnormal floats, which the CPU handles about 20 times slower: on a diagnosis, most of its
-    filtering time."""
-    x = np.asarray(x, float)
-    n = len(x)
+@functools.lru_cache(maxsize=16)
+def _tail_samples(a: tuple) -> int:
+    """Samples after which the filter's slowest pole has decayed by 1e-TAIL_DECADES (0: the
+    filter is not a stable recursion, filter whole)."""
     r = float(np.max(np.abs(np.roots(a)))) if len(a) > 1 else 0.0
     if not 0.0 < r < 1.0:
+        return 0
+    return int(math.ceil(TAIL_DECADES * math.log(10) / -math.log(r))) + 3 * len(a)
+
+
+def zero_phase_filter_islands(b, a, x):
+    """``zero_phase_filter`` of a column that is zero over long stretches (a spline's hat, a
+    speed column at rest), the same to the recursion's own rounding (1e-12 of its scale):
+    filtfilt is linear, so the column is the sum of its non-zero islands, each filtered over
+    itself and the samples its response needs to decay by 1e-200 (padded as the whole record
+    is where it touches an end).  Filtered whole, the exponentially decaying response in the
+    zero stretches reaches the subnormal floats, which the CPU handles about 20 times slower:
+    on a diagnosis, most of its filtering time."""
+    x = np.asarray(x, float)
+    n = len(x)
+    m = _tail_samples(tuple(float(v) for v in np.atleast_1d(a)))
+    if m == 0:
         return zero_phase_filter(b, a, x)
-    m = int(math.ceil(TAIL_DECADES * math.log(10) / -math.log(r))) + 3 * len(a)
     nz = np.flatnonzero(x)
     if nz.size == 0:
         return np.zeros(n)

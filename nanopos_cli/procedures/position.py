@@ -305,14 +305,16 @@ def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: flo
 
     def rel(value, dim, field, auto=None, positive=True):
         return resolved(value, dim, profile, field, auto=auto, positive=positive)
-    if pc.brake == "auto":
-        braking = q["rest_rule"] == "predict"
-    else:
-        braking = rel(pc.brake, "acceleration", "p_control.brake", positive=False) > 0
+    # an explicit deceleration is taken as given; auto depends on the force limit, below
+    given = None if pc.brake == "auto" else rel(pc.brake, "acceleration", "p_control.brake",
+                                                positive=False)
+    braking = q["rest_rule"] == "predict" if given is None else given > 0
     force = rel(pc.max_force, "force", "p_control.max_force",
                 auto=lambda: (1.0 if braking else 0.6) * profile.limits.max_force)
-    brake = rel(pc.brake, "acceleration", "p_control.brake", positive=False,
-                auto=lambda: derived.brake_decel(profile, force, coulomb_N)) if braking else 0.0
+    if not braking:
+        brake = 0.0
+    else:
+        brake = given if given is not None else derived.brake_decel(profile, force, coulomb_N)
     return {"p_max_force_N": force, "p_brake_m_per_s2": brake,
             "p_brake_gain_Ns_per_m": rel(pc.brake_gain, "damping", "p_control.brake_gain",
                                          auto=lambda: derived.brake_gain(profile)),

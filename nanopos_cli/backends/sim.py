@@ -12,24 +12,34 @@ import math
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult, braked
+from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
+from nanopos_cli.backends.p_loop import DEADLINE, RESTED, TRAVEL, PLoop, run_python
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
-from nanopos_cli.physics.interpolation import hermite
+from nanopos_cli.physics.fast_plant import CompiledPlant, new_plant
 from nanopos_cli.physics.motor import DriveParams, Motor
-from nanopos_cli.physics.plant import Plant, PlantParams
+from nanopos_cli.physics.plant import PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
+
+try:                                    # the compiled P loop where numba is installed
+    from nanopos_cli.backends import p_loop_kernel
+except ImportError:                     # pragma: no cover - numba is a dependency
+    p_loop_kernel = None
 
 RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
 FINE_CAPTURE_S = 0.01     # holds captured finer than this: plant steps, readings interpolated
-P_VELOCITY_SPAN_S = 0.02  # the P loop's damping term: velocity from readings this far apart
 STOP_TIMEOUT_S = 2.0      # a stop waits at most this long (stage time) for the slide to stick
 
 
+COLUMNS = ("time_s", "position_m", "position_true_m", "force_N", "current_A", "voltage_V")
+
+
 class _Recorder:
+    """An operation's samples: single rows (``add``) and blocks of rows (``extend``), in order."""
+
     def __init__(self):
-        self.cols = {k: [] for k in ("time_s", "position_m", "position_true_m", "force_N",
-                                     "current_A", "voltage_V")}
+        self.cols: dict[str, list] = {k: [] for k in COLUMNS}
+        self.blocks: list[np.ndarray] = []
 
     def add(self, t, xm, xt, f, i, v):
         c = self.cols
@@ -40,14 +50,28 @@ class _Recorder:
         c["current_A"].append(i)
         c["voltage_V"].append(v)
 
-    def arrays(self):
-        return {k: np.asarray(v, dtype=float) for k, v in self.cols.items()}
+    def _flush(self) -> None:
+        if self.cols["time_s"]:
+            self.blocks.append(np.array([self.cols[k] for k in COLUMNS], dtype=float))
+            self.cols = {k: [] for k in COLUMNS}
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Rows in the order of COLUMNS, one sample per column."""
+        self._flush()
+        self.blocks.append(np.asarray(rows, dtype=float))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        self._flush()
+        if not self.blocks:
+            return {k: np.empty(0) for k in COLUMNS}
+        rows = self.blocks[0] if len(self.blocks) == 1 else np.concatenate(self.blocks, axis=1)
+        return dict(zip(COLUMNS, rows))
 
 
 class SimStage(Stage):
     def __init__(self, plant_params: PlantParams, drive: DriveParams, sensor: SensorParams,
                  limits: Limits, seed: int = 0, start_m: float = 0.0, name: str = "sim"):
-        self.plant = Plant(plant_params, seed=seed, x0_m=start_m)
+        self.plant = new_plant(plant_params, seed=seed, x0_m=start_m)
         self.motor = Motor(drive)
         self._emf_stiff = self.motor.stiff(plant_params.mass_kg)   # voltage mode: see _advance
         drift = plant_params.effects.thermal_drift
@@ -101,7 +125,17 @@ class SimStage(Stage):
                 self._abort()
                 break
             t_tick = min(t_end, plant.t + tick_s)
-            while t_tick - plant.t > 1e-12:
+            if voltage_V is None:
+                lim = self.limits
+                left = plant.advance_within(force_N, t_tick - plant.t, lim.travel_min_m,
+                                            lim.travel_max_m)
+                # the amplifier's voltage at the start of the tick's last step, as if it
+                # were set before each step
+                motor.force_mode(force_N, plant.v_last_step_start)
+                self._force = force_N
+                if left:
+                    self._check_travel()
+            while voltage_V is not None and t_tick - plant.t > 1e-12:
                 dt = t_tick - plant.t
                 if voltage_V is not None and self._emf_stiff:
                     f0 = motor.quasi_static(voltage_V, plant.v)
@@ -111,11 +145,8 @@ class SimStage(Stage):
                     self._force = f0 - c_emf * plant.v
                     self._check_travel()
                     continue
-                if voltage_V is not None:
-                    dt = min(dt, 1e-3)
-                    f = motor.voltage_mode(voltage_V, plant.v, dt)
-                else:
-                    f = motor.force_mode(force_N, plant.v)
+                dt = min(dt, 1e-3)
+                f = motor.voltage_mode(voltage_V, plant.v, dt)
                 plant.step(f, dt)
                 self._force = f
                 self._check_travel()
@@ -147,31 +178,21 @@ class SimStage(Stage):
         times = t_start + dt_s * np.arange(1, n + 1)
         times[-1] = t_start + duration_s
         true = np.empty(n)
-        done = 0
-        while done < n and not self._aborted:
-            if plant.t >= self.deadline_s:
-                self._abort()
-                break
-            t0, x0, v0 = plant.t, plant.xs, plant.v
-            f = motor.force_mode(force_N, plant.v)
-            plant.step(f, times[-1] - plant.t)
-            self._force = f
+        lim = self.limits
+        done, status = plant.capture(force_N, times, true, 0, self.deadline_s,
+                                     lim.travel_min_m, lim.travel_max_m)
+        # the amplifier's current and voltage as set before the last step
+        motor.force_mode(force_N, plant.v_last_step_start)
+        self._force = force_N
+        if status == 1:
+            self._abort()
+        elif status == 2:
             self._check_travel()
-            t1, x1, v1 = plant.t, plant.xs, plant.v
-            j = int(np.searchsorted(times, t1 + 1e-12, side="right"))
-            if j > done:
-                true[done:j] = hermite((t0, t1), (x0, x1), (v0, v1), times[done:j])
-                done = j
-            if times[-1] - plant.t <= 1e-12:
-                break
-        meas = self.sensor.measure(true[:done], times[:done])
-        c = rec.cols
-        c["time_s"].extend(times[:done].tolist())
-        c["position_m"].extend(meas.tolist())
-        c["position_true_m"].extend(true[:done].tolist())
-        c["force_N"].extend([self._force] * done)
-        c["current_A"].extend([motor.current_A] * done)
-        c["voltage_V"].extend([motor.voltage_V] * done)
+        rows = np.empty((6, done))
+        rows[0], rows[2] = times[:done], true[:done]
+        rows[1] = self.sensor.measure(true[:done], times[:done])
+        rows[3], rows[4], rows[5] = self._force, motor.current_A, motor.voltage_V
+        rec.extend(rows)
 
     def _check_travel(self) -> None:
         x = self.plant.xs
@@ -211,59 +232,30 @@ class SimStage(Stage):
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
                      damping=0.0, brake=None) -> OpResult:
         rec = self._start_op()
-        plant, motor = self.plant, self.motor
+        plant, lim = self.plant, self.limits
         x0 = self._read_position_impl(20)
-        dt = 1.0 / rate_Hz
-        t_end = plant.t + timeout_s
-        window: list[float] = []
-        n_window = max(2, int(round(settle.window_s / dt)))
-        check_every = max(1, int(round(0.05 / dt)))
-        rested = False
-        record_every = max(1, int(round(0.01 / dt)))
-        # the velocity of the damping term: a difference over P_VELOCITY_SPAN_S of readings
-        lag = max(1, int(round(P_VELOCITY_SPAN_S / dt)))
-        past: list[float] = []
-        k = 0
-        while plant.t < t_end:
-            if plant.t >= self.deadline_s:
-                self._abort()
-                break
-            xm = self.sensor.scalar(plant.xs, plant.t)
-            u = gain * (target_m - xm)
-            if damping > 0 or brake is not None:
-                past.append(xm)
-                if len(past) > lag:
-                    v = (xm - past.pop(0)) / (lag * dt)
-                    # the approach only: near the target (|K e| within the force limit) the
-                    # law is the paper's P, which stalls once (damping there makes a stage
-                    # crawl towards the stall in stick-slip steps)
-                    if damping > 0 and abs(u) > max_force:
-                        u -= damping * v
-                    if brake is not None:
-                        u = braked(u, target_m - xm, v, brake)
-            f = max(-max_force, min(max_force, u))
-            motor.force_mode(f, plant.v)
-            self._force = f
-            plant.advance(f, dt)
+        loop = PLoop(target_m, gain, max_force, plant.t + timeout_s, self.deadline_s, rate_Hz,
+                     damping, brake, settle.window_s, settle.tol_m,
+                     settle.tol_m + 8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m,
+                     lim.travel_min_m, lim.travel_max_m)
+        if p_loop_kernel is not None and isinstance(plant, CompiledPlant) and \
+                self.sensor.drift_fn is None:
+            d = self.motor.p
+            cfg = loop.kernel_cfg(self.resolution_m, self.sensor.p.noise_rms_m > 0,
+                                  d.force_per_amp_N_per_A, d.resistance_ohm,
+                                  d.emf_constant_Vs_per_rad * d.G_rad_per_m)
+            status, rows = p_loop_kernel.drive(plant, self.sensor, cfg,
+                                               int(timeout_s * rate_Hz) + 2)
+            rec.extend(rows)
+        else:
+            status = run_python(loop, plant, self.motor, self.sensor, rec)
+        if status == DEADLINE:
+            self._abort()
+        elif status == TRAVEL:
             self._check_travel()
-            k += 1
-            if k % record_every == 0:
-                rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
-            window.append(xm)
-            if k % check_every or plant.mode != "stick" or len(window) < n_window:
-                if len(window) > n_window:
-                    del window[:len(window) - n_window]
-                continue
-            del window[:len(window) - n_window]
-            # single samples carry noise: compare the means of the window's two halves
-            h = n_window // 2
-            first, second = sum(window[:h]) / h, sum(window[h:]) / (n_window - h)
-            if abs(second - first) <= settle.tol_m and max(window) - min(window) <= \
-                    settle.tol_m + 8 * self.sensor.p.noise_rms_m + 2 * self.resolution_m:
-                rested = True
-                break
         self._drive_off()
         x1 = self._read_position_impl(20)
+        rested = status == RESTED
         return OpResult(rec.arrays(), rested, x0, x1, {"target_m": target_m},
                         self._reason(rested))
 
@@ -342,7 +334,7 @@ class SimStage(Stage):
     def truth(self) -> dict:
         p = self.plant
         return {"friction_factor": p.friction_factor(p.x, p.t),
-                "micro_factor": p.var.micro(p.xs, p.t), "position_m": p.xs}
+                "micro_factor": p.micro_factor(p.xs, p.t), "position_m": p.xs}
 
     def _drive_off(self) -> None:
         self._force = 0.0

@@ -28,8 +28,11 @@ import cmath
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from nanopos_cli.physics.effects import Effects
 from nanopos_cli.physics.friction import MacroFriction
+from nanopos_cli.physics.interpolation import hermite
 from nanopos_cli.physics.presliding import PreSliding, PreslidingParams
 from nanopos_cli.physics.variability import Variability
 
@@ -122,6 +125,7 @@ class Plant:
         self.last_direction = 0.0   # of the last slide (0: none yet)
         self.last_stop_t = 0.0
         self.breakaways = 0
+        self.v_last_step_start = 0.0   # the velocity at the start of the last step
         self._stick_dt, self._slip_dt = params.stick_step_s, params.slip_step_s
         self._quiet_N = params.quiet_force_N
         if self.ps is not None:
@@ -214,6 +218,7 @@ class Plant:
         drive's back-EMF, integrated exactly with the viscous friction); returns the time
         actually advanced (shorter when the stage stops or breaks away within the step)."""
         p = self.p
+        self.v_last_step_start = self.v
         M, c = p.mass_kg, p.friction.viscous_Ns_per_m + extra_damping
         drive = force_N + self.external_force(self.x)
         if self.mode == STICK:
@@ -316,3 +321,41 @@ class Plant:
         end = self.t + duration_s
         while end - self.t > 1e-12:
             self.step(force_N, end - self.t)
+
+    def advance_within(self, force_N: float, duration_s: float, lo_m: float,
+                       hi_m: float) -> bool:
+        """``advance``, stopping after the first step that leaves [lo_m, hi_m] (the slide's
+        position); True if it left."""
+        end = self.t + duration_s
+        while end - self.t > 1e-12:
+            self.step(force_N, end - self.t)
+            if self.xs < lo_m or self.xs > hi_m:
+                return True
+        return False
+
+    def capture(self, force_N: float, times: np.ndarray, true: np.ndarray, done: int,
+                deadline_s: float, lo_m: float, hi_m: float) -> tuple[int, int]:
+        """Steps at constant force up to the last of ``times`` (increasing), filling ``true``
+        from ``done`` on with the slide's position at each time, read from its step's cubic
+        Hermite.  Returns (captures done, status): 0 done, 1 the deadline came before a step,
+        2 a step left [lo_m, hi_m] (its captures not filled)."""
+        n = times.size
+        while done < n:
+            if self.t >= deadline_s:
+                return done, 1
+            t0, x0, v0 = self.t, self.xs, self.v
+            self.step(force_N, times[-1] - self.t)
+            t1, x1, v1 = self.t, self.xs, self.v
+            if x1 < lo_m or x1 > hi_m:
+                return done, 2
+            j = int(np.searchsorted(times, t1 + 1e-12, side="right"))
+            if j > done:
+                true[done:j] = hermite((t0, t1), (x0, x1), (v0, v1), times[done:j])
+                done = j
+            if times[-1] - self.t <= 1e-12:
+                break
+        return done, 0
+
+    def micro_factor(self, x: float, t: float) -> float:
+        """The pre-sliding scatter's multiplier at (x, t)."""
+        return self.var.micro(x, t)

@@ -30,6 +30,7 @@ alpha in 1/s, c_s in N s/mm (printed "kg/s").  Profiles give them with units; th
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -60,6 +61,14 @@ class PreslidingParams:
 
 
 def element_bank(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements (see
+    ``_bank``; computed once per parameter set, a fresh copy each call)."""
+    k, d = _bank(p)
+    return k.copy(), d.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _bank(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements.
 
     A Maxwell-slip bank's virgin curve is sigma(x) = sum_j k_j min(x, d_j), so its tangent

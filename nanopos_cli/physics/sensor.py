@@ -6,6 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+try:                                    # compiled where numba is installed (the same numbers)
+    from nanopos_cli.physics.kernel import quantised_stats
+except ImportError:                     # pragma: no cover - numba is a dependency
+    quantised_stats = None
+
 
 @dataclass(frozen=True)
 class SensorParams:
@@ -36,6 +41,20 @@ class Interferometer:
         self._i += n
         return out
 
+    def noise_buffer(self) -> tuple[np.ndarray, int]:
+        """The drawn noise and the index of the next unused value (for a compiled loop that
+        reads as ``scalar`` does; ``refill`` and ``used`` keep the stream the same)."""
+        return self._buf, self._i
+
+    def refill(self) -> np.ndarray:
+        """The next noise buffer, drawn as ``scalar`` draws it when the buffer is used up."""
+        self._buf = self.rng.normal(0.0, self.p.noise_rms_m, 4096)
+        self._i = 0
+        return self._buf
+
+    def used(self, i: int) -> None:
+        self._i = i
+
     def scalar(self, true_m: float, t_s: float) -> float:
         """One reading of a true position at time t."""
         x = true_m
@@ -59,6 +78,8 @@ class Interferometer:
             v = round(off / q) * q if q > 0 else off
             return v, v
         if q > 0:
+            if quantised_stats is not None:
+                return quantised_stats(noise, off, q)
             r = np.rint((noise + off) * (1.0 / q))
             return float(r.mean()) * q, float(r[-1]) * q
         x = noise + off

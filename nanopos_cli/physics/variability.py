@@ -54,6 +54,13 @@ class Variability:
 
     DX, DT = 0.5e-6, 0.05
 
+    def term_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Weights, angular frequencies and phases of the four smooth functions (rows: macro
+        in x, macro in t, micro in x, micro in t), for the compiled plant."""
+        rows = (self._mx, self._mt, self._ux, self._ut)
+        return tuple(np.array([getattr(r, a) for r in rows], dtype=float)
+                     for a in ("w", "freq", "phase"))
+
     def macro(self, x_m: float, t_s: float) -> float:
         if self.macro_amplitude == 0:
             return 1.0

@@ -1,0 +1,157 @@
+"""The simulator's 200 Hz P loop compiled (numba): the loop of backends/sim.py
+``_p_move_impl`` (read, P law with its damping and braking curve, one plant advance per
+period, the rest window) with the plant of physics/kernel.py.
+
+The loop is resumable: it returns when the sensor's noise buffer is used up (status
+NEED_NOISE; the caller draws the next buffer, as the sensor itself would, and calls again) or
+its reading history is full (NEED_SPACE), so the random stream and every number are those of
+the Python loop.  tests/test_kernel.py checks that.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from nanopos_cli.backends.p_loop import (
+    C_BRAKE,
+    C_BRAKE_GAIN,
+    C_CHECK_EVERY,
+    C_DAMPING,
+    C_DEADLINE,
+    C_DECEL,
+    C_DT,
+    C_F_PER_A,
+    C_GAIN,
+    C_HI,
+    C_KE_G,
+    C_LAG,
+    C_LO,
+    C_MAX_F,
+    C_N_WINDOW,
+    C_NOISE,
+    C_Q,
+    C_R,
+    C_RECORD_EVERY,
+    C_SPREAD_TOL,
+    C_STANDOFF,
+    C_T_END,
+    C_TARGET,
+    C_TOL,
+    DEADLINE,
+    NEED_NOISE,
+    NEED_SPACE,
+    RESTED,
+    TIMEOUT,
+    TRAVEL,
+)
+from nanopos_cli.physics.kernel import S_MODE, S_T, S_V, S_XS, advance
+
+# ints: readings so far, records so far, the noise buffer's index
+I_K, I_REC, I_BUF = range(3)
+
+
+@njit(cache=True)
+def _braked(u, e, v, decel, gain, standoff):
+    """backends/base.braked."""
+    s = 1.0 if e >= 0 else -1.0
+    reach = abs(e) - standoff
+    if reach <= 0:
+        return -gain * v
+    v_curve = math.sqrt(2.0 * decel * reach)
+    if s * v <= v_curve:
+        return u
+    return s * min(s * u, gain * (v_curve - s * v))
+
+
+@njit(cache=True)
+def p_loop(S, z, P, k, d, d_in, W, FR, PH, buf, hist, rec, ints, cfg):
+    """Run the P loop from the state in ``ints`` until it ends or must be resumed; returns
+    the status (TIMEOUT .. NEED_SPACE)."""
+    target, gain, max_f, dt = cfg[C_TARGET], cfg[C_GAIN], cfg[C_MAX_F], cfg[C_DT]
+    damping, brake = cfg[C_DAMPING], cfg[C_BRAKE] != 0
+    lag, n_window = int(cfg[C_LAG]), int(cfg[C_N_WINDOW])
+    check_every, record_every = int(cfg[C_CHECK_EVERY]), int(cfg[C_RECORD_EVERY])
+    q, noisy = cfg[C_Q], cfg[C_NOISE] != 0
+    kk, bi = ints[I_K], ints[I_BUF]
+    while S[S_T] < cfg[C_T_END]:
+        if S[S_T] >= cfg[C_DEADLINE]:
+            ints[I_K], ints[I_BUF] = kk, bi
+            return DEADLINE
+        if kk >= hist.size or ints[I_REC] >= rec.shape[1]:
+            ints[I_K], ints[I_BUF] = kk, bi
+            return NEED_SPACE
+        if noisy and bi >= buf.size:
+            ints[I_K], ints[I_BUF] = kk, bi
+            return NEED_NOISE
+        x = S[S_XS]
+        if noisy:
+            x += buf[bi]
+            bi += 1
+        xm = np.rint(x / q) * q if q > 0 else x
+        u = gain * (target - xm)
+        if (damping > 0 or brake) and kk >= lag:
+            v = (xm - hist[kk - lag]) / (lag * dt)
+            if damping > 0 and abs(u) > max_f:
+                u -= damping * v
+            if brake:
+                u = _braked(u, target - xm, v, cfg[C_DECEL], cfg[C_BRAKE_GAIN],
+                            cfg[C_STANDOFF])
+        hist[kk] = xm
+        f = max(-max_f, min(max_f, u))
+        v_before = S[S_V]
+        advance(S, z, P, k, d, d_in, W, FR, PH, f, dt)
+        kk += 1
+        if S[S_XS] < cfg[C_LO] or S[S_XS] > cfg[C_HI]:
+            ints[I_K], ints[I_BUF] = kk, bi
+            return TRAVEL
+        if kk % record_every == 0:
+            r = ints[I_REC]
+            i = f / cfg[C_F_PER_A]
+            rec[0, r], rec[1, r], rec[2, r], rec[3, r] = S[S_T], xm, S[S_XS], f
+            rec[4, r], rec[5, r] = i, cfg[C_R] * i + cfg[C_KE_G] * v_before
+            ints[I_REC] = r + 1
+        if kk % check_every != 0 or S[S_MODE] != 0 or kk < n_window:
+            continue
+        # single samples carry noise: compare the means of the window's two halves
+        h = n_window // 2
+        first, second = 0.0, 0.0
+        lo, hi = hist[kk - n_window], hist[kk - n_window]
+        for j in range(kk - n_window, kk):
+            xj = hist[j]
+            if j < kk - n_window + h:
+                first += xj
+            else:
+                second += xj
+            lo, hi = min(lo, xj), max(hi, xj)
+        if abs(second / (n_window - h) - first / h) <= cfg[C_TOL] and \
+                hi - lo <= cfg[C_SPREAD_TOL]:
+            ints[I_K], ints[I_BUF] = kk, bi
+            return RESTED
+    ints[I_K], ints[I_BUF] = kk, bi
+    return TIMEOUT
+
+
+def drive(plant, sensor, cfg: np.ndarray, n_hint: int):
+    """Run ``p_loop`` on a compiled plant (physics/fast_plant.CompiledPlant) and the sensor
+    (physics/sensor.Interferometer, without drift), resuming it for noise and space; returns
+    (status, records: rows time, reading, true position, force, current, voltage)."""
+    hist = np.empty(max(16, n_hint))
+    record_every = int(cfg[C_RECORD_EVERY])
+    rec = np.empty((6, hist.size // record_every + 2))
+    ints = np.zeros(3, dtype=np.int64)
+    buf, ints[I_BUF] = sensor.noise_buffer()
+    state = plant.kernel_state()
+    while True:
+        status = p_loop(*state, buf, hist, rec, ints, cfg)
+        if status == NEED_NOISE:
+            buf = sensor.refill()
+            ints[I_BUF] = 0
+        elif status == NEED_SPACE:
+            hist = np.concatenate([hist, np.empty(hist.size)])
+            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+        else:
+            sensor.used(int(ints[I_BUF]))
+            return status, rec[:, :ints[I_REC]]

@@ -1,0 +1,166 @@
+"""The plant behind the simulator: the compiled step (kernel.py) where it applies, else the
+reference ``Plant``.
+
+``new_plant(params, seed, x0_m)`` is what the simulator and the rest model construct.  The
+compiled plant covers the profiles without undeclared effects (presliding, scatter, Stribeck
+and the macro model all included); a profile with an undeclared effect gets the reference
+plant, which has every effect.  Without numba (or with NANOPOS_REFERENCE_PLANT=1) every
+profile gets the reference plant: the same results, about 30 times slower per step.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import numpy as np
+
+from nanopos_cli.physics.effects import Effects
+from nanopos_cli.physics.plant import SLIP, STICK, Plant, PlantParams
+from nanopos_cli.physics.presliding import element_bank
+from nanopos_cli.physics.variability import Variability
+
+try:                                    # a compiled kernel where numba is installed
+    from nanopos_cli.physics import kernel as _k
+except ImportError:                     # pragma: no cover - numba is a dependency
+    _k = None
+
+
+def compiled(params: PlantParams) -> bool:
+    """True when ``new_plant`` gives the compiled plant for these parameters."""
+    if _k is None or os.environ.get("NANOPOS_REFERENCE_PLANT") == "1":
+        return False
+    e = params.effects
+    return all(getattr(e, f) is None for f in Effects.__dataclass_fields__
+               if f != "thermal_drift")
+
+
+@functools.lru_cache(maxsize=256)
+def _terms(seed: int, travel_m: float):
+    """The friction scatter's functions for a seed (the amplitudes scale them in the kernel)."""
+    return Variability(seed, 1.0, 1.0, travel_m).term_table()
+
+
+def new_plant(params: PlantParams, seed: int = 0, x0_m: float = 0.0):
+    return CompiledPlant(params, seed, x0_m) if compiled(params) else Plant(params, seed, x0_m)
+
+
+class CompiledPlant:
+    """The reference Plant's interface (t, x, xs, v, mode, step, advance, friction_factor,
+    micro_factor, is_quiet) over the compiled state."""
+
+    def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
+        self.p = params
+        self._W, self._FR, self._PH = _terms(seed, params.travel_m)
+        ps = params.presliding
+        if ps is not None:
+            self._kk, self._d = element_bank(ps)
+        else:
+            self._kk, self._d = np.zeros(1), np.ones(1)
+        self._d_in = self._d * (1 - 1e-9)
+        self._z = np.zeros_like(self._kk)
+        f = params.friction
+        P = np.zeros(_k.P_SIZE)
+        P[_k.P_M], P[_k.P_C] = params.mass_kg, f.viscous_Ns_per_m
+        P[_k.P_STATIC], P[_k.P_COULOMB] = f.static_N, f.coulomb_N
+        P[_k.P_VS] = f.stribeck_velocity_m_per_s or 0.0
+        P[_k.P_VS_EXP] = f.stribeck_exponent
+        if ps is not None:
+            P[_k.P_HAS_PS], P[_k.P_CS] = 1.0, ps.damping_Ns_per_m
+            P[_k.P_LAMBDA], P[_k.P_N], P[_k.P_ALPHA] = ps.lambda_m, ps.n, ps.alpha_per_s
+        P[_k.P_MACRO_A], P[_k.P_MICRO_A] = params.macro_scatter, params.micro_scatter
+        P[_k.P_SLIP_TRAVEL] = params.max_slip_travel_m
+        P[_k.P_STICK_DT], P[_k.P_SLIP_DT] = params.stick_step_s, params.slip_step_s
+        P[_k.P_QUIET], P[_k.P_SMOOTH] = params.quiet_force_N, float(params.smooth)
+        P[_k.P_STATIC_MIN] = f.static_N * (1 - params.macro_scatter)
+        P[_k.P_KSUM] = float(self._kk.sum())
+        self._P = P
+        S = np.zeros(_k.S_SIZE)
+        S[_k.S_X] = S[_k.S_XS] = S[_k.S_XREF] = x0_m
+        self._S = S
+
+    # ---- state --------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return float(self._S[_k.S_T])
+
+    @t.setter
+    def t(self, value: float) -> None:       # a jammed axis (the emulator): time passes alone
+        self._S[_k.S_T] = value
+
+    @property
+    def x(self) -> float:
+        return float(self._S[_k.S_X])
+
+    @property
+    def xs(self) -> float:
+        return float(self._S[_k.S_XS])
+
+    @property
+    def v(self) -> float:
+        return float(self._S[_k.S_V])
+
+    @property
+    def v_last_step_start(self) -> float:
+        return float(self._S[_k.S_V_LAST])
+
+    @property
+    def mode(self) -> str:
+        return SLIP if self._S[_k.S_MODE] else STICK
+
+    @property
+    def breakaways(self) -> int:
+        return int(self._S[_k.S_BREAKAWAYS])
+
+    @property
+    def last_direction(self) -> float:
+        return float(self._S[_k.S_LAST_DIR])
+
+    # ---- what the simulator asks ---------------------------------------------------
+    def friction_factor(self, x: float, t: float) -> float:
+        return _k.macro_factor(self._S, self._P, self._W, self._FR, self._PH, float(x), float(t))
+
+    def micro_factor(self, x: float, t: float) -> float:
+        return _k.micro_factor(self._S, self._P, self._W, self._FR, self._PH, float(x), float(t))
+
+    def static_friction(self, direction: float = 0.0) -> float:
+        return self.p.friction.static_N * self.friction_factor(self.x, self.t)
+
+    def contact_force(self) -> float:
+        if self.p.presliding is None:
+            return 0.0
+        return self.micro_factor(self.xs, self.t) * float(self._kk @ self._z)
+
+    def is_quiet(self) -> bool:
+        if self.mode != STICK:
+            return False
+        if self.p.presliding is None:
+            return True
+        return abs(self.v) < 1e-10 and abs(self.contact_force()) < self.p.quiet_force_N
+
+    def step(self, force_N: float, dt_max: float, extra_damping: float = 0.0) -> float:
+        return _k.step(self._S, self._z, self._P, self._kk, self._d, self._d_in, self._W,
+                       self._FR, self._PH, float(force_N), float(dt_max),
+                       float(extra_damping))
+
+    def advance(self, force_N: float, duration_s: float) -> None:
+        _k.advance(self._S, self._z, self._P, self._kk, self._d, self._d_in, self._W,
+                   self._FR, self._PH, float(force_N), float(duration_s))
+
+    def advance_within(self, force_N: float, duration_s: float, lo_m: float,
+                       hi_m: float) -> bool:
+        return _k.advance_within(self._S, self._z, self._P, self._kk, self._d, self._d_in,
+                                 self._W, self._FR, self._PH, float(force_N), float(duration_s),
+                                 float(lo_m), float(hi_m))
+
+    def capture(self, force_N: float, times: np.ndarray, true: np.ndarray, done: int,
+                deadline_s: float, lo_m: float, hi_m: float) -> tuple[int, int]:
+        return _k.capture(self._S, self._z, self._P, self._kk, self._d, self._d_in, self._W,
+                          self._FR, self._PH, float(force_N), times, true, int(done),
+                          float(deadline_s), float(lo_m), float(hi_m))
+
+    def kernel_state(self) -> tuple:
+        """The arrays the compiled functions take first (S, z, P, k, d, d_in, W, FR, PH): for
+        loops compiled elsewhere (backends/p_loop_kernel.py) that advance this plant."""
+        return (self._S, self._z, self._P, self._kk, self._d, self._d_in, self._W, self._FR,
+                self._PH)

@@ -1,0 +1,187 @@
+"""The compiled plant and P loop (physics/kernel.py, backends/p_loop_kernel.py) against the
+reference Python plant and loop (physics/plant.py, backends/p_loop.run_python): the same
+trajectories, samples and outcomes, operation by operation, on every shipped profile they
+serve; and the profiles they do not serve run the reference."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from nanopos_cli.backends import p_loop_kernel
+from nanopos_cli.backends.base import Brake, Settle
+from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.backends.p_loop import PLoop
+from nanopos_cli.config.loading import load_profile
+from nanopos_cli.config.params import plant_params
+from nanopos_cli.errors import LimitError
+from nanopos_cli.physics.fast_plant import CompiledPlant, compiled
+from nanopos_cli.physics.plant import Plant
+
+COMPILED = ("paper", "paper-macro", "paper-slide", "nano-slide", "emps-like")
+# the compiled code may round a sum or a complex product differently from CPython and numpy
+# (on this machine it does not: the trajectories agree to the bit); what the tests allow
+REL = 1e-12
+
+
+def close(a, b, scale):
+    return abs(a - b) <= REL * max(abs(scale), 1e-30)
+
+
+def both(name, seed=5):
+    pp = plant_params(load_profile(name).model)
+    return Plant(pp, seed), CompiledPlant(pp, seed), pp
+
+
+def assert_same_plant(a, b):
+    assert a.mode == b.mode and a.breakaways == b.breakaways
+    assert close(a.t, b.t, a.t)
+    assert close(a.xs, b.xs, max(abs(a.xs), 1e-6))
+    assert close(a.v, b.v, max(abs(a.v), 1e-3))
+    assert close(a.v_last_step_start, b.v_last_step_start, max(abs(a.v), 1e-3))
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_shipped_profiles_without_effects_are_compiled(name):
+    stage = open_stage(load_profile(name).model, "sim", 0)
+    assert isinstance(stage.plant, CompiledPlant)
+
+
+@pytest.mark.parametrize("name", ["paper-map", "paper-ripple"])
+def test_profiles_with_undeclared_effects_run_the_reference(name):
+    stage = open_stage(load_profile(name).model, "sim", 0)
+    assert isinstance(stage.plant, Plant)
+    assert not compiled(stage.plant.p)
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_compiled_plant_follows_the_reference_through_pulses_and_holds(name):
+    a, b, pp = both(name)
+    f = 1.25 * pp.friction.static_N
+    seq = [(f, 0.05), (0.0, 3.0), (-f, 0.2), (0.0, 5.0), (0.5 * f, 10.0), (f, 0.005),
+           (0.0, 2.0), (-1.1 * f, 0.5), (0.0, 4.0), (0.9 * f, 1.0), (0.0, 30.0)]
+    for force, width in seq:
+        a.advance(force, width)
+        b.advance(force, width)
+        assert_same_plant(a, b)
+    assert a.breakaways >= 4                  # the sequence did slide the stage
+    assert b.friction_factor(b.x, b.t) == a.friction_factor(a.x, a.t)
+    assert b.micro_factor(b.xs, b.t) == a.micro_factor(a.xs, a.t)
+    assert close(b.contact_force(), a.contact_force(), max(abs(a.contact_force()), 1e-6))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1.6, 1.6), st.floats(1e-4, 2.0)), min_size=1,
+                max_size=12), st.integers(0, 2**16))
+def test_compiled_plant_equals_the_reference_for_any_force_history(steps, seed):
+    a, b, pp = both("paper", seed)
+    for frac, width in steps:
+        a.advance(frac * pp.friction.static_N, width)
+        b.advance(frac * pp.friction.static_N, width)
+        assert_same_plant(a, b)
+
+
+def test_capture_and_travel_stop_agree():
+    a, b, pp = both("paper")
+    times = 0.3 + 1e-3 * np.arange(1, 501)
+    out_a, out_b = np.empty(500), np.empty(500)
+    a.advance(1.3 * pp.friction.static_N, 0.3)
+    b.advance(1.3 * pp.friction.static_N, 0.3)
+    ra = a.capture(0.0, times, out_a, 0, math.inf, -1.0, 1.0)
+    rb = b.capture(0.0, times, out_b, 0, math.inf, -1.0, 1.0)
+    assert ra == rb == (500, 0)
+    assert np.allclose(out_a, out_b, rtol=REL, atol=0)
+    # a step that leaves the travel stops both at the same step
+    lo, hi = -1.0, a.xs + 2e-6
+    assert a.advance_within(1.5 * pp.friction.static_N, 5.0, lo, hi) is True
+    assert b.advance_within(1.5 * pp.friction.static_N, 5.0, lo, hi) is True
+    assert_same_plant(a, b)
+
+
+def _session(stage):
+    """Every kind of simulator operation, with the samples each returns."""
+    f = 1.25 * stage.plant.p.friction.static_N
+    x = stage.read_position(20)
+    ops = [stage.pulse(f, 0.05, Settle(window_s=0.5, tol_m=4e-9, timeout_s=10.0)),
+           stage.p_move(x + 20e-6, 2e7, 0.8 * stage.limits.max_force_N,
+                        Settle(0.3, 1e-8), 10.0, brake=Brake(1.2e-3, 5e4, 0.9e-6)),
+           stage.p_move(x - 5e-6, 2e7, 0.6 * stage.limits.max_force_N, Settle(0.3, 1e-8),
+                        10.0, damping_Ns_per_m=2e4),
+           stage.p_move(x, 1e7, 0.6 * stage.limits.max_force_N, Settle(0.3, 1e-8), 10.0),
+           stage.hold_force(0.0, 0.4, record_dt_s=1e-3),
+           stage.hold_force(0.5 * f, 20.0, record_dt_s=0.1),
+           stage.ramp_force(2e3, 1.5 * f),
+           stage.settle(Settle(window_s=0.5, tol_m=4e-9, timeout_s=10.0))]
+    return ops, stage
+
+
+@pytest.mark.parametrize("name", ["paper", "nano-slide", "emps-like"])
+def test_simulator_sessions_agree_sample_for_sample(name, monkeypatch):
+    profile = load_profile(name).model
+    ref_ops, ref = _session_with(profile, monkeypatch, reference=True)
+    new_ops, new = _session_with(profile, monkeypatch, reference=False)
+    assert isinstance(new.plant, CompiledPlant) and isinstance(ref.plant, Plant)
+    for o_ref, o_new in zip(ref_ops, new_ops):
+        assert o_ref.reason == o_new.reason and o_ref.rested == o_new.rested
+        assert set(o_ref.samples) == set(o_new.samples)
+        for col, v in o_ref.samples.items():
+            assert v.shape == o_new.samples[col].shape, col
+            assert np.allclose(v, o_new.samples[col], rtol=REL, atol=1e-300), col
+    assert ref.now() == pytest.approx(new.now(), rel=REL)
+    assert ref.true_position() == pytest.approx(new.true_position(), rel=REL)
+
+
+def _session_with(profile, monkeypatch, reference):
+    if reference:
+        monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
+    else:
+        monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+    return _session(open_stage(profile, "sim", 11))
+
+
+def test_compiled_p_loop_resumes_across_noise_buffers_and_space(paper, monkeypatch):
+    """A P move of 21.5 s (4 300 readings, the noise buffer holds 4 096) that never rests (a
+    force above the static friction, the target 4.9 mm away: it slides all along): the
+    same samples as the Python loop; and the driver resumes a history first too short."""
+    def run(reference):
+        if reference:
+            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
+        else:
+            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        stage = open_stage(paper, "sim", 2)
+        return stage.p_move(stage.read_position(1) + 4.9e-3, 1e7, 330.0,
+                            Settle(0.5, 1e-9), 21.5), stage
+    (ref, _), (new, stage) = run(True), run(False)
+    assert ref.reason == new.reason == "timeout"
+    assert np.allclose(ref.samples["position_m"], new.samples["position_m"], rtol=REL)
+    assert len(new.samples["time_s"]) == 2150
+    # the driver's own resumption: too little history space to begin with
+    loop = PLoop(stage.true_position(), 1e7, 500.0, stage.now() + 1.0, math.inf, 200.0, 0.0,
+                 None, 0.5, 1e-15, 1e-6, -1.0, 1.0)
+    d = stage.motor.p
+    cfg = loop.kernel_cfg(stage.resolution_m, True, d.force_per_amp_N_per_A, d.resistance_ohm,
+                          d.emf_constant_Vs_per_rad * d.G_rad_per_m)
+    status, rows = p_loop_kernel.drive(stage.plant, stage.sensor, cfg, n_hint=16)
+    assert status == p_loop_kernel.TIMEOUT and rows.shape == (6, 100)
+
+
+def test_deadline_and_travel_end_both_loops_alike(paper, monkeypatch):
+    outcomes = []
+    for reference in (True, False):
+        if reference:
+            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
+        else:
+            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        stage = open_stage(paper, "sim", 4)
+        stage.deadline_s = stage.now() + 0.37
+        op = stage.p_move(stage.read_position(1) + 50e-6, 1e7, 600.0, Settle(0.5, 1e-9), 5.0)
+        stage.deadline_s = math.inf
+        with pytest.raises(LimitError) as err:
+            stage.hold_force(900.0, 60.0, record_dt_s=0.1)
+        outcomes.append((op.reason, len(op.samples["time_s"]), op.samples["position_m"][-1],
+                         str(err.value), stage.true_position()))
+    (r1, n1, x1, e1, p1), (r2, n2, x2, e2, p2) = outcomes
+    assert r1 == r2 == "aborted" and n1 == n2
+    assert x1 == pytest.approx(x2, rel=REL) and p1 == pytest.approx(p2, rel=REL)
+    assert e1 == e2 and "travel limit" in e1

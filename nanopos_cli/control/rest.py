@@ -42,7 +42,7 @@ import numpy as np
 
 from nanopos_cli.config.params import effects_of, plant_params
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.physics.interpolation import hermite
+from nanopos_cli.physics.fast_plant import new_plant
 from nanopos_cli.physics.plant import STICK, Plant
 
 SHAPE_DT_S = 0.01        # the model's spring-back is tabulated at this step (interpolated)
@@ -108,7 +108,8 @@ class RestModel:
         if key not in self._cache:
             if len(self._cache) > 512:
                 self._cache.clear()
-            self._cache[key] = self._simulate(Plant(self.params, x0_m=self.at_m), *key)
+            self._cache[key] = self._simulate(new_plant(self.params, x0_m=self.at_m),
+                                              *key)
         return self._cache[key]
 
     def largest_amplitude_m(self, force_N: float, max_width_s: float) -> float:
@@ -119,7 +120,7 @@ class RestModel:
         """See history_spread (which caches it)."""
         if self.params.presliding is None:
             return 0.0
-        starts = [Plant(self.params, x0_m=self.at_m), self._preloaded(1.0),
+        starts = [new_plant(self.params, x0_m=self.at_m), self._preloaded(1.0),
                   self._preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
@@ -132,7 +133,7 @@ class RestModel:
 
     def _preloaded(self, direction: float) -> Plant:
         """A plant at rest after a long pulse in ``direction`` (its contact fully slipped)."""
-        p = Plant(self.params, x0_m=self.at_m)
+        p = new_plant(self.params, x0_m=self.at_m)
         p.advance(direction * 1.25 * self.params.friction.static_N + self.bias_N,
                   PRELOAD_WIDTH_TAU * self.tau_m_s)
         p.advance(0.0, self.horizon_s)
@@ -150,12 +151,9 @@ class RestModel:
         tau = np.arange(n + 1) * SHAPE_DT_S
         # the plant's own steps (exact within each), read at SHAPE_DT_S by a cubic Hermite
         # through the steps' end points and velocities (as the simulator's fine captures)
-        knots = [(0.0, plant.xs, plant.v)]
-        while plant.t - t_stop < tau[-1] - 1e-12:
-            plant.step(0.0, t_stop + tau[-1] - plant.t)
-            knots.append((plant.t - t_stop, plant.xs, plant.v))
-        tk, xk, vk = np.array(knots).T
-        xs = hermite(tk, xk, vk, tau)
+        xs = np.full(tau.size, plant.xs)
+        if n > 0:
+            plant.capture(0.0, t_stop + tau, xs, 0, math.inf, -math.inf, math.inf)
         plant.advance(0.0, self.horizon_s - (plant.t - t_stop))
         x_rest = plant.xs
         amp = xs[0] - x_rest
@@ -192,24 +190,31 @@ def fit_rest(sb: SpringBack, tau_s: np.ndarray, position_m: np.ndarray,
     if n < 4:
         return None
     y = sb.y(tau_s)
+    xm = float(x.mean())
     if sb.shape.size == 0 or np.ptp(y) < 1e-9:
-        A = np.ones((n, 1))
+        # the mean; its variance factor (A^T A)^-1 = 1 / n
+        resid, rest, now, var00, params = x - xm, xm, xm, 1.0 / n, 1
     else:
-        A = np.column_stack([np.ones(n), y])
-    coef, *_ = np.linalg.lstsq(A, x, rcond=None)
-    resid = x - A @ coef
-    dof = max(1, n - A.shape[1])
+        # x = x_rest + D y by the centred normal equations (two columns, well conditioned
+        # where y varies): D = S_xy / S_yy, x_rest = mean(x) - D mean(y), and
+        # (A^T A)^-1 [0, 0] = 1 / n + mean(y)^2 / S_yy
+        ym = float(y.mean())
+        dy = y - ym
+        syy = float(dy @ dy)
+        slope = float(dy @ (x - xm)) / syy
+        rest = xm - slope * ym
+        fit = rest + slope * y
+        resid, now, var00, params = x - fit, float(fit[-1]), 1.0 / n + ym * ym / syy, 2
+    dof = max(1, n - params)
     rms = math.sqrt(float(resid @ resid) / dof)
     sd = max(rms, reading_sd_m, 1e-15)
-    cov = np.linalg.inv(A.T @ A)
-    se = sd * math.sqrt(float(cov[0, 0]))
-    now = float(A[-1] @ coef)
+    se = sd * math.sqrt(var00)
     # misfit check: the residual no larger than the sensor allows, and no trend left in the
     # latest third (motion the model does not have: creep, a stage still coasting)
     third = resid[-max(4, n // 3):]
     trend_ok = abs(float(third.mean())) <= K_SIGMA * sd / math.sqrt(third.size)
     consistent = rms <= 1.5 * max(reading_sd_m, 1e-15) and trend_ok
-    return RestEstimate(float(coef[0]), now, se, n, consistent)
+    return RestEstimate(float(rest), now, se, n, consistent)
 
 
 def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,

@@ -61,7 +61,28 @@ def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
     return {"sweep_pulses": plan["pulses"], "sweep_wall_s": time.perf_counter() - t0}
 
 
+def warm_up() -> float:
+    """Compile the simulator's kernels, or load them from numba's cache (once per process and
+    type signature; a fresh install compiles, later processes load): a pulse, a P move, a
+    fine-captured hold and a ramp on the paper stage.  Returns the seconds it took.  The bench
+    times the workload after it: the kernels' speed, with their start-up reported apart."""
+    from nanopos_cli.backends.base import Brake
+    t0 = time.perf_counter()
+    profile = load_profile("paper").model
+    stage = open_stage(profile, "sim", 0)
+    f = 1.25 * profile.friction.static
+    stage.pulse(f, 0.01, Settle(window_s=0.2, tol_m=4e-9, timeout_s=1.0))
+    stage.p_move(stage.read_position(1) + 1e-6, 1e8, f, Settle(0.05, 1e-8), 0.2,
+                 brake=Brake(1e-3, 1e4, 1e-7))
+    stage.p_move(stage.read_position(1) - 1e-6, 1e8, f, Settle(0.05, 1e-8), 0.2,
+                 damping_Ns_per_m=1e4)
+    stage.hold_force(0.0, 0.05, record_dt_s=1e-3)
+    stage.ramp_force(1e5, 1.2 * f, record_dt_s=0.01)
+    return time.perf_counter() - t0
+
+
 def run_bench(repeats: int = 5, seed: int = 0) -> dict:
+    start_s = warm_up()
     integ = _workload("paper", repeats, seed)
     macro = _workload("paper-macro", repeats, seed)
     return {
@@ -70,6 +91,7 @@ def run_bench(repeats: int = 5, seed: int = 0) -> dict:
         "pulses_per_second_integrated": integ["pulses_per_second"],
         "pulses_per_second_macro": macro["pulses_per_second"],
         "integrated": integ, "macro": macro, "repeats": repeats,
+        "kernel_start_s": start_s,
     }
 
 

@@ -42,8 +42,9 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
     while True:
         op = stage.hold_force(0.0, CHUNK_S, record_dt_s=record_dt_s)
         ops.append(op)
-        sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
-                      b_estimate=float("nan")))
+        if sink is not noop:
+            sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
+                          b_estimate=float("nan")))
         times.append(op.samples["time_s"])
         xs.append(op.samples["position_m"])
         t = np.concatenate(times) - t_stop

@@ -170,8 +170,16 @@ def test_bench_from_an_empty_folder():
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout)
     for key in ("realtime_factor_integrated", "realtime_factor_macro",
-                "pulses_per_second_integrated", "pulses_per_second_macro"):
+                "pulses_per_second_integrated", "pulses_per_second_macro", "kernel_start_s"):
         assert s[key] > 0
+    for model in ("integrated", "macro"):
+        w = s[model]
+        for part in ("pulses", "position", "position_active", "position_simulator", "hold"):
+            assert w[f"realtime_factor_{part}"] > 0, (model, part)
+        # the positioning's check holds add stage time, and the controller's computing wall
+        # time, to the simulator's own
+        assert w["realtime_factor_position_active"] < w["realtime_factor_position"]
+        assert w["realtime_factor_position_active"] < w["realtime_factor_position_simulator"]
 
 
 def test_a_profile_name_is_never_shadowed_by_the_working_folder(tmp_path):

@@ -298,11 +298,18 @@ def bench_report(r: dict) -> None:
     for name in ("integrated", "macro"):
         w = r[name]
         rows.append((name, f"{w['realtime_factor']:.0f}", f"{w['realtime_factor_pulses']:.0f}",
-                     f"{w['realtime_factor_position']:.0f}", f"{w['realtime_factor_hold']:.0f}",
+                     f"{w['realtime_factor_position']:.0f}",
+                     f"{w['realtime_factor_position_active']:.0f}",
+                     f"{w['realtime_factor_position_simulator']:.0f}",
+                     f"{w['realtime_factor_hold']:.0f}",
                      f"{w['pulses_per_second']:.1f}", f"{w['simulated_s']:.0f}",
                      f"{w['wall_s']:.2f}"))
     table("simulator speed (simulated seconds per wall second)", rows,
-          ("model", "overall", "pulses", "positioning", "hold", "pulses/s", "sim s", "wall s"))
+          ("model", "overall", "pulses", "positioning", "without its check", "its simulator",
+           "hold", "pulses/s", "sim s", "wall s"))
+    err.print(f"kernels compiled or loaded first: {r['kernel_start_s']:.2f} s (not in the "
+              f"figures); positioning: {r['integrated']['position_runs']} runs of 10 um, each "
+              f"with the 60 s result check")
     if "sweep_wall_s" in r:
         err.print(f"sweep: {r['sweep_pulses']} pulses in {r['sweep_wall_s']:.1f} s wall")
     if "serial_round_trips_per_second" in r:

@@ -2,7 +2,12 @@
 
 Workload per model (integrated = the paper stage with pre-sliding, scatter and noise; macro =
 paper-macro): a pulse train (widths 5 to 200 ms, alternating direction, each followed by rest
-detection), a 10 um positioning run (P phase then pulses), and a 10-minute hold below F_s.
+detection), five 10 um positioning runs (P phase, pulses, the rest rule's watch; each with the
+result check's 60 s hold), and a 10-minute hold below F_s.  The positioning is reported three
+ways: with the check hold (``realtime_factor_position``), without it (``_active``: the P loop,
+pulses and watch, where the controller's own computing between operations counts too), and
+the simulator alone in those runs (``_simulator``: the stage time over the wall time spent
+inside the stage's operations).
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ from nanopos_cli.config.loading import load_profile
 from nanopos_cli.procedures.position import plan_position, run_position
 
 WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+POSITION_RUNS = 5
+CHECK_HOLD_S = 60.0     # position's result check (PositionSpec.hold's default)
 
 
 def _workload(profile_name: str, repeats: int, seed: int) -> dict:
@@ -32,21 +39,65 @@ def _workload(profile_name: str, repeats: int, seed: int) -> dict:
             n += 1
     pulse_wall = time.perf_counter() - t0
     pulse_sim = stage.now() - t0_sim
-    spec = PositionSpec(target=stage.read_position(20) + 10e-6, start=0.0)
-    plan = plan_position(spec, profile)
-    t1, s1 = time.perf_counter(), stage.now()
-    run_position(plan, stage)
-    pos_wall, pos_sim = time.perf_counter() - t1, stage.now() - s1
+    pos = _positioning(profile, stage)
     t2, s2 = time.perf_counter(), stage.now()
     stage.hold_force(0.5 * profile.friction.static, 600.0, record_dt_s=0.1)
     hold_wall, hold_sim = time.perf_counter() - t2, stage.now() - s2
-    wall = pulse_wall + pos_wall + hold_wall
-    sim = pulse_sim + pos_sim + hold_sim
+    wall = pulse_wall + pos["wall_s"] + hold_wall
+    sim = pulse_sim + pos["stage_s"] + hold_sim
     return {"simulated_s": sim, "wall_s": wall, "realtime_factor": sim / wall,
             "pulses": n, "pulses_per_second": n / pulse_wall,
             "realtime_factor_pulses": pulse_sim / pulse_wall,
-            "realtime_factor_position": pos_sim / pos_wall,
+            "realtime_factor_position": pos["stage_s"] / pos["wall_s"],
+            "realtime_factor_position_active": pos["active_stage_s"] / pos["active_wall_s"],
+            "realtime_factor_position_simulator": pos["active_stage_s"] / pos["in_stage_s"],
+            "position_runs": POSITION_RUNS,
             "realtime_factor_hold": hold_sim / hold_wall}
+
+
+class _Timed:
+    """A stage whose operations (its methods) add their wall time to ``in_stage_s``: what
+    the simulator costs, apart from the controller's own computing between them."""
+
+    def __init__(self, stage):
+        self._stage, self.in_stage_s = stage, 0.0
+
+    def __getattr__(self, name):
+        attr = getattr(self._stage, name)
+        if not callable(attr):
+            return attr
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return attr(*a, **k)
+            finally:
+                self.in_stage_s += time.perf_counter() - t0
+        return timed
+
+
+def _positioning(profile, stage) -> dict:
+    """POSITION_RUNS positioning runs of 10 um, alternating in direction, each followed by
+    the result check's 60 s no-drive hold (as ``position`` does it, timed apart): the whole
+    (``stage_s``, ``wall_s``), the runs without the check (``active_*``) and the wall time
+    inside the stage's operations during them (``in_stage_s``)."""
+    out = {"stage_s": 0.0, "wall_s": 0.0, "active_stage_s": 0.0, "active_wall_s": 0.0}
+    timed = _Timed(stage)
+    for j in range(POSITION_RUNS):
+        step = 10e-6 if j % 2 == 0 else -10e-6
+        spec = PositionSpec(target=stage.read_position(20) + step, start=0.0, hold=0.0)
+        plan = plan_position(spec, profile)
+        t1, s1 = time.perf_counter(), stage.now()
+        run_position(plan, timed)
+        t2, s2 = time.perf_counter(), stage.now()
+        stage.hold_force(0.0, CHECK_HOLD_S, record_dt_s=1.0)
+        t3, s3 = time.perf_counter(), stage.now()
+        out["active_wall_s"] += t2 - t1
+        out["active_stage_s"] += s2 - s1
+        out["wall_s"] += t3 - t1
+        out["stage_s"] += s3 - s1
+    out["in_stage_s"] = timed.in_stage_s
+    return out
 
 
 def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
@@ -78,6 +129,10 @@ def warm_up() -> float:
                  damping_Ns_per_m=1e4)
     stage.hold_force(0.0, 0.05, record_dt_s=1e-3)
     stage.ramp_force(1e5, 1.2 * f, record_dt_s=0.01)
+    # the positioning's modules and kernels; a target the workload's runs do not use, so no
+    # planning cache is warmed for them
+    spec = PositionSpec(target=stage.read_position(20) + 3e-6, start=0.0, hold=0.0)
+    run_position(plan_position(spec, profile), stage)
     return time.perf_counter() - t0
 
 

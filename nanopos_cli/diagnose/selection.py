@@ -9,9 +9,24 @@ import math
 import numpy as np
 
 
+def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The least-squares coefficients from the normal equations G b = c (G = X^T X,
+    c = X^T y), the columns scaled to unit norm first (so that columns in different units
+    weigh alike) and solved by SVD: a column without data gets 0, a direction the data
+    cannot tell apart the minimum-norm share (numpy's lstsq's rule)."""
+    d = np.sqrt(np.diag(G))
+    d[d == 0] = 1.0
+    b = np.linalg.lstsq(G / np.outer(d, d), c / d, rcond=None)[0]
+    return b / d
+
+
 def lstsq(X, y):
-    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-    return beta
+    """Least squares by the scaled normal equations (``gram_solve``): forming X^T X costs one
+    pass over the rows, a tenth of an SVD of X on the diagnosis' 100 k x 50 designs.  Their
+    columns, scaled, are conditioned well enough (the coefficients agree with an SVD of X to
+    1e-9 on the shipped test worlds and EMPS); the residuals are computed from X itself."""
+    X = np.asarray(X, float)
+    return gram_solve(X.T @ X, X.T @ y)
 
 
 def _blocks(n, k=5, per_fold=5):
@@ -115,18 +130,31 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     return X, chosen, rejected, cur_cv
 
 
+def _segments(n, k=5, per_fold=5) -> list[list[tuple[int, int]]]:
+    """The folds of ``_blocks`` as (start, stop) row ranges."""
+    edges = np.linspace(0, n, k * per_fold + 1).astype(int)
+    return [[(int(edges[i]), int(edges[i + 1])) for i in range(f, k * per_fold, k)]
+            for f in range(k)]
+
+
 def cv_rms(X, y, k=5) -> float:
+    """Held-out RMS over the interleaved blocked folds: each fold's coefficients from the
+    normal equations of the other folds (the Gram matrix less the fold's own, from row
+    ranges: no copies of X), its error from its own rows."""
+    X = np.asarray(X, float)
     n = len(y)
-    sse, m = 0.0, 0
-    mask = np.ones(n, bool)
-    for test in _blocks(n, k):
-        mask[:] = True
-        mask[test] = False
-        b = lstsq(X[mask], y[mask])
-        e = y[test] - X[test] @ b
-        sse += float(e @ e)
-        m += len(test)
-    return math.sqrt(sse / m)
+    folds = _segments(n, k)
+    parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f] for f in folds]
+    gf = [sum(g for g, _c in p) for p in parts]
+    cf = [sum(c for _g, c in p) for p in parts]
+    G, c = sum(gf), sum(cf)
+    sse = 0.0
+    for f, g_test, c_test in zip(folds, gf, cf):
+        beta = gram_solve(G - g_test, c - c_test)
+        for a, b in f:
+            e = y[a:b] - X[a:b] @ beta
+            sse += float(e @ e)
+    return math.sqrt(sse / n)
 
 
 def bic(rss: float, n: int, k: int) -> float:

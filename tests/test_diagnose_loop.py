@@ -87,13 +87,42 @@ def test_track_beyond_travel_refused(tmp_path):
 def test_periodogram_matches_scipy():
     from scipy.signal import lombscargle as reference
 
-    from nanopos_cli.diagnose.periodogram import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle, lombscargle_numpy
     rng = np.random.default_rng(1)
     x = np.sort(rng.uniform(0, 0.24, 800))
     y = np.sin(2 * np.pi * x / 5e-3) + rng.normal(0, 1, x.size)
     y -= y.mean()
     w = 2 * np.pi / np.geomspace(1e-3, 0.08, 500)
-    assert np.allclose(lombscargle(x, y, w), reference(x, y, w, normalize=True), atol=1e-12)
+    expect = reference(x, y, w, normalize=True)
+    assert np.allclose(lombscargle(x, y, w), expect, atol=1e-12)         # compiled
+    assert np.allclose(lombscargle_numpy(x, y, w), expect, atol=1e-12)   # the numpy form
+    assert np.argmax(lombscargle(x, y, w)) == np.argmax(expect)
+
+
+def test_least_squares_by_the_scaled_normal_equations_match_an_svd():
+    """selection.lstsq and cv_rms (Gram matrices, scaled columns) against numpy's SVD on the
+    rows themselves, on a design with columns in very different units, a column with no
+    data in one fold and a duplicated column (rank deficient: the minimum-norm rule)."""
+    from nanopos_cli.diagnose.selection import cv_rms, fold_blocks, lstsq
+    rng = np.random.default_rng(3)
+    n = 5000
+    v = rng.normal(0, 1e-3, n)
+    X = np.column_stack([np.ones(n), np.sign(v), v, 1e4 * rng.normal(size=n), np.zeros(n)])
+    X[:200, 4] = rng.normal(size=200)              # data only at the start (one fold's)
+    X = np.column_stack([X, X[:, 2]])              # a duplicate: rank deficient
+    y = X[:, :4] @ [1.0, 2.0, 3e3, 1e-4] + rng.normal(0, 0.1, n)
+    ref = np.linalg.lstsq(X, y, rcond=None)[0]
+    assert np.allclose(X @ lstsq(X, y), X @ ref, rtol=0, atol=1e-9)
+    assert np.allclose(lstsq(X, y), ref, rtol=1e-8, atol=1e-12)
+
+    def cv_svd(X, y, k=5):
+        sse = 0.0
+        for test in fold_blocks(len(y), k):
+            train = np.setdiff1d(np.arange(len(y)), test)
+            e = y[test] - X[test] @ np.linalg.lstsq(X[train], y[train], rcond=None)[0]
+            sse += float(e @ e)
+        return (sse / len(y)) ** 0.5
+    assert cv_rms(X, y) == pytest.approx(cv_svd(X, y), rel=1e-9)
 
 
 def test_local_model_uses_declared_effects_only():

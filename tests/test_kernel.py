@@ -100,7 +100,9 @@ def test_capture_and_travel_stop_agree():
 
 
 def _session(stage):
-    """Every kind of simulator operation, with the samples each returns."""
+    """Every kind of simulator operation, with the samples each returns (the voltage holds:
+    the drive's current in the plant's steps, or its quasi-static force where the back-EMF is
+    stiff, as on nano-slide)."""
     f = 1.25 * stage.plant.p.friction.static_N
     x = stage.read_position(20)
     ops = [stage.pulse(f, 0.05, Settle(window_s=0.5, tol_m=4e-9, timeout_s=10.0)),
@@ -112,6 +114,9 @@ def _session(stage):
            stage.hold_force(0.0, 0.4, record_dt_s=1e-3),
            stage.hold_force(0.5 * f, 20.0, record_dt_s=0.1),
            stage.ramp_force(2e3, 1.5 * f),
+           stage.hold_voltage(0.5 * stage.limits.max_voltage_V, 0.05, record_dt_s=0.005),
+           stage.hold_voltage(-0.3 * stage.limits.max_voltage_V, 0.05, record_dt_s=0.005),
+           stage.hold_voltage(0.0, 1.0, record_dt_s=0.05),
            stage.settle(Settle(window_s=0.5, tol_m=4e-9, timeout_s=10.0))]
     return ops, stage
 

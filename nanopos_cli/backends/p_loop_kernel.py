@@ -47,7 +47,7 @@ from nanopos_cli.backends.p_loop import (
     TIMEOUT,
     TRAVEL,
 )
-from nanopos_cli.physics.kernel import S_MODE, S_T, S_V, S_XS, advance
+from nanopos_cli.physics.kernel import S_MODE, S_T, S_V, S_XS, advance, step
 
 # ints: readings so far, records so far, the noise buffer's index
 I_K, I_REC, I_BUF = range(3)
@@ -155,3 +155,55 @@ def drive(plant, sensor, cfg: np.ndarray, n_hint: int):
         else:
             sensor.used(int(ints[I_BUF]))
             return status, rec[:, :ints[I_REC]]
+
+
+# the motor's constants for ``voltage_ticks`` (physics/motor.py) and its state
+M_R, M_L, M_KE_G, M_F_PER_A, M_V_MAX, M_STIFF, M_C_EMF = range(7)
+MS_CURRENT, MS_VOLTAGE, MS_FORCE = range(3)
+
+
+@njit(cache=True)
+def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, volts, t_tick, mp, ms, lo, hi):
+    """A voltage held until ``t_tick``, as backends/sim.py ``_advance`` steps it: the motor's
+    current (Motor.voltage_mode, exact for a constant speed) or, for a drive whose back-EMF
+    is stiff, its quasi-static force with the EMF damping in the plant (Motor.quasi_static),
+    at most 1 ms per step.  Updates the motor state ``ms``; True if a step left [lo, hi]."""
+    R, KeG, kF = mp[M_R], mp[M_KE_G], mp[M_F_PER_A]
+    vc = max(-mp[M_V_MAX], min(mp[M_V_MAX], volts))
+    while t_tick - S[S_T] > 1e-12:
+        dt = t_tick - S[S_T]
+        if mp[M_STIFF] != 0:
+            c_emf = mp[M_C_EMF]
+            f0 = kF * vc / R
+            step(S, z, P, k, d, d_in, W, FR, PH, f0, min(dt, 1e-3), c_emf)
+            ms[MS_CURRENT], ms[MS_VOLTAGE] = (vc - KeG * S[S_V]) / R, vc
+            ms[MS_FORCE] = f0 - c_emf * S[S_V]
+        else:
+            dt = min(dt, 1e-3)
+            i_inf = (vc - KeG * S[S_V]) / R
+            if mp[M_L] > 0:
+                ms[MS_CURRENT] = i_inf + (ms[MS_CURRENT] - i_inf) * math.exp(-dt * R / mp[M_L])
+            else:
+                ms[MS_CURRENT] = i_inf
+            ms[MS_VOLTAGE] = vc
+            f = kF * ms[MS_CURRENT]
+            step(S, z, P, k, d, d_in, W, FR, PH, f, dt, 0.0)
+            ms[MS_FORCE] = f
+        if S[S_XS] < lo or S[S_XS] > hi:
+            return True
+    return False
+
+
+def hold_voltage_tick(plant, motor, volts: float, t_tick: float, lo: float, hi: float,
+                      stiff: bool) -> tuple[bool, float]:
+    """``voltage_ticks`` on a compiled plant and a physics/motor.Motor; (left the travel,
+    the force at the end)."""
+    p = motor.p
+    mp = np.array([p.resistance_ohm, p.inductance_H, p.emf_constant_Vs_per_rad * p.G_rad_per_m,
+                   p.force_per_amp_N_per_A, p.max_voltage_V, float(stiff),
+                   p.emf_damping_Ns_per_m])
+    ms = np.array([motor.current_A, motor.voltage_V, 0.0])
+    left = voltage_ticks(*plant.kernel_state(), float(volts), float(t_tick), mp, ms,
+                         float(lo), float(hi))
+    motor.current_A, motor.voltage_V = float(ms[MS_CURRENT]), float(ms[MS_VOLTAGE])
+    return left, float(ms[MS_FORCE])

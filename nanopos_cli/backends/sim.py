@@ -116,6 +116,7 @@ class SimStage(Stage):
         """Advance with constant force or voltage, recording each tick; with ``settle``, stop
         early once at rest.  Returns (rested, mean measured position of the last block)."""
         plant, motor = self.plant, self.motor
+        fast = p_loop_kernel is not None and isinstance(plant, CompiledPlant)
         t_end = plant.t + duration_s
         means: list[tuple[float, float]] = []
         rested = False
@@ -135,7 +136,14 @@ class SimStage(Stage):
                 self._force = force_N
                 if left:
                     self._check_travel()
-            while voltage_V is not None and t_tick - plant.t > 1e-12:
+            elif fast:
+                lim = self.limits
+                left, self._force = p_loop_kernel.hold_voltage_tick(
+                    plant, motor, voltage_V, t_tick, lim.travel_min_m, lim.travel_max_m,
+                    self._emf_stiff)
+                if left:
+                    self._check_travel()
+            while voltage_V is not None and not fast and t_tick - plant.t > 1e-12:
                 dt = t_tick - plant.t
                 if voltage_V is not None and self._emf_stiff:
                     f0 = motor.quasi_static(voltage_V, plant.v)

@@ -116,7 +116,6 @@ class SimStage(Stage):
         """Advance with constant force or voltage, recording each tick; with ``settle``, stop
         early once at rest.  Returns (rested, mean measured position of the last block)."""
         plant, motor = self.plant, self.motor
-        fast = p_loop_kernel is not None and isinstance(plant, CompiledPlant)
         t_end = plant.t + duration_s
         means: list[tuple[float, float]] = []
         rested = False
@@ -136,28 +135,8 @@ class SimStage(Stage):
                 self._force = force_N
                 if left:
                     self._check_travel()
-            elif fast:
-                lim = self.limits
-                left, self._force = p_loop_kernel.hold_voltage_tick(
-                    plant, motor, voltage_V, t_tick, lim.travel_min_m, lim.travel_max_m,
-                    self._emf_stiff)
-                if left:
-                    self._check_travel()
-            while voltage_V is not None and not fast and t_tick - plant.t > 1e-12:
-                dt = t_tick - plant.t
-                if voltage_V is not None and self._emf_stiff:
-                    f0 = motor.quasi_static(voltage_V, plant.v)
-                    c_emf = motor.p.emf_damping_Ns_per_m
-                    plant.step(f0, min(dt, 1e-3), extra_damping=c_emf)
-                    motor.quasi_static(voltage_V, plant.v)
-                    self._force = f0 - c_emf * plant.v
-                    self._check_travel()
-                    continue
-                dt = min(dt, 1e-3)
-                f = motor.voltage_mode(voltage_V, plant.v, dt)
-                plant.step(f, dt)
-                self._force = f
-                self._check_travel()
+            else:
+                self._voltage_tick(voltage_V, t_tick)
             last_mean, last = self.sensor.block(plant.xs, plant.t, block)
             if rec is not None:
                 rec.add(plant.t, last, plant.xs, self._force, motor.current_A,
@@ -173,6 +152,33 @@ class SimStage(Stage):
                         rested = True
                         break
         return rested, last_mean
+
+    def _voltage_tick(self, voltage_V: float, t_tick: float) -> None:
+        """Hold a voltage until t_tick in steps of at most 1 ms: the motor's current
+        (``voltage_mode``) or, where the back-EMF is stiff, its quasi-static force with the
+        EMF damping in the plant; compiled where the plant is (p_loop_kernel.voltage_ticks)."""
+        plant, motor, lim = self.plant, self.motor, self.limits
+        if p_loop_kernel is not None and isinstance(plant, CompiledPlant):
+            left, self._force = p_loop_kernel.hold_voltage_tick(
+                plant, motor, voltage_V, t_tick, lim.travel_min_m, lim.travel_max_m,
+                self._emf_stiff)
+            if left:
+                self._check_travel()
+            return
+        while t_tick - plant.t > 1e-12:
+            dt = t_tick - plant.t
+            if self._emf_stiff:
+                f0 = motor.quasi_static(voltage_V, plant.v)
+                c_emf = motor.p.emf_damping_Ns_per_m
+                plant.step(f0, min(dt, 1e-3), extra_damping=c_emf)
+                motor.quasi_static(voltage_V, plant.v)
+                self._force = f0 - c_emf * plant.v
+            else:
+                dt = min(dt, 1e-3)
+                f = motor.voltage_mode(voltage_V, plant.v, dt)
+                plant.step(f, dt)
+                self._force = f
+            self._check_travel()
 
     def _capture(self, duration_s: float, force_N: float, rec: _Recorder, dt_s: float) -> None:
         """A force held with captures finer than FINE_CAPTURE_S (the predict rule's 1 kHz

@@ -45,29 +45,29 @@ def _smooth(W, FR, PH, row, u):
 
 
 @njit(cache=True)
-def macro_factor(S, P, W, FR, PH, x, t):
-    """Variability.macro (with its cache) times nothing else: no undeclared effects here."""
-    a = P[P_MACRO_A]
+def _scatter(S, a, slot, W, FR, PH, row, x, t):
+    """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
+    from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
+    less than VAR_DX and t less than VAR_DT since it was computed."""
     if a == 0:
         return 1.0
-    if S[S_MACRO_OK] != 0 and abs(x - S[S_MACRO_X]) < VAR_DX and abs(t - S[S_MACRO_T]) < VAR_DT:
-        return S[S_MACRO_V]
-    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, 0, x) + 0.3 * _smooth(W, FR, PH, 1, t))
-    S[S_MACRO_OK], S[S_MACRO_X], S[S_MACRO_T], S[S_MACRO_V] = 1.0, x, t, v
+    if S[slot] != 0 and abs(x - S[slot + 1]) < VAR_DX and abs(t - S[slot + 2]) < VAR_DT:
+        return S[slot + 3]
+    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, row, x) + 0.3 * _smooth(W, FR, PH, row + 1, t))
+    S[slot], S[slot + 1], S[slot + 2], S[slot + 3] = 1.0, x, t, v
     return v
+
+
+@njit(cache=True)
+def macro_factor(S, P, W, FR, PH, x, t):
+    """Variability.macro (with its cache); no undeclared effects here."""
+    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
 
 
 @njit(cache=True)
 def micro_factor(S, P, W, FR, PH, x, t):
     """Variability.micro, with its cache."""
-    a = P[P_MICRO_A]
-    if a == 0:
-        return 1.0
-    if S[S_MICRO_OK] != 0 and abs(x - S[S_MICRO_X]) < VAR_DX and abs(t - S[S_MICRO_T]) < VAR_DT:
-        return S[S_MICRO_V]
-    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, 2, x) + 0.3 * _smooth(W, FR, PH, 3, t))
-    S[S_MICRO_OK], S[S_MICRO_X], S[S_MICRO_T], S[S_MICRO_V] = 1.0, x, t, v
-    return v
+    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
 
 
 @njit(cache=True)

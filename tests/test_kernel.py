@@ -19,7 +19,21 @@ from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.fast_plant import CompiledPlant, compiled
 from nanopos_cli.physics.plant import Plant
 
-COMPILED = ("paper", "paper-macro", "paper-slide", "nano-slide", "emps-like")
+COMPILED = ("paper", "paper-macro", "paper-slide", "nano-slide", "emps-like", "paper-map",
+            "paper-ripple")
+# every undeclared effect the kernel carries, at once, on the paper stage (backlash is left to
+# the reference plant); knots and values of the maps and the drift drawn irregular
+EVERYTHING = {
+    "position_periodic": {"amplitude": 0.08, "period": 0.7e-3, "phase": 0.4},
+    "friction_map": {"positions": [-2e-3, -0.3e-3, 0.1e-3, 1.7e-3, 4e-3],
+                     "factors": [1.1, 0.93, 1.04, 0.97, 1.02]},
+    "friction_drift": {"times": [0.0, 7.0, 19.0, 40.0], "factors": [1.0, 1.06, 0.95, 1.01]},
+    "force_map": {"positions": [-1e-3, 0.2e-3, 0.9e-3, 3e-3], "forces": [3.0, -4.0, 6.0, 0.0]},
+    "cogging": {"amplitude": 9.0, "period": 0.25e-3, "phase": 1.1},
+    "preload_spring": {"stiffness": 2e3, "rest_position": -0.5e-3},
+    "stribeck_rise": {"extra": 25.0, "velocity": 2e-5},
+    "dwell_stiction": {"extra": 30.0, "time_constant": 0.8, "reversal": 12.0},
+}
 # the compiled code may round a sum or a complex product differently from CPython and numpy
 # (on this machine it does not: the trajectories agree to the bit); what the tests allow
 REL = 1e-12
@@ -29,8 +43,16 @@ def close(a, b, scale):
     return abs(a - b) <= REL * max(abs(scale), 1e-30)
 
 
+def profile_of(name):
+    if name == "everything":
+        from nanopos_cli.config.profile import UndeclaredSpec
+        base = load_profile("paper").model
+        return base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(EVERYTHING)})
+    return load_profile(name).model
+
+
 def both(name, seed=5):
-    pp = plant_params(load_profile(name).model)
+    pp = plant_params(profile_of(name))
     return Plant(pp, seed), CompiledPlant(pp, seed), pp
 
 
@@ -48,17 +70,19 @@ def test_shipped_profiles_without_effects_are_compiled(name):
     assert isinstance(stage.plant, CompiledPlant)
 
 
-@pytest.mark.parametrize("name", ["paper-map", "paper-ripple"])
-def test_profiles_with_undeclared_effects_run_the_reference(name):
-    stage = open_stage(load_profile(name).model, "sim", 0)
-    assert isinstance(stage.plant, Plant)
-    assert not compiled(stage.plant.p)
+def test_a_profile_with_backlash_runs_the_reference():
+    from nanopos_cli.config.profile import UndeclaredSpec
+    base = load_profile("paper").model
+    prof = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+        {"backlash": {"gap": 20e-6}})})
+    stage = open_stage(prof, "sim", 0)
+    assert isinstance(stage.plant, Plant) and not compiled(stage.plant.p)
 
 
-@pytest.mark.parametrize("name", COMPILED)
+@pytest.mark.parametrize("name", COMPILED + ("everything",))
 def test_compiled_plant_follows_the_reference_through_pulses_and_holds(name):
     a, b, pp = both(name)
-    f = 1.25 * pp.friction.static_N
+    f = 1.6 * pp.friction.static_N      # above the highest static friction of every world
     seq = [(f, 0.05), (0.0, 3.0), (-f, 0.2), (0.0, 5.0), (0.5 * f, 10.0), (f, 0.005),
            (0.0, 2.0), (-1.1 * f, 0.5), (0.0, 4.0), (0.9 * f, 1.0), (0.0, 30.0)]
     for force, width in seq:
@@ -66,7 +90,9 @@ def test_compiled_plant_follows_the_reference_through_pulses_and_holds(name):
         b.advance(force, width)
         assert_same_plant(a, b)
     assert a.breakaways >= 4                  # the sequence did slide the stage
-    assert b.friction_factor(b.x, b.t) == a.friction_factor(a.x, a.t)
+    assert close(b.friction_factor(b.x, b.t), a.friction_factor(a.x, a.t), 1.0)
+    for direction in (-1.0, 0.0, 1.0):
+        assert close(b.static_friction(direction), a.static_friction(direction), 1.0)
     assert b.micro_factor(b.xs, b.t) == a.micro_factor(a.xs, a.t)
     assert close(b.contact_force(), a.contact_force(), max(abs(a.contact_force()), 1e-6))
 
@@ -121,9 +147,10 @@ def _session(stage):
     return ops, stage
 
 
-@pytest.mark.parametrize("name", ["paper", "nano-slide", "emps-like"])
+@pytest.mark.parametrize("name", ["paper", "nano-slide", "emps-like", "paper-ripple",
+                                  "everything"])
 def test_simulator_sessions_agree_sample_for_sample(name, monkeypatch):
-    profile = load_profile(name).model
+    profile = profile_of(name)
     ref_ops, ref = _session_with(profile, monkeypatch, reference=True)
     new_ops, new = _session_with(profile, monkeypatch, reference=False)
     assert isinstance(new.plant, CompiledPlant) and isinstance(ref.plant, Plant)

@@ -67,7 +67,7 @@ def _braked(u, e, v, decel, gain, standoff):
 
 
 @njit(cache=True)
-def p_loop(S, z, P, k, d, d_in, W, FR, PH, buf, hist, rec, ints, cfg):
+def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, buf, hist, rec, ints, cfg):
     """Run the P loop from the state in ``ints`` until it ends or must be resumed; returns
     the status (TIMEOUT .. NEED_SPACE)."""
     target, gain, max_f, dt = cfg[C_TARGET], cfg[C_GAIN], cfg[C_MAX_F], cfg[C_DT]
@@ -102,7 +102,7 @@ def p_loop(S, z, P, k, d, d_in, W, FR, PH, buf, hist, rec, ints, cfg):
         hist[kk] = xm
         f = max(-max_f, min(max_f, u))
         v_before = S[S_V]
-        advance(S, z, P, k, d, d_in, W, FR, PH, f, dt)
+        advance(S, z, P, k, d, d_in, W, FR, PH, KN, f, dt)
         kk += 1
         if S[S_XS] < cfg[C_LO] or S[S_XS] > cfg[C_HI]:
             ints[I_K], ints[I_BUF] = kk, bi
@@ -163,7 +163,7 @@ MS_CURRENT, MS_VOLTAGE, MS_FORCE = range(3)
 
 
 @njit(cache=True)
-def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, volts, t_tick, mp, ms, lo, hi):
+def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, KN, volts, t_tick, mp, ms, lo, hi):
     """A voltage held until ``t_tick``, as backends/sim.py ``_advance`` steps it: the motor's
     current (Motor.voltage_mode, exact for a constant speed) or, for a drive whose back-EMF
     is stiff, its quasi-static force with the EMF damping in the plant (Motor.quasi_static),
@@ -175,7 +175,7 @@ def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, volts, t_tick, mp, ms, lo, hi)
         if mp[M_STIFF] != 0:
             c_emf = mp[M_C_EMF]
             f0 = kF * vc / R
-            step(S, z, P, k, d, d_in, W, FR, PH, f0, min(dt, 1e-3), c_emf)
+            step(S, z, P, k, d, d_in, W, FR, PH, KN, f0, min(dt, 1e-3), c_emf)
             ms[MS_CURRENT], ms[MS_VOLTAGE] = (vc - KeG * S[S_V]) / R, vc
             ms[MS_FORCE] = f0 - c_emf * S[S_V]
         else:
@@ -187,7 +187,7 @@ def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, volts, t_tick, mp, ms, lo, hi)
                 ms[MS_CURRENT] = i_inf
             ms[MS_VOLTAGE] = vc
             f = kF * ms[MS_CURRENT]
-            step(S, z, P, k, d, d_in, W, FR, PH, f, dt, 0.0)
+            step(S, z, P, k, d, d_in, W, FR, PH, KN, f, dt, 0.0)
             ms[MS_FORCE] = f
         if S[S_XS] < lo or S[S_XS] > hi:
             return True

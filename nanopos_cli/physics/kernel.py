@@ -1,15 +1,16 @@
-"""The plant's step compiled (numba): the same arithmetic as physics/plant.py, for the profiles
-without undeclared effects (the shipped stages' default).
+"""The plant's step compiled (numba): the same arithmetic as physics/plant.py, every effect but
+backlash.
 
 ``Plant`` in plant.py is the reference: readable, every effect.  This module repeats its
-``step`` for the common case, with the state in flat arrays, so that a step costs about a
+``step`` with the state in flat arrays, so that a step costs about a
 microsecond instead of 30.  tests/test_kernel.py runs both on the same pulses, P loops and
 holds and requires the same trajectory (to rounding: the compiled code may fuse or reorder a
 sum differently from numpy's BLAS, 1e-15 of a value).  fast_plant.py wraps the state.
 
 State ``S`` (float64): see the S_* indices.  Parameters ``P``: the P_* indices.  The friction
 scatter's four smooth functions (physics/variability.py) are the rows of W, FR, PH (weights,
-angular frequencies, phases); their caches live in S, as Variability keeps them.
+angular frequencies, phases); their caches live in S, as Variability keeps them.  The
+undeclared effects' numbers are in P (P_PP .. P_FORCE_N), their knot tables in KN.
 """
 
 from __future__ import annotations
@@ -31,13 +32,22 @@ S_SIZE = 23
 P_M, P_C, P_STATIC, P_COULOMB, P_VS, P_VS_EXP, P_HAS_PS, P_CS = range(8)
 P_LAMBDA, P_N, P_ALPHA, P_MACRO_A, P_MICRO_A, P_SLIP_TRAVEL = range(8, 14)
 P_STICK_DT, P_SLIP_DT, P_QUIET, P_SMOOTH, P_STATIC_MIN, P_KSUM = range(14, 20)
-P_SIZE = 20
+# the undeclared effects (physics/effects.py): a flag, then the effect's numbers
+P_PP, P_PP_A, P_PP_PERIOD, P_PP_PHASE = range(20, 24)
+P_COG, P_COG_A, P_COG_PERIOD, P_COG_PHASE = range(24, 28)
+P_SPRING, P_SPRING_K, P_SPRING_X0 = range(28, 31)
+P_RISE, P_RISE_EXTRA, P_RISE_V = range(31, 34)
+P_DWELL, P_DWELL_EXTRA, P_DWELL_TAU, P_DWELL_LOG, P_DWELL_REV = range(34, 39)
+P_FMAP, P_FMAP_N, P_FDRIFT, P_FDRIFT_N, P_FORCE, P_FORCE_N = range(39, 45)
+P_SIZE = 45
+# the knot table KN, rows: friction map (positions, factors), friction drift (times,
+# factors), force map (positions, forces); row lengths in P_*_N
 
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
 
 @njit(cache=True)
-def _smooth(W, FR, PH, row, u):
+def _smooth(W, FR, PH, KN, row, u):
     s = 0.0
     for j in range(W.shape[1]):
         s += W[row, j] * math.cos(FR[row, j] * u + PH[row, j])
@@ -45,7 +55,7 @@ def _smooth(W, FR, PH, row, u):
 
 
 @njit(cache=True)
-def _scatter(S, a, slot, W, FR, PH, row, x, t):
+def _scatter(S, a, slot, W, FR, PH, KN, row, x, t):
     """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
     from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
     less than VAR_DX and t less than VAR_DT since it was computed."""
@@ -53,21 +63,83 @@ def _scatter(S, a, slot, W, FR, PH, row, x, t):
         return 1.0
     if S[slot] != 0 and abs(x - S[slot + 1]) < VAR_DX and abs(t - S[slot + 2]) < VAR_DT:
         return S[slot + 3]
-    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, row, x) + 0.3 * _smooth(W, FR, PH, row + 1, t))
+    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, KN, row, x) + 0.3 * _smooth(W, FR, PH, KN, row + 1, t))
     S[slot], S[slot + 1], S[slot + 2], S[slot + 3] = 1.0, x, t, v
     return v
 
 
 @njit(cache=True)
-def macro_factor(S, P, W, FR, PH, x, t):
+def macro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.macro (with its cache); no undeclared effects here."""
-    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
+    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, KN, 0, x, t)
 
 
 @njit(cache=True)
-def micro_factor(S, P, W, FR, PH, x, t):
+def micro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.micro, with its cache."""
-    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
+    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, KN, 2, x, t)
+
+
+@njit(cache=True)
+def _piecewise(KN, row, count, x):
+    """effects.piecewise_linear on the knots KN[row, :count] and values KN[row + 1]."""
+    n = int(count)
+    if x <= KN[row, 0]:
+        return KN[row + 1, 0]
+    if x >= KN[row, n - 1]:
+        return KN[row + 1, n - 1]
+    j = np.searchsorted(KN[row, :n], x, side="right") - 1
+    w = (x - KN[row, j]) / (KN[row, j + 1] - KN[row, j])
+    return KN[row + 1, j] + w * (KN[row + 1, j + 1] - KN[row + 1, j])
+
+
+@njit(cache=True)
+def friction_factor(S, P, W, FR, PH, KN, x, t):
+    """Plant.friction_factor: the scatter times the position-periodic friction, the friction
+    map along the travel and the friction drift in time."""
+    f = macro_factor(S, P, W, FR, PH, KN, x, t)
+    if P[P_PP] != 0:
+        f *= 1.0 + P[P_PP_A] * math.cos(2 * math.pi * x / P[P_PP_PERIOD] + P[P_PP_PHASE])
+    if P[P_FMAP] != 0:
+        f *= _piecewise(KN, 0, P[P_FMAP_N], x)
+    if P[P_FDRIFT] != 0:
+        f *= _piecewise(KN, 2, P[P_FDRIFT_N], t)
+    return f
+
+
+@njit(cache=True)
+def _external_force(P, KN, x):
+    """Plant.external_force: cogging, the preload spring and the force map."""
+    f = 0.0
+    if P[P_COG] != 0:
+        f += -P[P_COG_A] * math.sin(2 * math.pi * x / P[P_COG_PERIOD] + P[P_COG_PHASE])
+    if P[P_SPRING] != 0:
+        f += -P[P_SPRING_K] * (x - P[P_SPRING_X0])
+    if P[P_FORCE] != 0:
+        f += _piecewise(KN, 4, P[P_FORCE_N], x)
+    return f
+
+
+@njit(cache=True)
+def _static_friction(S, P, W, FR, PH, KN, direction):
+    """Plant.static_friction: what holds the stage against a drive in ``direction``."""
+    f = P[P_STATIC] * friction_factor(S, P, W, FR, PH, KN, S[S_X], S[S_T])
+    if P[P_RISE] != 0:
+        f += P[P_RISE_EXTRA]
+    if P[P_DWELL] != 0 and S[S_MODE] == 0:
+        dwell = max(S[S_T] - S[S_LAST_STOP], 0.0)
+        if P[P_DWELL_LOG] != 0:
+            rise = P[P_DWELL_EXTRA] * math.log10(1.0 + dwell / P[P_DWELL_TAU])
+        else:
+            rise = P[P_DWELL_EXTRA] * dwell / (dwell + P[P_DWELL_TAU])
+        f += rise + (P[P_DWELL_REV] if direction * S[S_LAST_DIR] < 0 else 0.0)
+    return f
+
+
+@njit(cache=True)
+def static_friction(S, z, P, k, d, d_in, W, FR, PH, KN, direction):
+    """``_static_friction`` with the plant's arrays in kernel_state order."""
+    return _static_friction(S, P, W, FR, PH, KN, direction)
 
 
 @njit(cache=True)
@@ -157,10 +229,10 @@ def _commit(S, P, k, d, z, x1, v1, dt):
 
 
 @njit(cache=True)
-def _contact_force(S, P, W, FR, PH, k, z):
+def _contact_force(S, P, W, FR, PH, KN, k, z):
     if P[P_HAS_PS] == 0:
         return 0.0
-    return micro_factor(S, P, W, FR, PH, S[S_XS], S[S_T]) * _elastic(k, z)
+    return micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) * _elastic(k, z)
 
 
 @njit(cache=True)
@@ -173,9 +245,12 @@ def _sliding_level(P, v):
 
 
 @njit(cache=True)
-def _slip_force(S, P, W, FR, PH, force, x, v, t):
-    level = _sliding_level(P, v) * macro_factor(S, P, W, FR, PH, x, t)
-    return force - S[S_DIR] * level
+def _slip_force(S, P, W, FR, PH, KN, force, x, v, t):
+    """The drive, the external forces and the sliding friction against the slip, at (x, v, t)."""
+    level = _sliding_level(P, v) * friction_factor(S, P, W, FR, PH, KN, x, t)
+    if P[P_RISE] != 0:
+        level += P[P_RISE_EXTRA] * math.exp(-(abs(v) / P[P_RISE_V]) ** 2)
+    return force + _external_force(P, KN, x) - S[S_DIR] * level
 
 
 @njit(cache=True)
@@ -198,25 +273,25 @@ def _stop_time(S, A, K, c, M, dt):
 
 
 @njit(cache=True)
-def step(S, z, P, k, d, d_in, W, FR, PH, force, dt_max, extra_damping):
-    """Plant.step for a plant without undeclared effects; returns the time advanced."""
+def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
+    """Plant.step (every effect but backlash); returns the time advanced."""
     S[S_V_LAST] = S[S_V]
     M, c = P[P_M], P[P_C] + extra_damping
-    drive = force
+    drive = force + _external_force(P, KN, S[S_X])
     has_ps = P[P_HAS_PS] != 0
     if S[S_MODE] == 0:
-        if abs(drive) > P[P_STATIC_MIN] and abs(drive) > P[P_STATIC] * macro_factor(
-                S, P, W, FR, PH, S[S_X], S[S_T]):
+        if abs(drive) > P[P_STATIC_MIN] and abs(drive) > _static_friction(
+                S, P, W, FR, PH, KN, drive):
             S[S_MODE], S[S_DIR] = 1.0, math.copysign(1.0, drive)
             S[S_BREAKAWAYS] += 1
         elif (not has_ps) or (abs(S[S_V]) < 1e-10 and abs(
-                _contact_force(S, P, W, FR, PH, k, z)) < P[P_QUIET]):
+                _contact_force(S, P, W, FR, PH, KN, k, z)) < P[P_QUIET]):
             S[S_V] = 0.0
             S[S_T] += dt_max
             return dt_max
     cs = P[P_CS] if has_ps else 0.0
-    Q = _contact_force(S, P, W, FR, PH, k, z)
-    micro = micro_factor(S, P, W, FR, PH, S[S_XS], S[S_T]) if has_ps else 0.0
+    Q = _contact_force(S, P, W, FR, PH, KN, k, z)
+    micro = micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) if has_ps else 0.0
     if S[S_MODE] == 0:
         if Q != 0:
             direction = -math.copysign(1.0, Q)
@@ -229,7 +304,7 @@ def step(S, z, P, k, d, d_in, W, FR, PH, force, dt_max, extra_damping):
         return dt
     s = S[S_DIR]
     x, v, t = S[S_X], S[S_V], S[S_T]
-    A = _slip_force(S, P, W, FR, PH, force, x, v, t) - Q
+    A = _slip_force(S, P, W, FR, PH, KN, force, x, v, t) - Q
     K = micro * _tangent_for(P, k, d_in, z, s) if has_ps else 0.0
     dt = dt_max
     if P[P_SMOOTH] == 0:
@@ -237,7 +312,7 @@ def step(S, z, P, k, d, d_in, W, FR, PH, force, dt_max, extra_damping):
         if abs(v) > 0:
             dt = min(dt, max(P[P_SLIP_TRAVEL] / abs(v), 2e-4))
         a0 = (A - (c + cs) * v) / M
-        A = _slip_force(S, P, W, FR, PH, force, x + 0.5 * dt * v + 0.125 * a0 * dt * dt,
+        A = _slip_force(S, P, W, FR, PH, KN, force, x + 0.5 * dt * v + 0.125 * a0 * dt * dt,
                         v + 0.5 * a0 * dt, t + 0.5 * dt) - Q
     x1, v1 = _propagate(x, v, A, K, c + cs, M, dt)
     if v1 * s <= 0.0:
@@ -245,38 +320,39 @@ def step(S, z, P, k, d, d_in, W, FR, PH, force, dt_max, extra_damping):
         x1, _ = _propagate(x, v, A, K, c + cs, M, t0)
         _commit(S, P, k, d, z, x1, 0.0, t0)
         S[S_V] = 0.0
-        if abs(force) <= P[P_STATIC] * macro_factor(S, P, W, FR, PH, S[S_X], S[S_T]):
+        drive = force + _external_force(P, KN, S[S_X])
+        if abs(drive) <= _static_friction(S, P, W, FR, PH, KN, 0.0):
             S[S_LAST_DIR] = S[S_DIR]
             S[S_MODE], S[S_DIR] = 0.0, 0.0
             S[S_LAST_STOP] = S[S_T]
         else:
-            S[S_DIR] = math.copysign(1.0, force)
+            S[S_DIR] = math.copysign(1.0, drive)
         return t0
     _commit(S, P, k, d, z, x1, v1, dt)
     return dt
 
 
 @njit(cache=True)
-def advance(S, z, P, k, d, d_in, W, FR, PH, force, duration):
+def advance(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration):
     """Plant.advance: exactly ``duration`` at constant force."""
     end = S[S_T] + duration
     while end - S[S_T] > 1e-12:
-        step(S, z, P, k, d, d_in, W, FR, PH, force, end - S[S_T], 0.0)
+        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, end - S[S_T], 0.0)
 
 
 @njit(cache=True)
-def advance_within(S, z, P, k, d, d_in, W, FR, PH, force, duration, lo, hi):
+def advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, lo, hi):
     """Plant.advance_within: stops after the first step that leaves [lo, hi]; True if so."""
     end = S[S_T] + duration
     while end - S[S_T] > 1e-12:
-        step(S, z, P, k, d, d_in, W, FR, PH, force, end - S[S_T], 0.0)
+        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, end - S[S_T], 0.0)
         if S[S_XS] < lo or S[S_XS] > hi:
             return True
     return False
 
 
 @njit(cache=True)
-def capture(S, z, P, k, d, d_in, W, FR, PH, force, times, true, done, deadline, lo, hi):
+def capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, done, deadline, lo, hi):
     """The simulator's fine capture (backends/sim.py ``_capture``): plant steps at constant
     force until the last capture time, each capture read from its step's cubic Hermite (as
     physics/interpolation.hermite).  Returns (captures done, status): status 0 done, 1 the
@@ -286,7 +362,7 @@ def capture(S, z, P, k, d, d_in, W, FR, PH, force, times, true, done, deadline, 
         if S[S_T] >= deadline:
             return done, 1
         t0, x0, v0 = S[S_T], S[S_XS], S[S_V]
-        step(S, z, P, k, d, d_in, W, FR, PH, force, times[n - 1] - S[S_T], 0.0)
+        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, times[n - 1] - S[S_T], 0.0)
         t1, x1, v1 = S[S_T], S[S_XS], S[S_V]
         if x1 < lo or x1 > hi:
             return done, 2

@@ -3,6 +3,7 @@ reference Python plant and loop (physics/plant.py, backends/p_loop.run_python): 
 trajectories, samples and outcomes, operation by operation, on every shipped profile they
 serve; and the profiles they do not serve run the reference."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -217,3 +218,26 @@ def test_deadline_and_travel_end_both_loops_alike(paper, monkeypatch):
     assert r1 == r2 == "aborted" and n1 == n2
     assert x1 == pytest.approx(x2, rel=REL) and p1 == pytest.approx(p2, rel=REL)
     assert e1 == e2 and "travel limit" in e1
+
+
+def test_the_kernel_cache_follows_every_kernel_source(tmp_path, monkeypatch):
+    """numba keys a cache on the function's own file only; nanopos' cache folder is named for
+    a hash of all kernel sources, so a change to any of them compiles afresh."""
+    import shutil
+
+    import nanopos_cli
+    from nanopos_cli.physics import jit
+    root = Path(nanopos_cli.__file__).resolve().parent
+    for rel in jit.SOURCES:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(root / rel, tmp_path / rel)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    first = jit.cache_dir(tmp_path)
+    assert first == jit.cache_dir(tmp_path) and first.parent == tmp_path / "cache" / "nanopos"
+    assert first.name == jit.cache_dir(root).name        # the same sources: the same folder
+    for rel in jit.SOURCES:          # any one source changed: another folder
+        text = (tmp_path / rel).read_text()
+        (tmp_path / rel).write_text(text + "\n# changed\n")
+        assert jit.cache_dir(tmp_path) != first, rel
+        (tmp_path / rel).write_text(text)
+    assert jit.cache_dir(tmp_path) == first

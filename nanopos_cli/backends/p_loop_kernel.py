@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from nanopos_cli.backends.p_loop import (
     C_BRAKE,
@@ -47,6 +46,7 @@ from nanopos_cli.backends.p_loop import (
     TIMEOUT,
     TRAVEL,
 )
+from nanopos_cli.physics.jit import njit
 from nanopos_cli.physics.kernel import S_MODE, S_T, S_V, S_XS, advance, step
 
 # ints: readings so far, records so far, the noise buffer's index

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 try:
-    from numba import njit
+    from nanopos_cli.physics.jit import njit
 except ImportError:                     # pragma: no cover - numba is a dependency
     njit = None
 

@@ -19,7 +19,8 @@ import cmath
 import math
 
 import numpy as np
-from numba import njit
+
+from nanopos_cli.physics.jit import njit
 
 # state
 S_T, S_X, S_XS, S_V, S_MODE, S_DIR, S_LAST_DIR, S_LAST_STOP, S_BREAKAWAYS = range(9)

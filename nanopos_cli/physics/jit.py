@@ -1,0 +1,39 @@
+"""numba's ``njit`` for nanopos' compiled kernels, with a cache that follows their sources.
+
+numba keys a cached compilation on the time stamp of the function's own file.  A kernel that
+calls into another file (backends/p_loop_kernel.py runs physics/kernel.py's ``step``) or reads
+its constants would keep a stale compilation when only the other file changed.  So the cache
+lives in a directory named for the version and a hash of every kernel source, under the user's
+cache folder ($XDG_CACHE_HOME or ~/.cache, then nanopos/); ``NUMBA_CACHE_DIR``, when set, wins.
+Where the folder cannot be written numba compiles in every process instead (about 5 s).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+from nanopos_cli import __version__
+
+SOURCES = ("physics/kernel.py", "backends/p_loop_kernel.py", "backends/p_loop.py",
+           "diagnose/periodogram.py")
+
+
+def cache_dir(root: Path | None = None) -> Path:
+    """Where the kernels' compilations are kept for this version and these sources (of the
+    package at ``root``: this one by default)."""
+    root = root or Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for rel in SOURCES:
+        digest.update((root / rel).read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "nanopos" / f"numba-{__version__}-{digest.hexdigest()[:16]}"
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(cache_dir())
+
+njit = numba.njit

@@ -241,3 +241,27 @@ def test_the_kernel_cache_follows_every_kernel_source(tmp_path, monkeypatch):
         assert jit.cache_dir(tmp_path) != first, rel
         (tmp_path / rel).write_text(text)
     assert jit.cache_dir(tmp_path) == first
+
+
+def test_compiled_ticks_resume_across_noise_buffers(paper, monkeypatch):
+    """A 60 s hold ticked every 20 ms (3 000 blocks of 20 readings: the sensor draws about 15
+    buffers) and a pulse whose rest window ends it: the same samples, the same rest and the
+    same random stream afterwards as the Python tick loop."""
+    out = []
+    for reference in (True, False):
+        if reference:
+            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
+        else:
+            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        stage = open_stage(paper, "sim", 9)
+        hold = stage.hold_force(0.4 * paper.friction.static, 60.0, record_dt_s=0.02)
+        pulse = stage.pulse(1.3 * paper.friction.static, 0.03,
+                            Settle(window_s=0.6, tol_m=4e-9, timeout_s=20.0))
+        out.append((hold, pulse, stage.read_position(7), stage.now()))
+    (h1, p1, x1, t1), (h2, p2, x2, t2) = out
+    assert len(h1.samples["time_s"]) == len(h2.samples["time_s"]) == 3000
+    for a, b in ((h1, h2), (p1, p2)):
+        for col in a.samples:
+            assert np.allclose(a.samples[col], b.samples[col], rtol=REL, atol=1e-300), col
+    assert p1.reason == p2.reason == "rested"
+    assert x1 == x2 and t1 == pytest.approx(t2, rel=REL)

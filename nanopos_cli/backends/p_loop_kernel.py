@@ -47,7 +47,17 @@ from nanopos_cli.backends.p_loop import (
     TRAVEL,
 )
 from nanopos_cli.physics.jit import njit
-from nanopos_cli.physics.kernel import S_MODE, S_T, S_V, S_XS, advance, step
+from nanopos_cli.physics.kernel import (
+    S_MODE,
+    S_T,
+    S_V,
+    S_V_LAST,
+    S_XS,
+    advance,
+    advance_within,
+    quantised_stats,
+    step,
+)
 
 # ints: readings so far, records so far, the noise buffer's index
 I_K, I_REC, I_BUF = range(3)
@@ -207,3 +217,101 @@ def hold_voltage_tick(plant, motor, volts: float, t_tick: float, lo: float, hi: 
                          float(lo), float(hi))
     motor.current_A, motor.voltage_V = float(ms[MS_CURRENT]), float(ms[MS_VOLTAGE])
     return left, float(ms[MS_FORCE])
+
+
+# ``ticks``' configuration and outputs
+(T_FORCE, T_END, T_TICK, T_DEADLINE, T_LO, T_HI, T_BLOCK, T_Q, T_NOISE, T_SETTLE, T_WINDOW,
+ T_TOL, T_F_PER_A, T_R, T_KE_G) = range(15)
+T_SIZE = 15
+I_MEAN_HEAD = 3          # ints: readings so far, records so far, buffer index, means' head
+
+
+@njit(cache=True)
+def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last):
+    """backends/sim.py ``_advance`` at a constant force: a block of readings at the end of
+    each tick, recorded; with a settle rule, ended once the block means over the window lie
+    within the tolerance while the stage sticks.  Resumable like ``p_loop`` (NEED_NOISE before
+    a tick whose block the buffer cannot hold, as the sensor draws a fresh one then).
+    ``last``: the last block's mean.  Returns TIMEOUT (the duration ran out), RESTED,
+    DEADLINE, TRAVEL, NEED_NOISE or NEED_SPACE."""
+    force, n, q = cfg[T_FORCE], int(cfg[T_BLOCK]), cfg[T_Q]
+    noisy, settle = cfg[T_NOISE] != 0, cfg[T_SETTLE] != 0
+    bi = ints[I_BUF]
+    while cfg[T_END] - S[S_T] > 1e-12:
+        if S[S_T] >= cfg[T_DEADLINE]:
+            ints[I_BUF] = bi
+            return DEADLINE
+        if ints[I_REC] >= rec.shape[1]:
+            ints[I_BUF] = bi
+            return NEED_SPACE
+        if noisy and bi + n > buf.size:
+            ints[I_BUF] = bi
+            return NEED_NOISE
+        t_tick = min(cfg[T_END], S[S_T] + cfg[T_TICK])
+        left = advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_tick - S[S_T],
+                              cfg[T_LO], cfg[T_HI])
+        if left:
+            ints[I_BUF] = bi
+            return TRAVEL
+        off = S[S_XS]
+        if noisy:
+            mean, reading = quantised_stats(buf[bi:bi + n], off, q)
+            bi += n
+        else:
+            mean = reading = np.rint(off / q) * q if q > 0 else off
+        last[0] = mean
+        r = ints[I_REC]
+        i = force / cfg[T_F_PER_A]
+        rec[0, r], rec[1, r], rec[2, r], rec[3, r] = S[S_T], reading, S[S_XS], force
+        rec[4, r], rec[5, r] = i, cfg[T_R] * i + cfg[T_KE_G] * S[S_V_LAST]
+        ints[I_REC] = r + 1
+        if not settle:
+            continue
+        # the means of the last window (the oldest kept is the last one at or before its
+        # start), as sim.py keeps them in a list
+        means[0, r], means[1, r] = S[S_T], mean
+        t0 = S[S_T] - cfg[T_WINDOW]
+        head = ints[I_MEAN_HEAD]
+        while r - head >= 1 and means[0, head + 1] <= t0 + 1e-9:
+            head += 1
+        ints[I_MEAN_HEAD] = head
+        if means[0, head] <= t0 + 1e-9 and S[S_MODE] == 0:
+            lo, hi = means[1, head], means[1, head]
+            for j in range(head, r + 1):
+                lo, hi = min(lo, means[1, j]), max(hi, means[1, j])
+            if hi - lo <= cfg[T_TOL]:
+                ints[I_BUF] = bi
+                return RESTED
+    ints[I_BUF] = bi
+    return TIMEOUT
+
+
+def drive_ticks(plant, sensor, motor_params, force: float, duration_s: float, tick_s: float,
+                deadline_s: float, lo: float, hi: float, block: int, settle) -> tuple:
+    """Run ``ticks`` on a compiled plant and a sensor without drift, resuming it; returns
+    (status, records: rows as ``p_loop``'s, the last block's mean)."""
+    p = motor_params
+    cfg = np.zeros(T_SIZE)
+    cfg[[T_FORCE, T_END, T_TICK, T_DEADLINE, T_LO, T_HI, T_BLOCK, T_Q, T_NOISE]] = (
+        force, plant.t + duration_s, tick_s, deadline_s, lo, hi, block, sensor.p.resolution_m,
+        float(sensor.p.noise_rms_m > 0))
+    if settle is not None:
+        cfg[[T_SETTLE, T_WINDOW, T_TOL]] = (1.0, settle.window_s, settle.tol_m)
+    cfg[[T_F_PER_A, T_R, T_KE_G]] = (p.force_per_amp_N_per_A, p.resistance_ohm,
+                                     p.emf_constant_Vs_per_rad * p.G_rad_per_m)
+    size = int(duration_s / tick_s) + 4
+    rec, means = np.empty((6, size)), np.empty((2, size))
+    ints, last = np.zeros(4, dtype=np.int64), np.array([np.nan])
+    buf, ints[I_BUF] = sensor.noise_buffer()
+    state = plant.kernel_state()
+    while True:
+        status = ticks(*state, buf, rec, means, ints, cfg, last)
+        if status == NEED_NOISE:
+            buf = sensor.refill(block)
+            ints[I_BUF] = 0
+        elif status == NEED_SPACE:
+            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+            means = np.concatenate([means, np.empty_like(means)], axis=1)
+        else:
+            sensor.used(int(ints[I_BUF]))
+            return status, rec[:, :ints[I_REC]], float(last[0])

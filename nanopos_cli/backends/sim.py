@@ -116,6 +116,22 @@ class SimStage(Stage):
         """Advance with constant force or voltage, recording each tick; with ``settle``, stop
         early once at rest.  Returns (rested, mean measured position of the last block)."""
         plant, motor = self.plant, self.motor
+        if voltage_V is None and self._compiled_ticks():
+            lim = self.limits
+            status, rows, last_mean = p_loop_kernel.drive_ticks(
+                plant, self.sensor, motor.p, force_N, duration_s, tick_s, self.deadline_s,
+                lim.travel_min_m, lim.travel_max_m, block, settle)
+            if rows.shape[1] or status == TRAVEL:
+                # the amplifier as set before the last step of the last tick
+                motor.force_mode(force_N, plant.v_last_step_start)
+                self._force = force_N
+            if rec is not None:
+                rec.extend(rows)
+            if status == DEADLINE:
+                self._abort()
+            elif status == TRAVEL:
+                self._check_travel()
+            return status == RESTED, last_mean
         t_end = plant.t + duration_s
         means: list[tuple[float, float]] = []
         rested = False
@@ -152,6 +168,13 @@ class SimStage(Stage):
                         rested = True
                         break
         return rested, last_mean
+
+    def _compiled_ticks(self) -> bool:
+        """The tick loop compiled: a compiled plant, a sensor without drift, and quantised
+        (the block means are then exact sums) or noiseless readings."""
+        sp = self.sensor.p
+        return p_loop_kernel is not None and isinstance(self.plant, CompiledPlant) and \
+            self.sensor.drift_fn is None and (sp.resolution_m > 0 or sp.noise_rms_m <= 0)
 
     def _voltage_tick(self, voltage_V: float, t_tick: float) -> None:
         """Hold a voltage until t_tick in steps of at most 1 ms: the motor's current

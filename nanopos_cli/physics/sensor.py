@@ -46,9 +46,10 @@ class Interferometer:
         reads as ``scalar`` does; ``refill`` and ``used`` keep the stream the same)."""
         return self._buf, self._i
 
-    def refill(self) -> np.ndarray:
-        """The next noise buffer, drawn as ``scalar`` draws it when the buffer is used up."""
-        self._buf = self.rng.normal(0.0, self.p.noise_rms_m, 4096)
+    def refill(self, n: int = 1) -> np.ndarray:
+        """The next noise buffer, drawn as ``scalar`` (n = 1) and ``block`` (n readings) draw
+        it when the buffer cannot hold what they need."""
+        self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
         self._i = 0
         return self._buf
 

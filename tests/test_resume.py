@@ -28,9 +28,13 @@ def _journal_rows(run: Path) -> int:
 
 def _kill_at(args, rows: int, out: Path, resume: Path | None = None) -> Path:
     """Run ``args`` (or resume ``resume``), SIGKILL it once its journal holds ``rows`` rows
-    (or when it ends by itself); the run directory."""
+    (or when it ends by itself); the run directory.  A resume is killed only once it has
+    journaled a row of its own: the simulator is fast enough that the run killed before may
+    already have journaled past ``rows`` in the 5 ms between two looks."""
     cmd = [NANOPOS, *args, "--out", str(out)] if resume is None else \
         [NANOPOS, args[0], "--resume", str(resume)]
+    if resume is not None:
+        rows = max(rows, _journal_rows(resume) + 1)
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=out)
     deadline = time.monotonic() + 120
     run = resume

@@ -44,6 +44,14 @@ def close(a, b, scale):
     return abs(a - b) <= REL * max(abs(scale), 1e-30)
 
 
+def plant_choice(monkeypatch, reference: bool) -> None:
+    """Stages opened from here on get the reference plant (True) or the compiled one."""
+    if reference:
+        monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
+    else:
+        monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+
+
 def profile_of(name):
     if name == "everything":
         from nanopos_cli.config.profile import UndeclaredSpec
@@ -166,10 +174,7 @@ def test_simulator_sessions_agree_sample_for_sample(name, monkeypatch):
 
 
 def _session_with(profile, monkeypatch, reference):
-    if reference:
-        monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
-    else:
-        monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+    plant_choice(monkeypatch, reference)
     return _session(open_stage(profile, "sim", 11))
 
 
@@ -178,10 +183,7 @@ def test_compiled_p_loop_resumes_across_noise_buffers_and_space(paper, monkeypat
     force above the static friction, the target 4.9 mm away: it slides all along): the
     same samples as the Python loop; and the driver resumes a history first too short."""
     def run(reference):
-        if reference:
-            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
-        else:
-            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        plant_choice(monkeypatch, reference)
         stage = open_stage(paper, "sim", 2)
         return stage.p_move(stage.read_position(1) + 4.9e-3, 1e7, 330.0,
                             Settle(0.5, 1e-9), 21.5), stage
@@ -202,10 +204,7 @@ def test_compiled_p_loop_resumes_across_noise_buffers_and_space(paper, monkeypat
 def test_deadline_and_travel_end_both_loops_alike(paper, monkeypatch):
     outcomes = []
     for reference in (True, False):
-        if reference:
-            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
-        else:
-            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        plant_choice(monkeypatch, reference)
         stage = open_stage(paper, "sim", 4)
         stage.deadline_s = stage.now() + 0.37
         op = stage.p_move(stage.read_position(1) + 50e-6, 1e7, 600.0, Settle(0.5, 1e-9), 5.0)
@@ -249,10 +248,7 @@ def test_compiled_ticks_resume_across_noise_buffers(paper, monkeypatch):
     same random stream afterwards as the Python tick loop."""
     out = []
     for reference in (True, False):
-        if reference:
-            monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
-        else:
-            monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
+        plant_choice(monkeypatch, reference)
         stage = open_stage(paper, "sim", 9)
         hold = stage.hold_force(0.4 * paper.friction.static, 60.0, record_dt_s=0.02)
         pulse = stage.pulse(1.3 * paper.friction.static, 0.03,

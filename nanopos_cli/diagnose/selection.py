@@ -14,8 +14,8 @@ def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
     c = X^T y), the columns scaled to unit norm first (so that columns in different units
     weigh alike) and solved by SVD: a column without data gets 0, a direction the data
     cannot tell apart the minimum-norm share (numpy's lstsq's rule)."""
-    d = np.sqrt(np.diag(G))
-    d[d == 0] = 1.0
+    d = np.sqrt(np.clip(np.diag(G), 0.0, None))    # a difference of Gram matrices may round
+    d[d == 0] = 1.0                                  # a column without data to -1e-18
     b = np.linalg.lstsq(G / np.outer(d, d), c / d, rcond=None)[0]
     return b / d
 
@@ -34,9 +34,8 @@ def _blocks(n, k=5, per_fold=5):
     i goes to fold i mod K).  Contiguous, so the residual's correlation does not leak into
     the held-out error; spread, so no fold holds one kind of motion alone (a fold of nothing
     but the fast moves would leave the mass undetermined by the others)."""
-    edges = np.linspace(0, n, k * per_fold + 1).astype(int)
-    segs = [np.arange(edges[i], edges[i + 1]) for i in range(k * per_fold)]
-    return [np.concatenate(segs[f::k]) for f in range(k)]
+    return [np.concatenate([np.arange(a, b) for a, b in fold])
+            for fold in _segments(n, k, per_fold)]
 
 
 fold_blocks = _blocks
@@ -131,7 +130,8 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
 
 
 def _segments(n, k=5, per_fold=5) -> list[list[tuple[int, int]]]:
-    """The folds of ``_blocks`` as (start, stop) row ranges."""
+    """The folds of ``_blocks`` as (start, stop) row ranges: segment i of k * per_fold
+    equal ones goes to fold i mod k."""
     edges = np.linspace(0, n, k * per_fold + 1).astype(int)
     return [[(int(edges[i]), int(edges[i + 1])) for i in range(f, k * per_fold, k)]
             for f in range(k)]

@@ -93,8 +93,8 @@ def new_plant(params: PlantParams, seed: int = 0, x0_m: float = 0.0):
 
 
 class CompiledPlant:
-    """The reference Plant's interface (t, x, xs, v, mode, step, advance, friction_factor,
-    micro_factor, is_quiet) over the compiled state."""
+    """The reference Plant's interface as the simulator and the rest model use it (t, x, xs,
+    v, mode, step, advance, capture, friction_factor, micro_factor) over the compiled state."""
 
     def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
         self.p = params
@@ -172,13 +172,6 @@ class CompiledPlant:
         if self.p.presliding is None:
             return 0.0
         return self.micro_factor(self.xs, self.t) * float(self._kk @ self._z)
-
-    def is_quiet(self) -> bool:
-        if self.mode != STICK:
-            return False
-        if self.p.presliding is None:
-            return True
-        return abs(self.v) < 1e-10 and abs(self.contact_force()) < self.p.quiet_force_N
 
     def step(self, force_N: float, dt_max: float, extra_damping: float = 0.0) -> float:
         return _k.step(*self.kernel_state(), float(force_N), float(dt_max),

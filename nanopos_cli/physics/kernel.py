@@ -48,7 +48,7 @@ VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
 
 @njit(cache=True)
-def _smooth(W, FR, PH, KN, row, u):
+def _smooth(W, FR, PH, row, u):
     s = 0.0
     for j in range(W.shape[1]):
         s += W[row, j] * math.cos(FR[row, j] * u + PH[row, j])
@@ -56,7 +56,7 @@ def _smooth(W, FR, PH, KN, row, u):
 
 
 @njit(cache=True)
-def _scatter(S, a, slot, W, FR, PH, KN, row, x, t):
+def _scatter(S, a, slot, W, FR, PH, row, x, t):
     """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
     from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
     less than VAR_DX and t less than VAR_DT since it was computed."""
@@ -64,7 +64,7 @@ def _scatter(S, a, slot, W, FR, PH, KN, row, x, t):
         return 1.0
     if S[slot] != 0 and abs(x - S[slot + 1]) < VAR_DX and abs(t - S[slot + 2]) < VAR_DT:
         return S[slot + 3]
-    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, KN, row, x) + 0.3 * _smooth(W, FR, PH, KN, row + 1, t))
+    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, row, x) + 0.3 * _smooth(W, FR, PH, row + 1, t))
     S[slot], S[slot + 1], S[slot + 2], S[slot + 3] = 1.0, x, t, v
     return v
 
@@ -72,13 +72,13 @@ def _scatter(S, a, slot, W, FR, PH, KN, row, x, t):
 @njit(cache=True)
 def macro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.macro (with its cache); no undeclared effects here."""
-    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, KN, 0, x, t)
+    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
 
 
 @njit(cache=True)
 def micro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.micro, with its cache."""
-    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, KN, 2, x, t)
+    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
 
 
 @njit(cache=True)
@@ -336,9 +336,7 @@ def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
 @njit(cache=True)
 def advance(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration):
     """Plant.advance: exactly ``duration`` at constant force."""
-    end = S[S_T] + duration
-    while end - S[S_T] > 1e-12:
-        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, end - S[S_T], 0.0)
+    advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, -math.inf, math.inf)
 
 
 @njit(cache=True)

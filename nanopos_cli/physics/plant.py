@@ -318,9 +318,7 @@ class Plant:
 
     def advance(self, force_N: float, duration_s: float) -> None:
         """Advance exactly ``duration_s`` at constant applied force."""
-        end = self.t + duration_s
-        while end - self.t > 1e-12:
-            self.step(force_N, end - self.t)
+        self.advance_within(force_N, duration_s, -math.inf, math.inf)
 
     def advance_within(self, force_N: float, duration_s: float, lo_m: float,
                        hi_m: float) -> bool:

@@ -35,8 +35,7 @@ class Interferometer:
         if self.p.noise_rms_m <= 0:
             return None
         if self._i + n > self._buf.size:
-            self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
-            self._i = 0
+            self.refill(n)
         out = self._buf[self._i:self._i + n]
         self._i += n
         return out
@@ -47,8 +46,8 @@ class Interferometer:
         return self._buf, self._i
 
     def refill(self, n: int = 1) -> np.ndarray:
-        """The next noise buffer, drawn as ``scalar`` (n = 1) and ``block`` (n readings) draw
-        it when the buffer cannot hold what they need."""
+        """The next noise buffer (at least 4096 values), drawn whenever the present one cannot
+        hold the n readings asked for; what it had left is not used."""
         self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
         self._i = 0
         return self._buf
@@ -61,8 +60,7 @@ class Interferometer:
         x = true_m
         if self.p.noise_rms_m > 0:
             if self._i >= self._buf.size:
-                self._buf = self.rng.normal(0.0, self.p.noise_rms_m, 4096)
-                self._i = 0
+                self.refill()
             x += float(self._buf[self._i])
             self._i += 1
         if self.drift_fn is not None:

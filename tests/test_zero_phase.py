@@ -44,3 +44,25 @@ def test_the_zero_stretches_hold_no_subnormal_numbers():
     parts = zero_phase_filter_islands(B, A, x)
     assert np.any((whole != 0) & (np.abs(whole) < tiny))
     assert not np.any((parts != 0) & (np.abs(parts) < tiny))
+
+
+@settings(max_examples=15, deadline=None)
+@given(islands=st.lists(st.tuples(st.integers(0, N - 1), st.integers(1, 3000)), min_size=0,
+                        max_size=4),
+       dense=st.booleans(), seed=st.integers(0, 2 ** 16))
+def test_the_compiled_filter_is_scipys_to_the_bit(islands, dense, seed):
+    """estimators/zero_phase.py: many columns at once, compiled, the same numbers as scipy's
+    filtfilt column by column (whole, and island by island)."""
+    from nanopos_cli.estimators.inverse_dynamics import tail_samples
+    from nanopos_cli.estimators.zero_phase import filter_columns
+    rng = np.random.default_rng(seed)
+    X = np.zeros((N, 3))
+    for start, width in islands:
+        stop = min(start + width, N)
+        X[start:stop, 0] = rng.normal(size=stop - start)
+    X[:, 1] = rng.normal(size=N) if dense else X[::-1, 0]
+    X[: N // 3, 2] = 1.0                  # a step that touches the record's start
+    ref = np.column_stack([zero_phase_filter_islands(B, A, X[:, j]) for j in range(3)])
+    assert np.array_equal(filter_columns(B, A, X, tail_samples(A)), ref)
+    whole = np.column_stack([zero_phase_filter(B, A, X[:, j]) for j in range(3)])
+    assert np.array_equal(filter_columns(B, A, X, 0), whole)

@@ -62,21 +62,23 @@ def dwell_full(t: np.ndarray, sgn: np.ndarray) -> np.ndarray:
 
 
 def variables_full(s) -> dict:
-    """The variables at full rate (the raw position, as the effects use it)."""
-    return {"position": s.q_raw_full, "speed": np.abs(s.v_full), "time": s.t_full,
-            "dwell": dwell_full(s.t_full, s.sgn_full), "acceleration": s.a_full}
+    """The variables at full rate (the raw position, as the effects use it), over the
+    stretch the columns are filtered on (``Signals.win``)."""
+    return {"position": s.win(s.q_raw_full), "speed": np.abs(s.win(s.v_full)),
+            "time": s.win(s.t_full), "dwell": s.win(dwell_full(s.t_full, s.sgn_full)),
+            "acceleration": s.win(s.a_full)}
 
 
 def term_columns(s, term: tuple, k: int, full: dict) -> np.ndarray:
     var = term[0]
     x = full[var]
-    sample = x[s.idx] if var != "position" else s.q_raw_full[s.idx]
+    sample = x[s.idx - s.lo]
     knots = np.unique(np.quantile(sample, np.linspace(0, 1, k)))
     if len(knots) < 2:
         return np.zeros((len(s.idx), 0))
     cols = hats(x, knots)
     if "direction" in term:
-        cols = cols * s.sgn_full[:, None]
+        cols = cols * s.win(s.sgn_full)[:, None]
     return s.project(cols)
 
 

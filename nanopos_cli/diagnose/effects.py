@@ -38,18 +38,31 @@ class Signals:
         self._lo = max(0, int(self.idx.min()) - pad)
         self._hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
 
+    lo = property(lambda self: getattr(self, "_lo", 0))   # the stretch's first sample
+
+    def win(self, x_full: np.ndarray) -> np.ndarray:
+        """A full-rate signal over the stretch ``project`` filters (a view): columns built
+        from it cost nothing for a long rest outside (a 600 s hold: 26 times fewer samples)."""
+        return x_full[self.lo:getattr(self, "_hi", len(self.t_full))]
+
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
-        from nanopos_cli.estimators.inverse_dynamics import zero_phase_filter_islands
+        """Columns at full rate (the whole record, or ``win``'s stretch of it), filtered as
+        the force was, at the fitted samples."""
+        from nanopos_cli.estimators.inverse_dynamics import tail_samples
+        from nanopos_cli.estimators.zero_phase import filter_columns
         c = np.asarray(cols_full, float)
         if c.ndim == 1:
             c = c[:, None]
-        lo, hi = getattr(self, "_lo", 0), getattr(self, "_hi", len(c))
-        c = c[lo:hi]
+        lo, hi = self.lo, getattr(self, "_hi", len(self.t_full))
+        if len(c) == len(self.t_full):
+            c = c[lo:hi]
+        elif len(c) != hi - lo:
+            raise ValueError(f"{len(c)} rows: neither the record ({len(self.t_full)}) nor "
+                             f"its filtered stretch ({hi - lo})")
         if filtered and self.ba is not None:
             b, a = self.ba
-            c = np.column_stack([zero_phase_filter_islands(b, a, c[:, i])
-                                 for i in range(c.shape[1])])
-        return c[self.idx - lo]
+            c = filter_columns(b, a, c, tail_samples(a))
+        return np.ascontiguousarray(c[self.idx - lo])
 
 
 BASE_NAMES = ("mass_kg", "viscous_Ns_per_m", "coulomb_friction_N", "offset_N")
@@ -119,10 +132,10 @@ class _Periodic(Candidate):
         return out
 
     def columns(self, s, period):
-        th = 2 * np.pi * s.q_raw_full / period
+        th = 2 * np.pi * s.win(s.q_raw_full) / period
         c, sn = np.cos(th), np.sin(th)
         if self.with_sign:
-            sg = s.sgn_full
+            sg = s.win(s.sgn_full)
             return s.project(np.column_stack([sg * c, sg * sn]))
         return s.project(np.column_stack([c, sn]))
 
@@ -227,7 +240,7 @@ class Stribeck(Candidate):
         return list(np.geomspace(lo, max(vmax * 0.3, 1.5 * lo), 30))
 
     def columns(self, s, vs):
-        return s.project(s.sgn_full * np.exp(-(np.abs(s.v_full) / vs) ** 2))
+        return s.project(s.win(s.sgn_full) * np.exp(-(np.abs(s.win(s.v_full)) / vs) ** 2))
 
     def params(self, coef, cov, vs, base):
         return ({"extra_N": float(coef[0]), "velocity_m_per_s": float(vs)},
@@ -245,7 +258,8 @@ class VelocityNonlinear(Candidate):
     n_params = 1
 
     def columns(self, s, _):
-        return s.project(s.v_full * np.abs(s.v_full))
+        v = s.win(s.v_full)
+        return s.project(v * np.abs(v))
 
     def params(self, coef, cov, _, base):
         return {"quadratic_Ns2_per_m2": float(coef[0])}, {"quadratic_Ns2_per_m2":
@@ -302,11 +316,11 @@ class FrictionMap(Candidate):
     def columns(self, s, k):
         from nanopos_cli.physics.interpolation import hats
         knots = self.knots(s, k)
-        h = hats(self.variable(s), knots)
-        self._means[int(k)] = h[s.idx].mean(axis=0)
+        h = hats(s.win(self.variable(s)), knots)
+        self._means[int(k)] = h[s.idx - s.lo].mean(axis=0)
         self._positions[int(k)] = knots
         # knot 0 is the base model's Coulomb friction: the others are relative to it
-        return s.project(h[:, 1:] * s.sgn_full[:, None])
+        return s.project(h[:, 1:] * s.win(s.sgn_full)[:, None])
 
     def params(self, coef, cov, k, base):
         fc = base["coulomb_friction_N"]
@@ -371,7 +385,7 @@ class ForceMap(FrictionMap):
         knots = self.knots(s, k)
         self._positions[int(k)] = knots
         # knot 0 is the base model's offset: the others are relative to it
-        return s.project(hats(self.variable(s), knots)[:, 1:])
+        return s.project(hats(s.win(self.variable(s)), knots)[:, 1:])
 
     def params(self, coef, cov, k, base):
         drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])

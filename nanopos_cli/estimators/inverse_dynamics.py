@@ -46,6 +46,11 @@ def _tail_samples(a: tuple) -> int:
     return int(math.ceil(TAIL_DECADES * math.log(10) / -math.log(r))) + 3 * len(a)
 
 
+def tail_samples(a) -> int:
+    """``_tail_samples`` of the filter denominator ``a`` (any sequence)."""
+    return _tail_samples(tuple(float(v) for v in np.atleast_1d(a)))
+
+
 def zero_phase_filter_islands(b, a, x):
     """``zero_phase_filter`` of a column that is zero over long stretches (a spline's hat, a
     speed column at rest), the same to the recursion's own rounding (1e-12 of its scale):
@@ -56,7 +61,7 @@ def zero_phase_filter_islands(b, a, x):
     on a diagnosis, most of its filtering time."""
     x = np.asarray(x, float)
     n = len(x)
-    m = _tail_samples(tuple(float(v) for v in np.atleast_1d(a)))
+    m = tail_samples(a)
     if m == 0:
         return zero_phase_filter(b, a, x)
     nz = np.flatnonzero(x)

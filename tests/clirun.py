@@ -1,11 +1,24 @@
-"""Run the installed `nanopos` console script, by default from a new empty folder, as a user
-would after `pip install .`: nothing of the checkout is on its path or in its folder."""
+"""Run the installed `nanopos`, by default from a new empty folder, as a user would after
+`pip install .`: nothing of the checkout is on its path or in its folder.
+
+``console`` runs the console script pip installed, in a process of its own: the smoke tests
+(tests/test_installed.py), and every test that needs a process (its signals, its sys.path, its
+environment) use it.  ``nanopos`` runs the same entry point (``nanopos_cli.cli.app:main``, the
+console script's target) inside the test's process, from the same installed package
+(conftest.py refuses the checkout's copy), with its own argv, working folder, stdout, stderr,
+and warnings: a process start costs about a second (numpy, scipy, pandas, the compiled
+kernels), which was half of the suite's time.  ``NANOPOS_TEST_PROCESS=1`` runs every
+``nanopos`` call through the console script instead.
+"""
+import contextlib
+import io
 import os
 import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import warnings
 from pathlib import Path
 
 
@@ -30,8 +43,46 @@ def console_script(name: str = "nanopos") -> str:
 NANOPOS = console_script()
 
 
-def nanopos(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
-    """``nanopos ARGS`` in ``cwd`` (default: a new empty temporary folder)."""
+def console(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
+    """The console script ``nanopos ARGS`` in ``cwd`` (default: a new empty temporary
+    folder), in a process of its own."""
     cwd = cwd if cwd is not None else tempfile.mkdtemp(prefix="nanopos-cwd-")
     return subprocess.run([NANOPOS, *map(str, args)], capture_output=True, text=True, cwd=cwd,
                           timeout=timeout, **kw)
+
+
+def nanopos(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
+    """``nanopos ARGS`` in ``cwd`` (default: a new empty temporary folder), in this process
+    (``console`` with ``NANOPOS_TEST_PROCESS=1`` or any subprocess option in ``kw``)."""
+    if kw or os.environ.get("NANOPOS_TEST_PROCESS") == "1":
+        return console(*args, cwd=cwd, timeout=timeout, **kw)
+    cwd = cwd if cwd is not None else tempfile.mkdtemp(prefix="nanopos-cwd-")
+    argv = ["nanopos", *map(str, args)]
+    code = 0
+    out, err = io.StringIO(), io.StringIO()
+    here, old_argv, old_stdin = os.getcwd(), sys.argv, sys.stdin
+    with warnings.catch_warnings(record=True) as caught, \
+            contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        # a fresh process's warning filters: shown once per place, the deprecations not
+        warnings.resetwarnings()
+        warnings.simplefilter("default")
+        for kind in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                     ResourceWarning):        # each inserted first: these win
+            warnings.simplefilter("ignore", kind)
+        try:
+            os.chdir(cwd)
+            sys.argv, sys.stdin = argv, io.StringIO("")
+            from nanopos_cli.cli.app import main
+            main()
+        except SystemExit as exc:            # as the interpreter maps sys.exit's argument
+            if exc.code is None or isinstance(exc.code, int):
+                code = exc.code or 0
+            else:
+                err.write(f"{exc.code}\n")
+                code = 1
+        finally:
+            os.chdir(here)
+            sys.argv, sys.stdin = old_argv, old_stdin
+    for w in caught:
+        err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
+    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())

@@ -1,5 +1,9 @@
 """What users install: the wheel holds every module and shipped YAML, and the installed
-`nanopos` console script runs every command from an empty folder (no checkout in sight)."""
+`nanopos` console script runs every command from an empty folder (no checkout in sight).
+
+The console script itself (``console``, a process of its own) runs the shipped examples, the
+diagnosis and plot of a track log, the bench, the top-level help and the working-folder test;
+the rest call the installed entry point in this process (``nanopos``, clirun.py)."""
 import json
 import shutil
 import subprocess
@@ -10,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from clirun import nanopos
+from clirun import console, nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
@@ -92,6 +96,14 @@ def test_every_module_imports_from_the_installed_package():
     assert len(names) > 40
 
 
+def test_console_script_help_and_version_from_an_empty_folder():
+    r = console("--help")
+    assert r.returncode == 0, r.stderr
+    assert "Example" in r.stdout and all(cmd in r.stdout for cmd in COMMANDS)
+    v = console("--version")
+    assert v.returncode == 0 and v.stdout.startswith("nanopos ")
+
+
 @pytest.mark.parametrize("cmd", COMMANDS)
 def test_help_from_an_empty_folder(cmd):
     r = nanopos(cmd, "--help")
@@ -116,7 +128,7 @@ def example_runs(tmp_path_factory):
     out = {}
     for cmd in EXAMPLES:
         cwd = tmp_path_factory.mktemp(f"empty-{cmd}")
-        out[cmd] = (cwd, nanopos(cmd, "--json", cwd=cwd))
+        out[cmd] = (cwd, console(cmd, "--json", cwd=cwd))
     return out
 
 
@@ -145,12 +157,12 @@ def test_diagnose_and_plot_a_track_log(example_runs, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     log = Path(json.loads(r.stdout)["samples_file"])
     log = log if log.is_absolute() else cwd / log
-    d = nanopos("diagnose", "--data", log, "--json", "--out", tmp_path, "--plot")
+    d = console("diagnose", "--data", log, "--json", "--out", tmp_path, "--plot")
     assert d.returncode == 0, d.stderr[-2000:]
     s = json.loads(d.stdout)
     for key in ("rms_before", "rms_after", "effects", "remaining_structure", "run_dir"):
         assert key in s
-    p = nanopos("plot", s["run_dir"], "--json")
+    p = console("plot", s["run_dir"], "--json")
     assert p.returncode == 0, p.stderr[-2000:]
     assert all(Path(x).is_file() for x in json.loads(p.stdout)["plots"])
 
@@ -166,7 +178,7 @@ def test_validate_every_shipped_yaml():
 
 
 def test_bench_from_an_empty_folder():
-    r = nanopos("bench", "--repeats", "1", "--json")
+    r = console("bench", "--repeats", "1", "--json")
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout)
     for key in ("realtime_factor_integrated", "realtime_factor_macro",
@@ -194,7 +206,7 @@ def test_a_profile_name_is_never_shadowed_by_the_working_folder(tmp_path):
     assert "name: my-macro" in (own / "paper-macro.yaml").read_text()
     for ref, source, name in (("paper-macro", "shipped", "paper-macro"),
                               ("experiments/stages/paper-macro.yaml", "file", "my-macro")):
-        r = nanopos("pulse", "--stage", ref, "--out", tmp_path / "runs", cwd=tmp_path)
+        r = console("pulse", "--stage", ref, "--out", tmp_path / "runs", cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         assert f"({source} profile " in r.stderr
         run = sorted((tmp_path / "runs").iterdir())[-1]
@@ -225,3 +237,18 @@ def test_stage_path_in_a_spec_is_relative_to_the_spec(tmp_path):
     run = Path(json.loads(r.stdout)["run_dir"])
     prov = json.loads((run / "spec.resolved.json").read_text())["provenance"]
     assert Path(prov["stage_file"]).resolve() == (tmp_path / "lab" / "mine.yaml").resolve()
+
+
+def test_in_process_calls_are_the_console_script():
+    """clirun's in-process ``nanopos`` (most tests use it) gives what the console script
+    gives: exit code, stdout's JSON, and the error line of bad input."""
+    a = console("position", "--target", "10um", "--json", "--out", "runs")
+    b = nanopos("position", "--target", "10um", "--json", "--out", "runs")
+    assert a.returncode == b.returncode == 0, (a.stderr, b.stderr)
+    sa, sb = json.loads(a.stdout), json.loads(b.stdout)
+    volatile = {"run_dir", "wall_s"}
+    assert {k: v for k, v in sa.items() if k not in volatile} == \
+        {k: v for k, v in sb.items() if k not in volatile}
+    bad = [f("position", "--target", "10 parsecs") for f in (console, nanopos)]
+    assert bad[0].returncode == bad[1].returncode == 2
+    assert bad[0].stderr == bad[1].stderr and bad[0].stdout == bad[1].stdout == ""

@@ -121,6 +121,7 @@ class PreSliding:
         self.z = np.zeros_like(self.k)
         self._d_in = self.d * (1 - 1e-9)
         self._neg_d = -self.d
+        self._buf = np.empty_like(self.k)
         self._k_sum = float(self.k.sum())
         self._force: float | None = 0.0
         self._tangent: dict = {}
@@ -143,8 +144,14 @@ class PreSliding:
         return t
 
     def force_if_moved(self, dxe: float) -> float:
-        """Bank force after a further elastic displacement dxe, without changing state."""
-        return float(self.k @ np.clip(self.z + dxe, -self.d, self.d))
+        """Bank force after a further elastic displacement dxe, without changing state (the
+        clip of z + dxe to +-d done in place: the static solve's bisection calls it ~40 times
+        a step, and np.clip's own overhead was two thirds of it)."""
+        buf = self._buf
+        np.add(self.z, dxe, out=buf)
+        np.minimum(buf, self.d, out=buf)
+        np.maximum(buf, self._neg_d, out=buf)
+        return float(self.k @ buf)
 
     @property
     def plastic_m(self) -> float:

@@ -204,15 +204,20 @@ def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, KN, volts, t_tick, mp, ms, lo,
     return False
 
 
-def hold_voltage_tick(plant, motor, volts: float, t_tick: float, lo: float, hi: float,
-                      stiff: bool) -> tuple[bool, float]:
-    """``voltage_ticks`` on a compiled plant and a physics/motor.Motor; (left the travel,
-    the force at the end)."""
+def motor_arrays(motor, stiff: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A physics/motor.Motor's constants and state as ``voltage_ticks`` reads them."""
     p = motor.p
     mp = np.array([p.resistance_ohm, p.inductance_H, p.emf_constant_Vs_per_rad * p.G_rad_per_m,
                    p.force_per_amp_N_per_A, p.max_voltage_V, float(stiff),
                    p.emf_damping_Ns_per_m])
-    ms = np.array([motor.current_A, motor.voltage_V, 0.0])
+    return mp, np.array([motor.current_A, motor.voltage_V, 0.0])
+
+
+def hold_voltage_tick(plant, motor, volts: float, t_tick: float, lo: float, hi: float,
+                      stiff: bool) -> tuple[bool, float]:
+    """``voltage_ticks`` on a compiled plant and a physics/motor.Motor; (left the travel,
+    the force at the end)."""
+    mp, ms = motor_arrays(motor, stiff)
     left = voltage_ticks(*plant.kernel_state(), float(volts), float(t_tick), mp, ms,
                          float(lo), float(hi))
     motor.current_A, motor.voltage_V = float(ms[MS_CURRENT]), float(ms[MS_VOLTAGE])
@@ -221,15 +226,16 @@ def hold_voltage_tick(plant, motor, volts: float, t_tick: float, lo: float, hi: 
 
 # ``ticks``' configuration and outputs
 (T_FORCE, T_END, T_TICK, T_DEADLINE, T_LO, T_HI, T_BLOCK, T_Q, T_NOISE, T_SETTLE, T_WINDOW,
- T_TOL, T_F_PER_A, T_R, T_KE_G) = range(15)
-T_SIZE = 15
+ T_TOL, T_F_PER_A, T_R, T_KE_G, T_VOLTAGE, T_VOLTS) = range(17)
+T_SIZE = 17
 I_MEAN_HEAD = 3          # ints: readings so far, records so far, buffer index, means' head
 
 
 @njit(cache=True)
-def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last):
-    """backends/sim.py ``_advance`` at a constant force: a block of readings at the end of
-    each tick, recorded; with a settle rule, ended once the block means over the window lie
+def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last, mp, ms):
+    """backends/sim.py ``_advance`` at a constant force, or a constant voltage (cfg[T_VOLTAGE]
+    set: ``voltage_ticks`` with the motor's ``mp`` and state ``ms``): a block of readings at
+    the end of each tick, recorded; with a settle rule, ended once the block means over the window lie
     within the tolerance while the stage sticks.  Resumable like ``p_loop`` (NEED_NOISE before
     a tick whose block the buffer cannot hold, as the sensor draws a fresh one then).
     ``last``: the last block's mean.  Returns TIMEOUT (the duration ran out), RESTED,
@@ -248,8 +254,12 @@ def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last):
             ints[I_BUF] = bi
             return NEED_NOISE
         t_tick = min(cfg[T_END], S[S_T] + cfg[T_TICK])
-        left = advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_tick - S[S_T],
-                              cfg[T_LO], cfg[T_HI])
+        if cfg[T_VOLTAGE] != 0:
+            left = voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, KN, cfg[T_VOLTS], t_tick, mp,
+                                 ms, cfg[T_LO], cfg[T_HI])
+        else:
+            left = advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_tick - S[S_T],
+                                  cfg[T_LO], cfg[T_HI])
         if left:
             ints[I_BUF] = bi
             return TRAVEL
@@ -261,9 +271,13 @@ def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last):
             mean = reading = np.rint(off / q) * q if q > 0 else off
         last[0] = mean
         r = ints[I_REC]
-        i = force / cfg[T_F_PER_A]
-        rec[0, r], rec[1, r], rec[2, r], rec[3, r] = S[S_T], reading, S[S_XS], force
-        rec[4, r], rec[5, r] = i, cfg[T_R] * i + cfg[T_KE_G] * S[S_V_LAST]
+        rec[0, r], rec[1, r], rec[2, r] = S[S_T], reading, S[S_XS]
+        if cfg[T_VOLTAGE] != 0:
+            rec[3, r], rec[4, r], rec[5, r] = ms[MS_FORCE], ms[MS_CURRENT], ms[MS_VOLTAGE]
+        else:
+            i = force / cfg[T_F_PER_A]
+            rec[3, r], rec[4, r] = force, i
+            rec[5, r] = cfg[T_R] * i + cfg[T_KE_G] * S[S_V_LAST]
         ints[I_REC] = r + 1
         if not settle:
             continue
@@ -287,11 +301,16 @@ def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last):
 
 
 def drive_ticks(plant, sensor, motor_params, force: float, duration_s: float, tick_s: float,
-                deadline_s: float, lo: float, hi: float, block: int, settle) -> tuple:
+                deadline_s: float, lo: float, hi: float, block: int, settle,
+                voltage=None) -> tuple:
     """Run ``ticks`` on a compiled plant and a sensor without drift, resuming it; returns
-    (status, records: rows as ``p_loop``'s, the last block's mean)."""
+    (status, records: rows as ``p_loop``'s, the last block's mean).  ``voltage``: (volts,
+    mp, ms) of ``motor_arrays`` to hold a voltage instead of ``force`` (``ms`` is updated)."""
     p = motor_params
     cfg = np.zeros(T_SIZE)
+    mp, ms = (voltage[1], voltage[2]) if voltage is not None else (np.zeros(7), np.zeros(3))
+    if voltage is not None:
+        cfg[[T_VOLTAGE, T_VOLTS]] = (1.0, voltage[0])
     cfg[[T_FORCE, T_END, T_TICK, T_DEADLINE, T_LO, T_HI, T_BLOCK, T_Q, T_NOISE]] = (
         force, plant.t + duration_s, tick_s, deadline_s, lo, hi, block, sensor.p.resolution_m,
         float(sensor.p.noise_rms_m > 0))
@@ -305,7 +324,7 @@ def drive_ticks(plant, sensor, motor_params, force: float, duration_s: float, ti
     buf, ints[I_BUF] = sensor.noise_buffer()
     state = plant.kernel_state()
     while True:
-        status = ticks(*state, buf, rec, means, ints, cfg, last)
+        status = ticks(*state, buf, rec, means, ints, cfg, last, mp, ms)
         if status == NEED_NOISE:
             buf = sensor.refill(block)
             ints[I_BUF] = 0

@@ -116,12 +116,16 @@ class SimStage(Stage):
         """Advance with constant force or voltage, recording each tick; with ``settle``, stop
         early once at rest.  Returns (rested, mean measured position of the last block)."""
         plant, motor = self.plant, self.motor
-        if voltage_V is None and self._compiled_ticks():
+        if self._compiled_ticks():
             lim = self.limits
+            volts = None if voltage_V is None else (
+                float(voltage_V), *p_loop_kernel.motor_arrays(motor, self._emf_stiff))
             status, rows, last_mean = p_loop_kernel.drive_ticks(
                 plant, self.sensor, motor.p, force_N, duration_s, tick_s, self.deadline_s,
-                lim.travel_min_m, lim.travel_max_m, block, settle)
-            if rows.shape[1] or status == TRAVEL:
+                lim.travel_min_m, lim.travel_max_m, block, settle, volts)
+            if (rows.shape[1] or status == TRAVEL) and volts is not None:
+                motor.current_A, motor.voltage_V, self._force = map(float, volts[2])
+            elif rows.shape[1] or status == TRAVEL:
                 # the amplifier as set before the last step of the last tick
                 motor.force_mode(force_N, plant.v_last_step_start)
                 self._force = force_N

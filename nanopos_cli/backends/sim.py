@@ -14,6 +14,7 @@ import numpy as np
 from nanopos_cli import __version__
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.backends.p_loop import DEADLINE, RESTED, TRAVEL, PLoop, run_python
+from nanopos_cli.backends.recorder import Recorder
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.fast_plant import CompiledPlant, new_plant
@@ -22,50 +23,13 @@ from nanopos_cli.physics.plant import PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
 
 try:                                    # the compiled P loop where numba is installed
-    from nanopos_cli.backends import p_loop_kernel
+    from nanopos_cli.backends import p_loop_kernel, ramp_kernel
 except ImportError:                     # pragma: no cover - numba is a dependency
     p_loop_kernel = None
 
 RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
 FINE_CAPTURE_S = 0.01     # holds captured finer than this: plant steps, readings interpolated
 STOP_TIMEOUT_S = 2.0      # a stop waits at most this long (stage time) for the slide to stick
-
-
-COLUMNS = ("time_s", "position_m", "position_true_m", "force_N", "current_A", "voltage_V")
-
-
-class _Recorder:
-    """An operation's samples: single rows (``add``) and blocks of rows (``extend``), in order."""
-
-    def __init__(self):
-        self.cols: dict[str, list] = {k: [] for k in COLUMNS}
-        self.blocks: list[np.ndarray] = []
-
-    def add(self, t, xm, xt, f, i, v):
-        c = self.cols
-        c["time_s"].append(t)
-        c["position_m"].append(xm)
-        c["position_true_m"].append(xt)
-        c["force_N"].append(f)
-        c["current_A"].append(i)
-        c["voltage_V"].append(v)
-
-    def _flush(self) -> None:
-        if self.cols["time_s"]:
-            self.blocks.append(np.array([self.cols[k] for k in COLUMNS], dtype=float))
-            self.cols = {k: [] for k in COLUMNS}
-
-    def extend(self, rows: np.ndarray) -> None:
-        """Rows in the order of COLUMNS, one sample per column."""
-        self._flush()
-        self.blocks.append(np.asarray(rows, dtype=float))
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        self._flush()
-        if not self.blocks:
-            return {k: np.empty(0) for k in COLUMNS}
-        rows = self.blocks[0] if len(self.blocks) == 1 else np.concatenate(self.blocks, axis=1)
-        return dict(zip(COLUMNS, rows))
 
 
 class SimStage(Stage):
@@ -111,7 +75,7 @@ class SimStage(Stage):
 
     # ---- the inner loop -------------------------------------------------------------
     def _advance(self, duration_s: float, force_N: float | None, voltage_V: float | None,
-                 rec: _Recorder | None, tick_s: float, settle: Settle | None = None,
+                 rec: Recorder | None, tick_s: float, settle: Settle | None = None,
                  block: int = 20) -> tuple[bool, float]:
         """Advance with constant force or voltage, recording each tick; with ``settle``, stop
         early once at rest.  Returns (rested, mean measured position of the last block)."""
@@ -207,7 +171,7 @@ class SimStage(Stage):
                 self._force = f
             self._check_travel()
 
-    def _capture(self, duration_s: float, force_N: float, rec: _Recorder, dt_s: float) -> None:
+    def _capture(self, duration_s: float, force_N: float, rec: Recorder, dt_s: float) -> None:
         """A force held with captures finer than FINE_CAPTURE_S (the predict rule's 1 kHz
         watch): the plant takes its own steps (exact within each, see physics/plant.py) and
         the captures inside a step read the step's trajectory, a cubic Hermite through its
@@ -252,9 +216,9 @@ class SimStage(Stage):
             return "aborted"
         return "done" if rested is None else ("rested" if rested else "timeout")
 
-    def _start_op(self) -> _Recorder:
+    def _start_op(self) -> Recorder:
         self._aborted = False
-        return _Recorder()
+        return Recorder()
 
     def _pulse_impl(self, force_N, width_s, settle) -> OpResult:
         rec = self._start_op()
@@ -320,13 +284,38 @@ class SimStage(Stage):
 
     def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
         rec = self._start_op()
-        plant, motor = self.plant, self.motor
         x0 = self._read_position_impl(20)
-        dt = 1e-3                      # the device updates the force every ms
-        f = 0.0
-        broke = None
-        k = 0
-        every = max(1, int(round(record_dt_s / dt)))
+        every = max(1, int(round(record_dt_s / 1e-3)))    # the force is updated every ms
+        ramp = self._ramp_compiled if self._compiled_ticks() else self._ramp_loop
+        broke = ramp(rate, max_force, motion_tol, x0, every, rec)
+        aborted = self._aborted
+        self._drive_off()
+        self._advance(RAMP_COAST_S, 0.0, None, rec, tick_s=0.05)     # let it stop
+        self._aborted = self._aborted or aborted
+        x1 = self._read_position_impl(20)
+        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke},
+                        self._reason(None))
+
+    def _ramp_compiled(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
+        """``_ramp_loop`` compiled (backends/ramp_kernel.py): the same numbers."""
+        lim = self.limits
+        status, rows, f, v0, broke = ramp_kernel.drive_ramp(
+            self.plant, self.sensor, self.motor.p, rate, max_force, self.deadline_s,
+            lim.travel_min_m, lim.travel_max_m, x0, motion_tol, every)
+        if f != 0.0:                       # the amplifier as set before the last step
+            self.motor.force_mode(f, v0)
+        rec.extend(rows)
+        if status == TRAVEL:
+            self._check_travel()
+        elif status == DEADLINE:
+            self._abort()
+        return broke
+
+    def _ramp_loop(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
+        """The force raised by rate every ms from 0 to max_force, a reading after each step;
+        the force at which the reading has moved by motion_tol from x0 (None if it did not)."""
+        plant, motor = self.plant, self.motor
+        f, k, dt = 0.0, 0, 1e-3
         while abs(f) < max_force:
             if plant.t >= self.deadline_s:
                 self._abort()
@@ -340,15 +329,8 @@ class SimStage(Stage):
             if k % every == 0:
                 rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
             if (xm - x0) * (1 if rate > 0 else -1) >= motion_tol:
-                broke = f
-                break
-        aborted = self._aborted
-        self._drive_off()
-        self._advance(RAMP_COAST_S, 0.0, None, rec, tick_s=0.05)     # let it stop
-        self._aborted = self._aborted or aborted
-        x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke},
-                        self._reason(None))
+                return f
+        return None
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
         rec = self._start_op()

@@ -1,0 +1,101 @@
+"""The simulator's force ramp compiled (numba): the loop of backends/sim.py ``_ramp_impl``
+(the force raised every millisecond, one reading after each, stopped at the breakaway or the
+ramp's end) with the plant of physics/kernel.py.
+
+Resumable as the P loop is (backends/p_loop_kernel.py): it returns NEED_NOISE where the
+sensor's ``scalar`` would draw a fresh noise buffer, and NEED_SPACE when its records are full,
+so the random stream and every number are the Python loop's (tests/test_kernel.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nanopos_cli.backends.p_loop import DEADLINE, NEED_NOISE, NEED_SPACE, TIMEOUT, TRAVEL
+from nanopos_cli.physics.jit import njit
+from nanopos_cli.physics.kernel import S_T, S_V, S_XS, advance
+
+# configuration
+(R_RATE, R_MAX_F, R_DEADLINE, R_LO, R_HI, R_Q, R_NOISE, R_EVERY, R_TOL, R_X0, R_F_PER_A, R_R,
+ R_KE_G) = range(13)
+R_SIZE = 13
+# state carried across resumptions: the force, the speed before its last step, the breakaway
+O_F, O_V_BEFORE, O_BROKE = range(3)
+# ints: buffer index, records so far, steps so far
+I_BUF, I_REC, I_STEPS = range(3)
+BROKE = 6                      # a status of its own: the reading moved by the tolerance
+
+
+@njit(cache=True)
+def ramp(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, ints, cfg, out):
+    """``_ramp_impl``'s loop; the status: TIMEOUT (the ramp reached its end), BROKE,
+    DEADLINE, TRAVEL (the plant state is after the step that left), NEED_NOISE, NEED_SPACE."""
+    dt = 1e-3                   # the device updates the force every ms
+    sign = 1.0 if cfg[R_RATE] > 0 else -1.0
+    q, noisy, every = cfg[R_Q], cfg[R_NOISE] != 0, int(cfg[R_EVERY])
+    bi = ints[I_BUF]
+    f = out[O_F]
+    while abs(f) < cfg[R_MAX_F]:
+        if S[S_T] >= cfg[R_DEADLINE]:
+            ints[I_BUF] = bi
+            return DEADLINE
+        if noisy and bi >= buf.size:
+            ints[I_BUF] = bi
+            return NEED_NOISE
+        if ints[I_REC] >= rec.shape[1]:
+            ints[I_BUF] = bi
+            return NEED_SPACE
+        f = min(cfg[R_MAX_F], abs(f) + abs(cfg[R_RATE]) * dt) * sign
+        out[O_F], out[O_V_BEFORE] = f, S[S_V]
+        advance(S, z, P, k, d, d_in, W, FR, PH, KN, f, dt)
+        if S[S_XS] < cfg[R_LO] or S[S_XS] > cfg[R_HI]:
+            ints[I_BUF] = bi
+            return TRAVEL
+        ints[I_STEPS] += 1
+        x = S[S_XS]
+        if noisy:
+            x += buf[bi]
+            bi += 1
+        xm = np.rint(x / q) * q if q > 0 else x
+        if ints[I_STEPS] % every == 0:
+            r = ints[I_REC]
+            i = f / cfg[R_F_PER_A]
+            rec[0, r], rec[1, r], rec[2, r], rec[3, r] = S[S_T], xm, S[S_XS], f
+            rec[4, r], rec[5, r] = i, cfg[R_R] * i + cfg[R_KE_G] * out[O_V_BEFORE]
+            ints[I_REC] = r + 1
+        if (xm - cfg[R_X0]) * sign >= cfg[R_TOL]:
+            out[O_BROKE] = f
+            ints[I_BUF] = bi
+            return BROKE
+    ints[I_BUF] = bi
+    return TIMEOUT
+
+
+def drive_ramp(plant, sensor, motor_params, rate: float, max_force: float, deadline_s: float,
+               lo: float, hi: float, x0: float, motion_tol: float, every: int) -> tuple:
+    """Run ``ramp`` on a compiled plant and a sensor without drift, resuming it; returns
+    (status, records: rows as ``p_loop``'s, the last force, the speed before its step, the
+    breakaway force or None)."""
+    p = motor_params
+    cfg = np.zeros(R_SIZE)
+    cfg[:] = (rate, max_force, deadline_s, lo, hi, sensor.p.resolution_m,
+              float(sensor.p.noise_rms_m > 0), every, motion_tol, x0, p.force_per_amp_N_per_A,
+              p.resistance_ohm, p.emf_constant_Vs_per_rad * p.G_rad_per_m)
+    steps = max_force / max(abs(rate), 1e-300) / 1e-3
+    rec = np.empty((6, int(min(steps, 2.0 ** 16)) // every + 4))
+    ints, out = np.zeros(3, dtype=np.int64), np.array([0.0, math.nan, math.nan])
+    buf, ints[I_BUF] = sensor.noise_buffer()
+    state = plant.kernel_state()
+    while True:
+        status = ramp(*state, buf, rec, ints, cfg, out)
+        if status == NEED_NOISE:
+            buf = sensor.refill()
+            ints[I_BUF] = 0
+        elif status == NEED_SPACE:
+            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+        else:
+            sensor.used(int(ints[I_BUF]))
+            broke = float(out[O_BROKE]) if status == BROKE else None
+            return status, rec[:, :ints[I_REC]], float(out[O_F]), float(out[O_V_BEFORE]), broke

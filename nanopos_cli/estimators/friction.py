@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special
 
 from nanopos_cli.errors import DataError
 
@@ -101,7 +101,7 @@ def mean_interval(values: list[float], conf: float = 0.95) -> tuple[float, list[
     if len(x) < 2:
         return m, [m, m], 0.0
     sd = float(x.std(ddof=1))
-    h = float(stats.t.ppf(0.5 + conf / 2, len(x) - 1) * sd / math.sqrt(len(x)))
+    h = float(special.stdtrit(len(x) - 1, 0.5 + conf / 2) * sd / math.sqrt(len(x)))
     return m, [m - h, m + h], sd
 
 

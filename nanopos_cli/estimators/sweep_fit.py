@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special
 
 from nanopos_cli.errors import DataError
 from nanopos_cli.physics import pulse as closed
@@ -22,7 +22,7 @@ def width_statistics(width_s: np.ndarray, displacement_m: np.ndarray, confidence
         x = d[width_s == w]
         n = len(x)
         sd = float(np.std(x, ddof=1)) if n > 1 else 0.0
-        half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n)) if n > 1 else 0.0
+        half = float(special.stdtrit(n - 1, 0.5 + confidence / 2) * sd / math.sqrt(n)) if n > 1 else 0.0
         out["width_s"].append(float(w))
         out["n"].append(n)
         out["mean_m"].append(float(np.mean(x)))

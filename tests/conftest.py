@@ -13,7 +13,14 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-import pytest
+# One BLAS thread per test process, set before numpy loads OpenBLAS: pytest-xdist runs a worker
+# per core, and each worker's OpenBLAS threads (one per core) would spin against the other's
+# (the diagnosis tests: 95 s instead of 53 s on 2 cores).  The console scripts the tests start
+# inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:] = [p for p in sys.path if Path(p or os.curdir).resolve() != ROOT]

@@ -11,7 +11,7 @@ confirms the stop) before the interrupt goes on.
 
 The wait for a reply (0.5 s) is the address's ``reply_timeout`` when it has one, with units
 (``/dev/ttyUSB0?reply_timeout=200ms``; stripped before pyserial sees the address): a lost reply
-costs that long.  The tries of one request then cover at least 2 s, and the acceptance of an
+costs that long (a garbled one is asked for again at once).  The tries of one request then cover at least 2 s, and the acceptance of an
 operation at least 5.5 s, whatever the timeout.
 """
 
@@ -139,8 +139,10 @@ class Link:
 
     def _read_reply(self, rid: int, deadline: float) -> Reply | None:
         """The reply with id ``rid`` (or one the device sent without an id), None by the
-        deadline.  Garbled lines are counted and never acted upon; replies to earlier
-        requests (late ones) are dropped."""
+        deadline or at once when a garbled line came instead (it was most likely this reply:
+        waiting on cannot mend it, and the request asked again with its id is never executed
+        twice).  Garbled lines are counted and never acted upon; replies to earlier requests
+        (late ones) are dropped."""
         import serial
         while True:
             while self._lines:
@@ -148,6 +150,8 @@ class Link:
                     rep = parse_reply(self._lines.pop(0))
                 except ProtocolError:
                     self.garbage += 1
+                    if not self._lines:
+                        return None
                     continue
                 if rep.id == rid or rep.id is None:
                     return rep

@@ -153,6 +153,12 @@ def _session(stage):
            stage.hold_voltage(-0.3 * stage.limits.max_voltage_V, 0.05, record_dt_s=0.005),
            stage.hold_voltage(0.0, 1.0, record_dt_s=0.05),
            stage.settle(Settle(window_s=0.5, tol_m=4e-9, timeout_s=10.0))]
+    # a tracked move of 0.5 mm in 5 s at 1 kHz (more readings than a noise buffer holds),
+    # away from position 0 (where a relative comparison would judge the rounding of 1e-19 m)
+    x = stage.read_position(20)
+    ref = x + 0.25e-3 * (1 - np.cos(np.linspace(0.0, np.pi, 5000)))
+    ops.append(stage.track(ref, 1000.0, 160.18, 243.45 * 35.15065,
+                           0.8 * stage.limits.max_force_N))
     return ops, stage
 
 

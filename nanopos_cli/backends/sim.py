@@ -23,7 +23,7 @@ from nanopos_cli.physics.plant import PlantParams
 from nanopos_cli.physics.sensor import Interferometer, SensorParams
 
 try:                                    # the compiled P loop where numba is installed
-    from nanopos_cli.backends import p_loop_kernel, ramp_kernel
+    from nanopos_cli.backends import drive_loops, p_loop_kernel
 except ImportError:                     # pragma: no cover - numba is a dependency
     p_loop_kernel = None
 
@@ -297,9 +297,9 @@ class SimStage(Stage):
                         self._reason(None))
 
     def _ramp_compiled(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
-        """``_ramp_loop`` compiled (backends/ramp_kernel.py): the same numbers."""
+        """``_ramp_loop`` compiled (backends/drive_loops.py): the same numbers."""
         lim = self.limits
-        status, rows, f, v0, broke = ramp_kernel.drive_ramp(
+        status, rows, f, v0, broke = drive_loops.drive_ramp(
             self.plant, self.sensor, self.motor.p, rate, max_force, self.deadline_s,
             lim.travel_min_m, lim.travel_max_m, x0, motion_tol, every)
         if f != 0.0:                       # the amplifier as set before the last step
@@ -338,6 +338,17 @@ class SimStage(Stage):
         dt = 1.0 / rate_Hz
         x0 = self._read_position_impl(1)
         x_prev = self.sensor.scalar(plant.xs, plant.t)
+        if self._compiled_ticks():               # the loop below, compiled
+            lim = self.limits
+            status, rows = drive_loops.drive_follow(
+                plant, self.sensor, motor.p, ref, rate_Hz, kp, kv, max_force, self.deadline_s,
+                lim.travel_min_m, lim.travel_max_m, x_prev)
+            rec.extend(rows)
+            if status == TRAVEL:
+                self._check_travel()
+            elif status == DEADLINE:
+                self._abort()
+            ref = ()
         for r in ref:
             if plant.t >= self.deadline_s:
                 self._abort()

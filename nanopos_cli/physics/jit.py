@@ -19,7 +19,7 @@ import numba
 from nanopos_cli import __version__
 
 SOURCES = ("physics/kernel.py", "backends/p_loop_kernel.py", "backends/p_loop.py",
-           "backends/ramp_kernel.py",
+           "backends/drive_loops.py",
            "diagnose/periodogram.py", "estimators/zero_phase.py")
 
 

@@ -1,6 +1,7 @@
-"""The simulator's force ramp compiled (numba): the loop of backends/sim.py ``_ramp_impl``
-(the force raised every millisecond, one reading after each, stopped at the breakaway or the
-ramp's end) with the plant of physics/kernel.py.
+"""The simulator's force ramp and its tracking loop compiled (numba), with the plant of
+physics/kernel.py: the loops of backends/sim.py ``_ramp_loop`` (the force raised every
+millisecond, one reading after each, stopped at the breakaway or the ramp's end) and
+``_track_impl`` (a P-P loop on the reading, one force per sample of a reference).
 
 Resumable as the P loop is (backends/p_loop_kernel.py): it returns NEED_NOISE where the
 sensor's ``scalar`` would draw a fresh noise buffer, and NEED_SPACE when its records are full,
@@ -99,3 +100,70 @@ def drive_ramp(plant, sensor, motor_params, rate: float, max_force: float, deadl
             sensor.used(int(ints[I_BUF]))
             broke = float(out[O_BROKE]) if status == BROKE else None
             return status, rec[:, :ints[I_REC]], float(out[O_F]), float(out[O_V_BEFORE]), broke
+
+
+# ``follow``'s configuration
+(F_DT, F_KP, F_KV, F_MAX_F, F_DEADLINE, F_LO, F_HI, F_Q, F_NOISE, F_F_PER_A, F_R,
+ F_KE_G) = range(12)
+F_SIZE = 12
+# ints: buffer index, samples done; out: the last reading
+
+
+@njit(cache=True)
+def follow(S, z, P, k, d, d_in, W, FR, PH, KN, buf, ref, rec, ints, cfg, last):
+    """``_track_impl``'s loop from sample ints[1] of ``ref``: read, the P-P force on the
+    reading (and its difference from the last), recorded, one advance; the status: TIMEOUT
+    (the reference done), DEADLINE, TRAVEL (after the step that left) or NEED_NOISE."""
+    dt, q, noisy, mf = cfg[F_DT], cfg[F_Q], cfg[F_NOISE] != 0, cfg[F_MAX_F]
+    bi = ints[0]
+    while ints[1] < ref.size:
+        if S[S_T] >= cfg[F_DEADLINE]:
+            ints[0] = bi
+            return DEADLINE
+        if noisy and bi >= buf.size:
+            ints[0] = bi
+            return NEED_NOISE
+        x = S[S_XS]
+        if noisy:
+            x += buf[bi]
+            bi += 1
+        xm = np.rint(x / q) * q if q > 0 else x
+        v_est = (xm - last[0]) / dt
+        last[0] = xm
+        f = max(-mf, min(mf, cfg[F_KV] * (cfg[F_KP] * (ref[ints[1]] - xm) - v_est)))
+        r = ints[1]
+        i = f / cfg[F_F_PER_A]
+        rec[0, r], rec[1, r], rec[2, r], rec[3, r] = S[S_T], xm, S[S_XS], f
+        rec[4, r], rec[5, r] = i, cfg[F_R] * i + cfg[F_KE_G] * S[S_V]
+        ints[1] = r + 1
+        advance(S, z, P, k, d, d_in, W, FR, PH, KN, f, dt)
+        if S[S_XS] < cfg[F_LO] or S[S_XS] > cfg[F_HI]:
+            ints[0] = bi
+            return TRAVEL
+    ints[0] = bi
+    return TIMEOUT
+
+
+def drive_follow(plant, sensor, motor_params, ref, rate_Hz: float, kp: float, kv: float,
+                 max_force: float, deadline_s: float, lo: float, hi: float,
+                 x_prev: float) -> tuple:
+    """Run ``follow`` on a compiled plant and a sensor without drift, resuming it; returns
+    (status, records: rows as ``p_loop``'s)."""
+    p = motor_params
+    cfg = np.zeros(F_SIZE)
+    cfg[:] = (1.0 / rate_Hz, kp, kv, max_force, deadline_s, lo, hi, sensor.p.resolution_m,
+              float(sensor.p.noise_rms_m > 0), p.force_per_amp_N_per_A, p.resistance_ohm,
+              p.emf_constant_Vs_per_rad * p.G_rad_per_m)
+    ref = np.ascontiguousarray(ref, dtype=float)
+    rec = np.empty((6, ref.size))
+    ints, last = np.zeros(2, dtype=np.int64), np.array([float(x_prev)])
+    buf, ints[0] = sensor.noise_buffer()
+    state = plant.kernel_state()
+    while True:
+        status = follow(*state, buf, ref, rec, ints, cfg, last)
+        if status == NEED_NOISE:
+            buf = sensor.refill()
+            ints[0] = 0
+        else:
+            sensor.used(int(ints[0]))
+            return status, rec[:, :ints[1]]

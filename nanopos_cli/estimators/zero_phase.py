@@ -58,15 +58,23 @@ def _filtfilt(b, a, zi, x, pad, out):
     """out += filtfilt(b, a, x, padtype="odd", padlen=pad): the odd extension, forward from
     zi * ext[0], backward from zi * y[-1]."""
     n = x.size
-    ext = np.empty(n + 2 * pad)
+    m = n + 2 * pad
+    ext = np.empty(m)
     for i in range(pad):
         ext[i] = 2.0 * x[0] - x[pad - i]
         ext[n + pad + i] = 2.0 * x[n - 1] - x[n - 2 - i]
-    ext[pad:pad + n] = x
-    y = np.empty(ext.size)
-    _lfilter(b, a, ext, zi * ext[0], y)
-    rev = y[::-1].copy()
-    _lfilter(b, a, rev, zi * rev[0], y)
+    for i in range(n):
+        ext[pad + i] = x[i]
+    y = np.empty(m)
+    z = np.empty(zi.size)
+    for j in range(zi.size):          # loops, not array expressions: 4 times faster to compile
+        z[j] = zi[j] * ext[0]
+    _lfilter(b, a, ext, z, y)
+    for i in range(m):                # the reversed forward pass, into ext
+        ext[i] = y[m - 1 - i]
+    for j in range(zi.size):
+        z[j] = zi[j] * ext[0]
+    _lfilter(b, a, ext, z, y)
     for i in range(n):
         out[i] += y[n + pad - 1 - i]
 

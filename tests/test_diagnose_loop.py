@@ -123,6 +123,15 @@ def test_least_squares_by_the_scaled_normal_equations_match_an_svd():
             sse += float(e @ e)
         return (sse / len(y)) ** 0.5
     assert cv_rms(X, y) == pytest.approx(cv_svd(X, y), rel=1e-9)
+    # forward selection's scores of candidate columns Z beside a round's design (Round: from
+    # cross products, no stacked copy) are those of the stacked design
+    from nanopos_cli.diagnose.selection import Round
+    rss = float(np.sum((y - X @ ref) ** 2))
+    for split in (2, 3, 4):
+        rnd = Round(X[:, :split], y, 5)
+        assert rnd.rss(X[:, split:]) == pytest.approx(rss, rel=1e-9)
+        assert rnd.cv(X[:, split:]) == pytest.approx(cv_svd(X, y), rel=1e-9)
+        assert np.allclose(X @ rnd.beta(X[:, split:]), X @ ref, rtol=0, atol=1e-9)
 
 
 def test_local_model_uses_declared_effects_only():

@@ -47,21 +47,69 @@ def param_count(cand, shape) -> int:
     return f(shape) if f is not None else cand.n_params
 
 
-def _refine(cand, s, X, y, shape, rss, Xc, span):
+def _refine(cand, s, rnd, shape, rss, Z, span):
     """Polish a shape parameter found on a grid: bounded scalar search of the training RSS in
-    log(shape) within a grid step either side."""
+    log(shape) within a grid step either side.  Returns (rss, shape, the columns)."""
     from scipy.optimize import minimize_scalar
 
     def f(logp):
-        Xt = np.column_stack([X, cand.columns(s, float(np.exp(logp)))])
-        return float(np.sum((y - Xt @ lstsq(Xt, y)) ** 2))
+        return rnd.rss(cand.columns(s, float(np.exp(logp))))
     lo, hi = math.log(shape / span), math.log(shape * span)
     r = minimize_scalar(f, bounds=(lo, hi), method="bounded",
                         options={"xatol": 1e-4, "maxiter": 30})
     if r.fun < rss:
         shape = float(np.exp(r.x))
-        return r.fun, shape, np.column_stack([X, cand.columns(s, shape)])
-    return rss, shape, Xc
+        return r.fun, shape, cand.columns(s, shape)
+    return rss, shape, Z
+
+
+class Round:
+    """The design of one selection round, X, with its Gram matrix per fold segment formed once:
+    a candidate's columns Z are then scored from the cross products X^T Z and Z^T Z alone
+    (``rss`` and ``cv`` equal lstsq and cv_rms of [X, Z] to rounding), so the round's 50 or
+    so columns are neither copied nor multiplied again for each of some 250 trial shapes."""
+
+    def __init__(self, X, y, k):
+        self.X, self.y = X, y
+        self.folds = _segments(len(y), k)
+        self.parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f]
+                      for f in self.folds]
+        self.gf = [sum(g for g, _c in p) for p in self.parts]
+        self.cf = [sum(c for _g, c in p) for p in self.parts]
+        self.G, self.c = sum(self.gf), sum(self.cf)
+
+    @staticmethod
+    def _join(G, c, XZ, ZZ, Zy):
+        return np.block([[G, XZ], [XZ.T, ZZ]]), np.concatenate([c, Zy])
+
+    def beta(self, Z) -> np.ndarray:
+        X, y = self.X, self.y
+        return gram_solve(*self._join(self.G, self.c, X.T @ Z, Z.T @ Z, Z.T @ y))
+
+    def rss(self, Z) -> float:
+        b = self.beta(Z)
+        p = self.X.shape[1]
+        r = self.y - self.X @ b[:p] - Z @ b[p:]
+        return float(r @ r)
+
+    def cv(self, Z) -> float:
+        """cv_rms of [X, Z]."""
+        X, y = self.X, self.y
+        p = X.shape[1]
+        seg = [[(X[a:b].T @ Z[a:b], Z[a:b].T @ Z[a:b], Z[a:b].T @ y[a:b]) for a, b in f]
+               for f in self.folds]
+        xz = [sum(t[0] for t in f) for f in seg]
+        zz = [sum(t[1] for t in f) for f in seg]
+        zy = [sum(t[2] for t in f) for f in seg]
+        G, c = self._join(self.G, self.c, sum(xz), sum(zz), sum(zy))
+        sse = 0.0
+        for i, f in enumerate(self.folds):
+            g_test, c_test = self._join(self.gf[i], self.cf[i], xz[i], zz[i], zy[i])
+            b = gram_solve(G - g_test, c - c_test)
+            for a, e_ in f:
+                e = y[a:e_] - X[a:e_] @ b[:p] - Z[a:e_] @ b[p:]
+                sse += float(e @ e)
+        return math.sqrt(sse / len(y))
 
 
 def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
@@ -92,30 +140,30 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
         # each candidate's shape by the training fit (RSS), then all scored held out
         scored = []
+        rnd = Round(X, y, folds)
         for cand in remaining:
             best = None
             by_cv = getattr(cand, "shape_by_cv", False)    # a basis size: held out, not RSS
             for shape in cand.shapes(data, resid, hints):
-                Xc = np.column_stack([X, columns(cand, shape)])
-                rss = float(np.sum((y - Xc @ lstsq(Xc, y)) ** 2))
-                crit = cv_rms(Xc, y, folds) if by_cv else rss
+                Z = columns(cand, shape)
+                rss = rnd.rss(Z)
+                crit = rnd.cv(Z) if by_cv else rss
                 if best is None or crit < best[0]:
-                    best = (crit, shape, Xc, rss)
+                    best = (crit, shape, Z, rss)
             if best is None:
                 continue
-            _crit, shape, Xc, rss = best
-            if by_cv:                      # columns of the chosen size, last computed
-                Xc = np.column_stack([X, columns(cand, shape)])
+            _crit, shape, Z, rss = best
             if shape is not None and cand.refine_span > 1:
-                rss, shape, Xc = _refine(cand, data, X, y, shape, rss, Xc, cand.refine_span)
-            scored.append((cv_rms(Xc, y, folds), bic(rss, len(y), Xc.shape[1]), cand, shape, Xc))
+                rss, shape, Z = _refine(cand, data, rnd, shape, rss, Z, cand.refine_span)
+            scored.append((rnd.cv(Z), bic(rss, len(y), X.shape[1] + Z.shape[1]), cand, shape,
+                           Z))
         if not scored:
             break
         scored.sort(key=lambda x: x[0])
-        cv_new, bic_new, cand, shape, Xc = scored[0]
+        cv_new, bic_new, cand, shape, Z = scored[0]
         if not (cv_new < cur_cv * (1 - min_gain) and bic_new < cur_bic):
             # the best of the rest, for the report: what fell below the bar, and by how much
-            beta = lstsq(Xc, y)
+            beta = rnd.beta(Z)
             rejected = {"name": cand.name,
                         "params": cand.params(beta[X.shape[1]:], np.eye(param_count(cand, shape)),
                                               shape,
@@ -123,7 +171,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
                         "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
             break
         chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
-        X, cur_cv, cur_bic = Xc, cv_new, bic_new
+        X, cur_cv, cur_bic = np.column_stack([X, Z]), cv_new, bic_new
         resid = y - X @ lstsq(X, y)
         remaining = [c for c in remaining if c is not cand]
     return X, chosen, rejected, cur_cv

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from nanopos_cli.backends.p_loop import DEADLINE, NEED_NOISE, NEED_SPACE, TIMEOUT, TRAVEL
+from nanopos_cli.backends.p_loop_kernel import resume
 from nanopos_cli.physics.jit import njit
 from nanopos_cli.physics.kernel import S_T, S_V, S_XS, advance
 
@@ -87,19 +88,15 @@ def drive_ramp(plant, sensor, motor_params, rate: float, max_force: float, deadl
     steps = max_force / max(abs(rate), 1e-300) / 1e-3
     rec = np.empty((6, int(min(steps, 2.0 ** 16)) // every + 4))
     ints, out = np.zeros(3, dtype=np.int64), np.array([0.0, math.nan, math.nan])
-    buf, ints[I_BUF] = sensor.noise_buffer()
     state = plant.kernel_state()
-    while True:
-        status = ramp(*state, buf, rec, ints, cfg, out)
-        if status == NEED_NOISE:
-            buf = sensor.refill()
-            ints[I_BUF] = 0
-        elif status == NEED_SPACE:
-            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
-        else:
-            sensor.used(int(ints[I_BUF]))
-            broke = float(out[O_BROKE]) if status == BROKE else None
-            return status, rec[:, :ints[I_REC]], float(out[O_F]), float(out[O_V_BEFORE]), broke
+
+    def grow():
+        nonlocal rec
+        rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+    status = resume(lambda buf: ramp(*state, buf, rec, ints, cfg, out), sensor, ints, I_BUF,
+                    grow)
+    broke = float(out[O_BROKE]) if status == BROKE else None
+    return status, rec[:, :ints[I_REC]], float(out[O_F]), float(out[O_V_BEFORE]), broke
 
 
 # ``follow``'s configuration
@@ -157,13 +154,6 @@ def drive_follow(plant, sensor, motor_params, ref, rate_Hz: float, kp: float, kv
     ref = np.ascontiguousarray(ref, dtype=float)
     rec = np.empty((6, ref.size))
     ints, last = np.zeros(2, dtype=np.int64), np.array([float(x_prev)])
-    buf, ints[0] = sensor.noise_buffer()
     state = plant.kernel_state()
-    while True:
-        status = follow(*state, buf, ref, rec, ints, cfg, last)
-        if status == NEED_NOISE:
-            buf = sensor.refill()
-            ints[0] = 0
-        else:
-            sensor.used(int(ints[0]))
-            return status, rec[:, :ints[1]]
+    status = resume(lambda buf: follow(*state, buf, ref, rec, ints, cfg, last), sensor, ints, 0)
+    return status, rec[:, :ints[1]]

@@ -144,6 +144,24 @@ def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, buf, hist, rec, ints, cfg):
     return TIMEOUT
 
 
+def resume(call, sensor, ints: np.ndarray, at: int, grow=None, refill_n: int = 1) -> int:
+    """Run a resumable loop, ``call(noise buffer)``, to its end: on NEED_NOISE the sensor
+    draws its next buffer (as its own ``scalar``/``block`` would: the same random stream), on
+    NEED_SPACE ``grow()`` enlarges the loop's arrays; ints[at] is the loop's index into the
+    buffer, handed back to the sensor at the end.  Returns the loop's final status."""
+    buf, ints[at] = sensor.noise_buffer()
+    while True:
+        status = call(buf)
+        if status == NEED_NOISE:
+            buf = sensor.refill(refill_n)
+            ints[at] = 0
+        elif status == NEED_SPACE:
+            grow()
+        else:
+            sensor.used(int(ints[at]))
+            return status
+
+
 def drive(plant, sensor, cfg: np.ndarray, n_hint: int):
     """Run ``p_loop`` on a compiled plant (physics/fast_plant.CompiledPlant) and the sensor
     (physics/sensor.Interferometer, without drift), resuming it for noise and space; returns
@@ -152,19 +170,15 @@ def drive(plant, sensor, cfg: np.ndarray, n_hint: int):
     record_every = int(cfg[C_RECORD_EVERY])
     rec = np.empty((6, hist.size // record_every + 2))
     ints = np.zeros(3, dtype=np.int64)
-    buf, ints[I_BUF] = sensor.noise_buffer()
     state = plant.kernel_state()
-    while True:
-        status = p_loop(*state, buf, hist, rec, ints, cfg)
-        if status == NEED_NOISE:
-            buf = sensor.refill()
-            ints[I_BUF] = 0
-        elif status == NEED_SPACE:
-            hist = np.concatenate([hist, np.empty(hist.size)])
-            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
-        else:
-            sensor.used(int(ints[I_BUF]))
-            return status, rec[:, :ints[I_REC]]
+
+    def grow():
+        nonlocal hist, rec
+        hist = np.concatenate([hist, np.empty(hist.size)])
+        rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+    status = resume(lambda buf: p_loop(*state, buf, hist, rec, ints, cfg), sensor, ints, I_BUF,
+                    grow)
+    return status, rec[:, :ints[I_REC]]
 
 
 # the motor's constants for ``voltage_ticks`` (physics/motor.py) and its state
@@ -321,16 +335,12 @@ def drive_ticks(plant, sensor, motor_params, force: float, duration_s: float, ti
     size = int(duration_s / tick_s) + 4
     rec, means = np.empty((6, size)), np.empty((2, size))
     ints, last = np.zeros(4, dtype=np.int64), np.array([np.nan])
-    buf, ints[I_BUF] = sensor.noise_buffer()
     state = plant.kernel_state()
-    while True:
-        status = ticks(*state, buf, rec, means, ints, cfg, last, mp, ms)
-        if status == NEED_NOISE:
-            buf = sensor.refill(block)
-            ints[I_BUF] = 0
-        elif status == NEED_SPACE:
-            rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
-            means = np.concatenate([means, np.empty_like(means)], axis=1)
-        else:
-            sensor.used(int(ints[I_BUF]))
-            return status, rec[:, :ints[I_REC]], float(last[0])
+
+    def grow():
+        nonlocal rec, means
+        rec = np.concatenate([rec, np.empty_like(rec)], axis=1)
+        means = np.concatenate([means, np.empty_like(means)], axis=1)
+    status = resume(lambda buf: ticks(*state, buf, rec, means, ints, cfg, last, mp, ms), sensor,
+                    ints, I_BUF, grow, refill_n=block)
+    return status, rec[:, :ints[I_REC]], float(last[0])

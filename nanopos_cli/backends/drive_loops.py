@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from nanopos_cli.backends.p_loop import DEADLINE, NEED_NOISE, NEED_SPACE, TIMEOUT, TRAVEL
-from nanopos_cli.backends.p_loop_kernel import resume
+from nanopos_cli.backends.p_loop_kernel import reading, resume
 from nanopos_cli.physics.jit import njit
 from nanopos_cli.physics.kernel import S_T, S_V, S_XS, advance
 
@@ -56,11 +56,7 @@ def ramp(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, ints, cfg, out):
             ints[I_BUF] = bi
             return TRAVEL
         ints[I_STEPS] += 1
-        x = S[S_XS]
-        if noisy:
-            x += buf[bi]
-            bi += 1
-        xm = np.rint(x / q) * q if q > 0 else x
+        xm, bi = reading(S[S_XS], buf, bi, noisy, q)
         if ints[I_STEPS] % every == 0:
             r = ints[I_REC]
             i = f / cfg[R_F_PER_A]
@@ -120,11 +116,7 @@ def follow(S, z, P, k, d, d_in, W, FR, PH, KN, buf, ref, rec, ints, cfg, last):
         if noisy and bi >= buf.size:
             ints[0] = bi
             return NEED_NOISE
-        x = S[S_XS]
-        if noisy:
-            x += buf[bi]
-            bi += 1
-        xm = np.rint(x / q) * q if q > 0 else x
+        xm, bi = reading(S[S_XS], buf, bi, noisy, q)
         v_est = (xm - last[0]) / dt
         last[0] = xm
         f = max(-mf, min(mf, cfg[F_KV] * (cfg[F_KP] * (ref[ints[1]] - xm) - v_est)))

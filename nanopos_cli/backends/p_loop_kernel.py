@@ -77,6 +77,16 @@ def _braked(u, e, v, decel, gain, standoff):
 
 
 @njit(cache=True)
+def reading(x, buf, bi, noisy, q):
+    """The sensor's ``scalar``: the true position x plus the next noise value buf[bi] (when
+    noisy), quantised to q; returns (the reading, the next buffer index)."""
+    if noisy:
+        x += buf[bi]
+        bi += 1
+    return (np.rint(x / q) * q if q > 0 else x), bi
+
+
+@njit(cache=True)
 def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, buf, hist, rec, ints, cfg):
     """Run the P loop from the state in ``ints`` until it ends or must be resumed; returns
     the status (TIMEOUT .. NEED_SPACE)."""
@@ -96,11 +106,7 @@ def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, buf, hist, rec, ints, cfg):
         if noisy and bi >= buf.size:
             ints[I_K], ints[I_BUF] = kk, bi
             return NEED_NOISE
-        x = S[S_XS]
-        if noisy:
-            x += buf[bi]
-            bi += 1
-        xm = np.rint(x / q) * q if q > 0 else x
+        xm, bi = reading(S[S_XS], buf, bi, noisy, q)
         u = gain * (target - xm)
         if (damping > 0 or brake) and kk >= lag:
             v = (xm - hist[kk - lag]) / (lag * dt)

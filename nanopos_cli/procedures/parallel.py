@@ -6,10 +6,16 @@ process when one worker is asked for or there is one job.  Each job can report p
 the ``tick`` it is handed (a callable taking a value); results come back in job order whatever
 order they finish in.  No worker outlives the process that started it, even one killed with
 SIGKILL.
+
+The pool of a given size is kept for the next ``parallel_map`` of this process (a worker's
+start imports numpy, scipy and the kernels: about 1.5 s; ``nanopos paper`` maps four times).
+Each map's ticks carry its own number, so a late tick of one map never reaches the next; a map
+that fails shuts its pool down.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -39,8 +45,31 @@ def _init_worker(queue, parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _call(fn, job):
-    return fn(job, _TICKS.put if _TICKS is not None else None)
+def _call(fn, job, call: int | None):
+    """A job in a worker; its ticks tagged with its map's number (None: no ticks wanted)."""
+    if call is None or _TICKS is None:
+        return fn(job, None)
+    return fn(job, lambda value: _TICKS.put((call, value)))
+
+
+_POOLS: dict = {}               # workers -> (pool, tick queue), kept for the next map
+_CALLS = itertools.count()
+
+
+def _pool(workers: int):
+    if workers not in _POOLS:
+        import multiprocessing as mp
+        ctx = mp.get_context("spawn")
+        queue = ctx.Queue()
+        _POOLS[workers] = (ProcessPoolExecutor(workers, mp_context=ctx,
+                                               initializer=_init_worker,
+                                               initargs=(queue, os.getpid())), queue)
+    return _POOLS[workers]
+
+
+def _discard(workers: int) -> None:
+    pool, _queue = _POOLS.pop(workers)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: Sequence,
@@ -59,36 +88,35 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
             if on_result:
                 on_result(i, results[i])
         return results
-    import multiprocessing as mp
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue() if on_tick else None
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(queue, os.getpid())) as pool:
-        futures = {pool.submit(_call, fn, job): i for i, job in enumerate(jobs)}
+    pool, queue = _pool(workers)
+    call = next(_CALLS) if on_tick else None
+    try:
+        futures = {pool.submit(_call, fn, job, call): i for i, job in enumerate(jobs)}
         pending = set(futures)
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                _drain(queue, on_tick)
-                for f in done:
-                    i = futures[f]
-                    results[i] = f.result()
-                    if on_result:
-                        on_result(i, results[i])
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
-        _drain(queue, on_tick)
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            _drain(queue, on_tick, call)
+            for f in done:
+                i = futures[f]
+                results[i] = f.result()
+                if on_result:
+                    on_result(i, results[i])
+    except BaseException:
+        _discard(workers)               # its other jobs cancelled, its workers let go
+        raise
+    _drain(queue, on_tick, call)
     return results
 
 
-def _drain(queue, on_tick) -> None:
-    if queue is None:
+def _drain(queue, on_tick, call) -> None:
+    """Hand this map's ticks to on_tick (those of an earlier map, arriving late, dropped)."""
+    if call is None:
         return
     import queue as stdlib_queue
     while True:
         try:
-            on_tick(queue.get(timeout=0.05))
+            tag, value = queue.get(timeout=0.05)
         except stdlib_queue.Empty:
             return
+        if tag == call:
+            on_tick(value)

@@ -85,8 +85,8 @@ class SimStage(Stage):
             volts = None if voltage_V is None else (
                 float(voltage_V), *p_loop_kernel.motor_arrays(motor, self._emf_stiff))
             status, rows, last_mean = p_loop_kernel.drive_ticks(
-                plant, self.sensor, motor.p, force_N, duration_s, tick_s, self.deadline_s,
-                lim.travel_min_m, lim.travel_max_m, block, settle, volts)
+                plant, self.sensor, motor.p, 0.0 if volts else force_N, duration_s, tick_s,
+                self.deadline_s, lim.travel_min_m, lim.travel_max_m, block, settle, volts)
             if (rows.shape[1] or status == TRAVEL) and volts is not None:
                 motor.current_A, motor.voltage_V, self._force = map(float, volts[2])
             elif rows.shape[1] or status == TRAVEL:

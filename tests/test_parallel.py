@@ -36,3 +36,22 @@ def test_a_failing_map_raises_and_the_next_starts_a_fresh_pool():
         parallel.parallel_map(_fail, [1, 2, 3, 4], 2)
     assert 2 not in parallel._POOLS                      # its pool was shut down
     assert parallel.parallel_map(_double, [1, 2], 2) == [2, 4]
+
+
+def test_many_quick_jobs_with_the_default_workers_run_here(monkeypatch):
+    """With the default number of workers, jobs run in this process while a pool would not
+    pay for its start: 64 jobs of nothing need no pool; slow ones still get one."""
+    import time
+    monkeypatch.setattr(parallel, "default_workers", lambda n: 2)
+    for size in list(parallel._POOLS):
+        parallel._discard(size)
+    got = []
+    assert parallel.parallel_map(_double, list(range(64)), on_tick=got.append) == \
+        [2 * j for j in range(64)]
+    assert 2 not in parallel._POOLS and len(got) == 64
+    # jobs that keep this process busy longer than a pool takes to start (here: no time): a pool
+    monkeypatch.setattr(parallel, "POOL_START_S", 0.0)
+    monkeypatch.setattr(parallel, "PROBE_S", 0.0)
+    t = time.perf_counter()
+    assert parallel.parallel_map(_double, list(range(64))) == [2 * j for j in range(64)]
+    assert 2 in parallel._POOLS, time.perf_counter() - t

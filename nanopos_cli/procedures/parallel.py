@@ -9,6 +9,9 @@ SIGKILL.
 
 The pool of a given size is kept for the next ``parallel_map`` of this process (a worker's
 start imports numpy, scipy and the kernels: about 1.5 s; ``nanopos paper`` maps four times).
+With the default number of workers and many jobs, the first jobs run in this process while a
+pool would not pay for its start (``_probe``: 200 positioning runs of 7 ms each are done here
+before two workers could have started).
 Each map's ticks carry its own number, so a late tick of one map never reaches the next; a map
 that fails shuts its pool down.
 """
@@ -22,6 +25,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Callable, Sequence
 
 PARENT_POLL_S = 0.5     # how often a worker checks that the process that started it lives
+POOL_START_S = 1.5      # a worker's start: spawn, numpy, scipy, the kernels (measured 1.2-1.5 s)
+PROBE_S = 0.3           # with the default workers, jobs run here this long before a pool starts
+PROBE_MIN_JOBS = 8      # ... when there are this many jobs per worker (one job is a small part)
 
 
 def default_workers(jobs: int) -> int:
@@ -80,18 +86,24 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
     ``on_result(i, result)`` is called in this process as each job finishes; ``on_tick(v)`` as
     jobs report.  An exception in a job is raised here (the other jobs are cancelled)."""
     n = len(jobs)
+    chosen = workers is not None
     workers = default_workers(n) if workers is None else max(1, min(workers, n))
     results: list = [None] * n
+    start = 0
+    if workers > 1 and not chosen and workers not in _POOLS and n >= PROBE_MIN_JOBS * workers:
+        start = _probe(fn, jobs, results, workers, on_result, on_tick)
+        if start == n:
+            return results
     if workers <= 1:
-        for i, job in enumerate(jobs):
-            results[i] = fn(job, on_tick)
+        for i in range(start, n):
+            results[i] = fn(jobs[i], on_tick)
             if on_result:
                 on_result(i, results[i])
         return results
     pool, queue = _pool(workers)
     call = next(_CALLS) if on_tick else None
     try:
-        futures = {pool.submit(_call, fn, job, call): i for i, job in enumerate(jobs)}
+        futures = {pool.submit(_call, fn, jobs[i], call): i for i in range(start, n)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
@@ -106,6 +118,25 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
         raise
     _drain(queue, on_tick, call)
     return results
+
+
+def _probe(fn, jobs, results, workers, on_result, on_tick) -> int:
+    """Run jobs in this process for PROBE_S, then on for as long as the rest, at the pace
+    measured, would end before a pool of ``workers`` could start and share it (a pool pays
+    only when the rest takes more than POOL_START_S * w / (w - 1) here).  Returns how many
+    jobs ran; the results are the same wherever a job runs (each job is a world of its own)."""
+    t0 = time.perf_counter()
+    i, n = 0, len(jobs)
+    while i < n:
+        elapsed = time.perf_counter() - t0
+        if elapsed >= PROBE_S and i and \
+                elapsed / i * (n - i) > POOL_START_S * workers / (workers - 1):
+            break
+        results[i] = fn(jobs[i], on_tick)
+        if on_result:
+            on_result(i, results[i])
+        i += 1
+    return i
 
 
 def _drain(queue, on_tick, call) -> None:

@@ -30,20 +30,19 @@ class Signals:
         self.v_stuck = v_stuck
         self.sgn_full = np.where(np.abs(v) >= v_stuck, np.sign(v), 0.0)
         self.q_raw_full = q
+        self.lo, self.hi = 0, len(t)     # the stretch filtered (rows): all of it until crop()
         self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]
 
     def crop(self, pad: int) -> None:
         """Filter only the stretch that holds the fitted samples (and ``pad`` samples either
         side, many filter time constants): a long rest before or after costs nothing."""
-        self._lo = max(0, int(self.idx.min()) - pad)
-        self._hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
-
-    lo = property(lambda self: getattr(self, "_lo", 0))   # the stretch's first sample
+        self.lo = max(0, int(self.idx.min()) - pad)
+        self.hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
 
     def win(self, x_full: np.ndarray) -> np.ndarray:
         """A full-rate signal over the stretch ``project`` filters (a view): columns built
         from it cost nothing for a long rest outside (a 600 s hold: 26 times fewer samples)."""
-        return x_full[self.lo:getattr(self, "_hi", len(self.t_full))]
+        return x_full[self.lo:self.hi]
 
     def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
         """Columns at full rate (the whole record, or ``win``'s stretch of it), filtered as
@@ -53,7 +52,7 @@ class Signals:
         c = np.asarray(cols_full, float)
         if c.ndim == 1:
             c = c[:, None]
-        lo, hi = self.lo, getattr(self, "_hi", len(self.t_full))
+        lo, hi = self.lo, self.hi
         if len(c) == len(self.t_full):
             c = c[lo:hi]
         elif len(c) != hi - lo:

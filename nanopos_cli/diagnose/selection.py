@@ -72,10 +72,9 @@ class Round:
     def __init__(self, X, y, k):
         self.X, self.y = X, y
         self.folds = _segments(len(y), k)
-        self.parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f]
-                      for f in self.folds]
-        self.gf = [sum(g for g, _c in p) for p in self.parts]
-        self.cf = [sum(c for _g, c in p) for p in self.parts]
+        parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f] for f in self.folds]
+        self.gf = [sum(g for g, _c in p) for p in parts]
+        self.cf = [sum(c for _g, c in p) for p in parts]
         self.G, self.c = sum(self.gf), sum(self.cf)
 
     @staticmethod
@@ -188,21 +187,10 @@ def _segments(n, k=5, per_fold=5) -> list[list[tuple[int, int]]]:
 def cv_rms(X, y, k=5) -> float:
     """Held-out RMS over the interleaved blocked folds: each fold's coefficients from the
     normal equations of the other folds (the Gram matrix less the fold's own, from row
-    ranges: no copies of X), its error from its own rows."""
+    ranges: no copies of X), its error from its own rows (``Round.cv`` with no columns
+    added)."""
     X = np.asarray(X, float)
-    n = len(y)
-    folds = _segments(n, k)
-    parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f] for f in folds]
-    gf = [sum(g for g, _c in p) for p in parts]
-    cf = [sum(c for _g, c in p) for p in parts]
-    G, c = sum(gf), sum(cf)
-    sse = 0.0
-    for f, g_test, c_test in zip(folds, gf, cf):
-        beta = gram_solve(G - g_test, c - c_test)
-        for a, b in f:
-            e = y[a:b] - X[a:b] @ beta
-            sse += float(e @ e)
-    return math.sqrt(sse / n)
+    return Round(X, y, k).cv(np.empty((len(y), 0)))
 
 
 def bic(rss: float, n: int, k: int) -> float:

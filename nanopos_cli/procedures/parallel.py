@@ -10,7 +10,7 @@ SIGKILL.
 The pool of a given size is kept for the next ``parallel_map`` of this process (a worker's
 start imports numpy, scipy and the kernels: about 1.5 s; ``nanopos paper`` maps four times).
 With the default number of workers and many jobs, the first jobs run in this process while a
-pool would not pay for its start (``_probe``: 200 positioning runs of 7 ms each are done here
+pool would not pay for its start (``_here``: 200 positioning runs of 7 ms each are done here
 before two workers could have started).
 Each map's ticks carry its own number, so a late tick of one map never reaches the next; a map
 that fails shuts its pool down.
@@ -90,15 +90,13 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
     workers = default_workers(n) if workers is None else max(1, min(workers, n))
     results: list = [None] * n
     start = 0
-    if workers > 1 and not chosen and workers not in _POOLS and n >= PROBE_MIN_JOBS * workers:
-        start = _probe(fn, jobs, results, workers, on_result, on_tick)
-        if start == n:
-            return results
     if workers <= 1:
-        for i in range(start, n):
-            results[i] = fn(jobs[i], on_tick)
-            if on_result:
-                on_result(i, results[i])
+        start = _here(fn, jobs, results, on_result, on_tick, None)
+    elif not chosen and workers not in _POOLS and n >= PROBE_MIN_JOBS * workers:
+        # a pool pays only when the rest takes more than POOL_START_S * w / (w - 1) here
+        start = _here(fn, jobs, results, on_result, on_tick,
+                      POOL_START_S * workers / (workers - 1))
+    if start == n:
         return results
     pool, queue = _pool(workers)
     call = next(_CALLS) if on_tick else None
@@ -120,17 +118,16 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
     return results
 
 
-def _probe(fn, jobs, results, workers, on_result, on_tick) -> int:
-    """Run jobs in this process for PROBE_S, then on for as long as the rest, at the pace
-    measured, would end before a pool of ``workers`` could start and share it (a pool pays
-    only when the rest takes more than POOL_START_S * w / (w - 1) here).  Returns how many
-    jobs ran; the results are the same wherever a job runs (each job is a world of its own)."""
+def _here(fn, jobs, results, on_result, on_tick, budget_s: float | None) -> int:
+    """Run jobs in this process: all of them (``budget_s`` None), or for PROBE_S and then
+    for as long as the rest, at the pace measured, would take at most ``budget_s``.  Returns
+    how many ran; the results are the same wherever a job runs (each is a world of its own)."""
     t0 = time.perf_counter()
     i, n = 0, len(jobs)
     while i < n:
         elapsed = time.perf_counter() - t0
-        if elapsed >= PROBE_S and i and \
-                elapsed / i * (n - i) > POOL_START_S * workers / (workers - 1):
+        if budget_s is not None and elapsed >= PROBE_S and i and \
+                elapsed / i * (n - i) > budget_s:
             break
         results[i] = fn(jobs[i], on_tick)
         if on_result:

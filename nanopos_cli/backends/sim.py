@@ -93,12 +93,7 @@ class SimStage(Stage):
                 # the amplifier as set before the last step of the last tick
                 motor.force_mode(force_N, plant.v_last_step_start)
                 self._force = force_N
-            if rec is not None:
-                rec.extend(rows)
-            if status == DEADLINE:
-                self._abort()
-            elif status == TRAVEL:
-                self._check_travel()
+            self._ended(status, rows, rec)
             return status == RESTED, last_mean
         t_end = plant.t + duration_s
         means: list[tuple[float, float]] = []
@@ -304,11 +299,7 @@ class SimStage(Stage):
             lim.travel_min_m, lim.travel_max_m, x0, motion_tol, every)
         if f != 0.0:                       # the amplifier as set before the last step
             self.motor.force_mode(f, v0)
-        rec.extend(rows)
-        if status == TRAVEL:
-            self._check_travel()
-        elif status == DEADLINE:
-            self._abort()
+        self._ended(status, rows, rec)
         return broke
 
     def _ramp_loop(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
@@ -334,21 +325,24 @@ class SimStage(Stage):
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
         rec = self._start_op()
-        plant, motor = self.plant, self.motor
-        dt = 1.0 / rate_Hz
         x0 = self._read_position_impl(1)
-        x_prev = self.sensor.scalar(plant.xs, plant.t)
-        if self._compiled_ticks():               # the loop below, compiled
+        x_prev = self.sensor.scalar(self.plant.xs, self.plant.t)
+        if self._compiled_ticks():               # _track_loop, compiled
             lim = self.limits
             status, rows = drive_loops.drive_follow(
-                plant, self.sensor, motor.p, ref, rate_Hz, kp, kv, max_force, self.deadline_s,
-                lim.travel_min_m, lim.travel_max_m, x_prev)
-            rec.extend(rows)
-            if status == TRAVEL:
-                self._check_travel()
-            elif status == DEADLINE:
-                self._abort()
-            ref = ()
+                self.plant, self.sensor, self.motor.p, ref, rate_Hz, kp, kv, max_force,
+                self.deadline_s, lim.travel_min_m, lim.travel_max_m, x_prev)
+            self._ended(status, rows, rec)
+        else:
+            self._track_loop(ref, rate_Hz, kp, kv, max_force, x_prev, rec)
+        self._drive_off()
+        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1),
+                        reason=self._reason(None))
+
+    def _track_loop(self, ref, rate_Hz, kp, kv, max_force, x_prev, rec) -> None:
+        """The P-P loop on the reading at rate_Hz, one force per sample of ``ref``."""
+        plant, motor = self.plant, self.motor
+        dt = 1.0 / rate_Hz
         for r in ref:
             if plant.t >= self.deadline_s:
                 self._abort()
@@ -361,9 +355,16 @@ class SimStage(Stage):
             rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
             plant.advance(f, dt)
             self._check_travel()
-        self._drive_off()
-        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1),
-                        reason=self._reason(None))
+
+    def _ended(self, status: int, rows: np.ndarray, rec: Recorder | None) -> None:
+        """A compiled loop's records kept, and its end taken as the Python loop takes it:
+        past the deadline the operation is aborted, past the travel the check raises."""
+        if rec is not None:
+            rec.extend(rows)
+        if status == DEADLINE:
+            self._abort()
+        elif status == TRAVEL:
+            self._check_travel()
 
     def truth(self) -> dict:
         p = self.plant

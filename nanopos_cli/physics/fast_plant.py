@@ -92,6 +92,11 @@ def new_plant(params: PlantParams, seed: int = 0, x0_m: float = 0.0):
     return CompiledPlant(params, seed, x0_m) if compiled(params) else Plant(params, seed, x0_m)
 
 
+def _state(index: int, kind=float) -> property:
+    """A read-only attribute that is entry ``index`` of the kernel's state vector."""
+    return property(lambda self: kind(self._S[index]))
+
+
 class CompiledPlant:
     """The reference Plant's interface as the simulator and the rest model use it (t, x, xs,
     v, mode, step, advance, capture, friction_factor, micro_factor) over the compiled state."""
@@ -111,50 +116,20 @@ class CompiledPlant:
         S[_k.S_X] = S[_k.S_XS] = S[_k.S_XREF] = x0_m
         self._S = S
 
-    # ---- state --------------------------------------------------------------------
-    @property
-    def t(self) -> float:
-        return float(self._S[_k.S_T])
-
-    @t.setter
-    def t(self, value: float) -> None:       # a jammed axis (the emulator): time passes alone
+    # ---- state: the kernel's state vector, read as the Python plant's attributes -------
+    def _set_t(self, value: float) -> None:   # a jammed axis (the emulator): time passes alone
         self._S[_k.S_T] = value
 
-    @property
-    def x(self) -> float:
-        return float(self._S[_k.S_X])
-
-    @property
-    def xs(self) -> float:
-        return float(self._S[_k.S_XS])
-
-    @property
-    def v(self) -> float:
-        return float(self._S[_k.S_V])
-
-    @property
-    def v_last_step_start(self) -> float:
-        return float(self._S[_k.S_V_LAST])
+    t = property(_state(_k.S_T).fget, _set_t)
+    x, xs, v = _state(_k.S_X), _state(_k.S_XS), _state(_k.S_V)
+    v_last_step_start = _state(_k.S_V_LAST)
+    breakaways = _state(_k.S_BREAKAWAYS, int)
+    last_direction, last_stop_t = _state(_k.S_LAST_DIR), _state(_k.S_LAST_STOP)
+    direction = _state(_k.S_DIR)
 
     @property
     def mode(self) -> str:
         return SLIP if self._S[_k.S_MODE] else STICK
-
-    @property
-    def breakaways(self) -> int:
-        return int(self._S[_k.S_BREAKAWAYS])
-
-    @property
-    def last_direction(self) -> float:
-        return float(self._S[_k.S_LAST_DIR])
-
-    @property
-    def last_stop_t(self) -> float:
-        return float(self._S[_k.S_LAST_STOP])
-
-    @property
-    def direction(self) -> float:
-        return float(self._S[_k.S_DIR])
 
     # ---- what the simulator asks ---------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:

@@ -3,7 +3,6 @@ motion's variables, the data-driven friction map, and `structured` that holds un
 noise.  Test worlds: random smooth friction along the travel (a few Gaussian bumps of random
 place, width and height: no period, so no named candidate has its form), and clean records
 with AR(1) force noise (drive current ripple correlated over a few samples)."""
-import functools
 import json
 
 import numpy as np
@@ -14,7 +13,9 @@ from clirun import nanopos
 from nanopos_cli.config.loading import load_profile
 from nanopos_cli.config.profile import UndeclaredSpec
 from nanopos_cli.diagnose.core import Diagnosis
-from nanopos_cli.physics.interpolation import hats
+from nanopos_cli.diagnose.selection import cv_rms
+from nanopos_cli.diagnose.signals import base_columns
+from nanopos_cli.physics.interpolation import Spline, hats
 from nanopos_cli.procedures.track import emps_reference, record_motion
 
 pytestmark = pytest.mark.slow
@@ -34,6 +35,10 @@ def smooth_map(seed: int, lo: float, hi: float, bumps: int = 4, height: float = 
 
 
 def _fit(log, noise_N=0.0, seed=0):
+    return _diagnosis(log, noise_N, seed).report()
+
+
+def _diagnosis(log, noise_N=0.0, seed=0) -> Diagnosis:
     f = np.asarray(log["force_N"], float).copy()
     if noise_N:
         rng = np.random.default_rng([seed, 99])
@@ -42,15 +47,31 @@ def _fit(log, noise_N=0.0, seed=0):
         for i in range(1, len(f)):
             n[i] = 0.8 * n[i - 1] + e[i]
         f += n
-    return Diagnosis().fit(np.asarray(log["time_s"]), np.asarray(log["position_m"]), f).report()
+    return Diagnosis().fit(np.asarray(log["time_s"]), np.asarray(log["position_m"]), f)
 
 
-@functools.lru_cache(maxsize=None)
-def _floor(seed: int) -> float:
-    """The clean EMPS-like record's held-out RMS after diagnosis for a seed (the same noise as
-    a test world of that seed): computed once per process for the tests that compare with it."""
-    base = load_profile("emps-like").model
-    return _fit(record_motion(base, emps_reference(), seed=seed))["heldout_rms_after"]
+def record_floor(d: Diagnosis, column) -> float:
+    """The record's own noise floor: the held-out RMS, on the same samples and folds, of the
+    base model with the world's effect supplied exactly (``column(signals)``: its shape over
+    the filtered stretch, known; its size fitted): what a model that knows the effect does
+    on this record.  A clean record of the same seed is no stand-in: the world's effect
+    changes the motion, and with it the record's noise (on friction-map seed 0 the known
+    map leaves 0.0100 N held out, the clean record 0.0095 N)."""
+    s = d.signals_
+    X = np.column_stack([base_columns(s), s.project(column(s))])
+    return cv_rms(X, s.f, d.folds)
+
+
+def knotted(knots, values, variable: str, with_sign: bool):
+    """The column of a world's map (a natural cubic spline, as the simulator runs it) of
+    ``variable`` ("position" or "time"), times the friction state where it is a friction."""
+    sp = Spline(knots, values)
+
+    def column(s):
+        u = s.win(s.q_raw_full if variable == "position" else s.t_full)
+        c = np.array([sp(float(x)) for x in u])
+        return c * s.win(s.sgn_full) if with_sign else c
+    return column
 
 
 def test_hat_basis_interpolates_linearly():
@@ -64,11 +85,12 @@ def test_hat_basis_interpolates_linearly():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_an_unnamed_friction_along_the_travel_is_attributed_and_mapped(seed):
     base = load_profile("emps-like").model
+    fmap = smooth_map(seed, -0.01, 0.3)
     world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
-        {"friction_map": smooth_map(seed, -0.01, 0.3)})})
-    ref = emps_reference()
-    s = _fit(record_motion(world, ref, seed=seed))
-    floor = _floor(seed)                                     # same noise, no map
+        {"friction_map": fmap})})
+    d = _diagnosis(record_motion(world, emps_reference(), seed=seed))
+    s = d.report()
+    floor = record_floor(d, knotted(fmap["positions"], fmap["factors"], "position", True))
     assert s["attribution"][0]["variables"] == ["position", "direction"]
     assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
     names = [e["name"] for e in s["effects"]]
@@ -98,9 +120,9 @@ def test_an_unnamed_conservative_force_is_attributed_and_mapped(seed):
     fmap = smooth_force(seed, -0.01, 0.3)
     world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
         {"force_map": fmap})})
-    ref = emps_reference()
-    s = _fit(record_motion(world, ref, seed=seed))
-    floor = _floor(seed)
+    d = _diagnosis(record_motion(world, emps_reference(), seed=seed))
+    s = d.report()
+    floor = record_floor(d, knotted(fmap["positions"], fmap["forces"], "position", False))
     assert s["attribution"][0]["variables"] == ["position"]     # not with the direction
     assert s["attribution"][0]["heldout_explained_fraction"] >= 0.3
     assert [e["name"] for e in s["effects"]] == ["force_map"]   # and no named candidate
@@ -176,10 +198,12 @@ def test_friction_that_changes_with_time_is_attributed_and_fitted(seed):
     base = load_profile("emps-like").model
     ref = emps_reference()
     t_end = len(ref) / 1000.0
+    drift = smooth_drift(seed, t_end)
     world = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
-        {"friction_drift": smooth_drift(seed, t_end)})})
-    s = _fit(record_motion(world, ref, seed=seed))
-    floor = _floor(seed)
+        {"friction_drift": drift})})
+    d = _diagnosis(record_motion(world, ref, seed=seed))
+    s = d.report()
+    floor = record_floor(d, knotted(drift["times"], drift["factors"], "time", True))
     # the EMPS excitation's directions alternate within seconds and its speed plateaus come in
     # time order: a slow friction change is largely a function of time alone, and partly of
     # speed, for the attribution; time leads it

@@ -90,23 +90,7 @@ def _truth_key(name):
     return "thermal_drift" if name.startswith("thermal_drift") else name
 
 
-# Known failure, found when the draws became per test (issue 11): with this cogging (3.86 N,
-# 7.648 mm) the cogging fit is right (3.90 N, 7.648 mm) but leaves 0.249 N held out against the
-# clean 0.217 N floor, and a same-period position_periodic of 0.6 % takes 6 % of that, just over
-# the 5 % bar: the "wrong candidate soaks up part of the residual" of issue 14, left for it.
-# The cause (measured in session 6): the record pairs each force with the position at the start
-# of the sample it is held over, so the cogging acts half a sample (42 um at 83 mm/s, 1 kHz)
-# further on; the quadrature term that leaves, proportional to the speed, is what a
-# sign(v) cos ripple of the same period takes.  Fitting at the held midpoints removes it (the
-# cogging 3.868 N, the clean floor 0.217 -> 0.031 N, the EMPS record's held-out residual after
-# 0.79 -> 0.49 N) but changes every diagnosis's scale; not adopted yet.
-KNOWN_FAILURES = {"cogging": "a same-period position_periodic soaks up the residual the "
-                             "cogging fit leaves (issue 14)"}
-
-
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[n]))
-    if n in KNOWN_FAILURES else n for n in CASES])
+@pytest.mark.parametrize("name", list(CASES))
 def test_undeclared_effect_is_found(name):
     kind, truth = CASES[name]
     d = _diagnose({_truth_key(name): truth}, kind)
@@ -154,16 +138,23 @@ def test_emps_record_diagnosis(tmp_path):
     s = json.loads(r.stdout)
     for k in ("rms_before", "rms_after", "effects", "remaining_structure"):
         assert k in s
-    names = [e["name"] for e in s["effects"]]
-    assert names[0] == "direction_asymmetry"            # the published asymmetric variant
-    asym = s["effects"][0]["params"]
+    # the named model first: the published asymmetric variant leads it
+    named = s["data_driven"]["named"]["effects"]
+    assert named[0]["name"] == "direction_asymmetry"
+    asym = named[0]["params"]
     assert asym["viscous_neg_Ns_per_m"] > 1.3 * asym["viscous_pos_Ns_per_m"]
     assert s["heldout_rms_after"] < 0.7 * s["heldout_rms_before"]
     assert s["remaining_structure"]                      # real data: more than the library
     top = s["attribution"][0]
     assert top["variables"] == ["speed"] and top["heldout_explained_fraction"] > 0.3
+    # beside the data-driven maps and drift (which describe the asymmetry too, on this
+    # excitation), a once-per-revolution force: cogging at the screw's 2.5 mm lead (README)
     assert {e["name"] for e in s["effects"]} <= {"direction_asymmetry", "friction_map",
-                                                   "force_map", "stribeck", "time_drift"}
+                                                   "force_map", "stribeck", "time_drift",
+                                                   "friction_drift", "cogging"}
+    for e in s["effects"]:
+        if e["name"] == "cogging":
+            assert e["params"]["period_m"] == pytest.approx(2.5e-3, rel=0.01)
     for e in s["effects"]:
         assert e["heldout_rms_after"] < e["heldout_rms_before"]
         assert "rms_after" in e and "params" in e

@@ -95,42 +95,47 @@ def _check_knots(knots: list, values: list, name: str, values_name: str = "facto
         raise ValueError(f"{name} must increase")
 
 
-def _check_factors(factors: list) -> None:
+def _check_factors(factors: list, knots: list) -> None:
     if any(not (0 < f < 10) for f in factors):
         raise ValueError("factors must be between 0 and 10")
+    from nanopos_cli.physics.interpolation import Spline
+    low = Spline(knots, factors).minimum()
+    if low <= 0:
+        raise ValueError(f"the spline through the factors dips to {low:.3g} between knots "
+                         "(it must stay above 0): smooth the factors or add knots")
 
 
 class FrictionMapSpec(Closed):
-    """Friction factor against position (linear between knots): what diagnose writes as a
-    data-driven effect, or a test world's friction along the travel."""
+    """Friction factor against position (a natural cubic spline through knots): what diagnose
+    writes as a data-driven effect, or a test world's friction along the travel."""
     positions: list[Length] = Field(min_length=2)
     factors: list[float] = Field(min_length=2)
 
     @model_validator(mode="after")
     def _knots(self):
         _check_knots(self.positions, self.factors, "positions")
-        _check_factors(self.factors)
+        _check_factors(self.factors, self.positions)
         return self
 
 
 class FrictionDriftSpec(Closed):
-    """Friction factor against time (linear between knots, seconds on the stage's clock from
-    the start of the world or of the record): what diagnose writes when friction changed
-    during a record, or a test world's drifting friction."""
+    """Friction factor against time (a natural cubic spline through knots, seconds on the
+    stage's clock from the start of the world or of the record): what diagnose writes when
+    friction changed during a record, or a test world's drifting friction."""
     times: list[Time] = Field(min_length=2)
     factors: list[float] = Field(min_length=2)
 
     @model_validator(mode="after")
     def _knots(self):
         _check_knots(self.times, self.factors, "times")
-        _check_factors(self.factors)
+        _check_factors(self.factors, self.times)
         return self
 
 
 class ForceMapSpec(Closed):
-    """The force on the stage against position (linear between knots, N; positive pushes
-    towards larger positions): what diagnose writes as a data-driven conservative force, or a
-    test world's."""
+    """The force on the stage against position (a natural cubic spline through knots, N;
+    positive pushes towards larger positions): what diagnose writes as a data-driven
+    conservative force, or a test world's."""
     positions: list[Length] = Field(min_length=2)
     forces: list[Force] = Field(min_length=2)
 

@@ -20,67 +20,53 @@ import numpy as np
 from scipy import stats
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
-from nanopos_cli.diagnose.effects import BASE_NAMES, LIBRARY, Signals, base_columns
+from nanopos_cli.diagnose.effects import LIBRARY
 from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, param_count
-from nanopos_cli.errors import DataError
-from nanopos_cli.estimators.inverse_dynamics import InverseDynamics, Processing
+from nanopos_cli.diagnose.signals import (
+    BASE_NAMES,
+    Signals,
+    base_columns,
+    diagnosis_processing,
+    prepare,
+)
+from nanopos_cli.estimators.inverse_dynamics import Processing
+
+BACKLASH_GUARD_SUPPORTS = 4   # beside a rest with backlash, 4 filter supports (200 ms) not fitted
 
 
-def prepare(t, q, f, processing: Processing) -> Signals:
-    est = InverseDynamics("symmetric", processing)
-    tt, qq, v, a, ff, h = est._signals(t, q, f)
-    thr = processing.min_speed_fraction * np.max(np.abs(v))
-    keep = np.abs(v) >= thr
-    # samples within the filter's support of a standstill are not described by sign(v)
-    # friction once the force is filtered: leave a guard of 1 / cutoff around every stop
-    if processing.filter_force:
-        guard = int(round(1.0 / (processing.cutoff_Hz * h)))
-        stuck = (~keep).astype(float)
-        near = np.convolve(stuck, np.ones(2 * guard + 1), mode="same") > 0
-        keep &= ~near
-    d = processing.decimate
-    idx = np.flatnonzero(keep)[::d]
-    if len(idx) < 200:
-        raise DataError("too few moving samples for a diagnosis (need >= 200 after decimation)")
-    # friction state: stuck below 0.2 % of the peak speed (samples below 2 % are not fitted,
-    # but the filtered friction columns must carry the friction wherever the stage slides)
-    sig = Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
-                  v_stuck=0.1 * thr)
-    # the raw position over the same samples: non-linear functions of position are computed
-    # from it and filtered once, as the force was
-    q_raw = np.asarray(q, float)
-    b = processing.border
-    sig.q_raw_full = q_raw[b:len(q_raw) - b] if b else q_raw
-    sig.support_s = 1.0 / processing.cutoff_Hz
-    sig.crop(int(round(20 * sig.support_s / h)))
-    f_raw = np.asarray(f, float)
-    sig.f_raw_full = f_raw[b:len(f_raw) - b] if b else f_raw
-    return sig
+def _base_fit(s: Signals) -> dict:
+    """The base model's least-squares parameters (BASE_NAMES) on the fitted samples."""
+    return dict(zip(BASE_NAMES, map(float, lstsq(base_columns(s), s.f))))
 
 
-def diagnosis_processing() -> Processing:
-    """The default processing for diagnosis: as identify's default, without decimation (the
-    candidates' position-periodic columns need every sample)."""
-    import dataclasses
-    return dataclasses.replace(Processing(), name="diagnose", decimate=1)
-
-
-MIN_CYCLES = 5      # a named ripple needs this many periods over the record beside a map
-# the map that describes a ripple of few periods as well: friction (sign-dependent) and force
-SMOOTH_PARTNER = {"position_periodic": "friction_map", "cogging": "force_map"}
 DATA_DRIVEN = ("friction_map", "friction_drift", "force_map")
+RIPPLES = ("position_periodic", "cogging")     # named ripples: maps beside them stay coarser
 
 POSITION_NAMED = ("position_periodic", "cogging", "position_linear")
+
+
+def _named_model(X, y, chosen, heldout_rms) -> dict:
+    """The named model (before the data-driven effects) as the report shows it beside the
+    final one: its effects with their parameters, and its held-out RMS."""
+    beta = lstsq(X, y)
+    base = dict(zip(BASE_NAMES, map(float, beta[:4])))
+    effects, col = [], 4
+    for cand, shape, *_r in chosen:
+        k = param_count(cand, shape)
+        params, _sd = cand.params(beta[col:col + k], np.zeros((k, k)), shape, base)
+        effects.append({"name": cand.name, "params": params})
+        col += k
+    return {"effects": effects, "params": base, "heldout_rms": heldout_rms}
 
 
 def _may_go(name: str, chosen: set) -> bool:
     """Whether backward elimination beside the data-driven effects in ``chosen`` may drop
     effect ``name`` (the rule is in Diagnosis._data_driven)."""
-    if name in DATA_DRIVEN:
+    if name in DATA_DRIVEN or (name == "position_linear" and "force_map" in chosen):
         return True
     if "friction_drift" in chosen:
         return not (name in POSITION_NAMED and "friction_map" in chosen)
-    return name == "position_linear" and "force_map" in chosen
+    return False
 
 
 # what each effect is a function of (the attribution's variable names)
@@ -125,6 +111,12 @@ class Diagnosis:
         self.rest_ = diagnose_rest(s.t_full, s.q_raw_full,
                                    rest_segments(s.t_full, s.v_full, s.v_stuck),
                                    self.min_gain, self.folds)
+        from nanopos_cli.diagnose.reversal import diagnose_reversals, holds_s
+        if diagnose_reversals(s, _base_fit(s), self.min_gain)["effects"]:
+            # a backlash gap: where the drive takes it up after a rest, the slide jumps to the
+            # drive's speed, an impulse no force column describes (smeared both ways by the
+            # filter over a few supports): the samples beside every rest are not fitted
+            s.leave_out(holds_s(s), BACKLASH_GUARD_SUPPORTS * s.support_s)
         Xb = base_columns(s)
         y = s.f
         beta = lstsq(Xb, y)
@@ -169,7 +161,6 @@ class Diagnosis:
         # before and after, one table each, both as fractions of the residual before
         self.attribution_, self.attribution_after_ = attribute(s, [r0, r], self.folds,
                                                                reference=r0)
-        from nanopos_cli.diagnose.reversal import diagnose_reversals
         self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain)
         self._X_cols = [(c[0], c[1]) for c in chosen]
         self._beta = beta
@@ -187,30 +178,18 @@ class Diagnosis:
         position effects alone do within half of min_gain as well held out (a named form is
         preferred).  Returns the design, the chosen effects, the held-out RMS and the
         comparison for the report."""
-        from nanopos_cli.diagnose.effects import ForceMap, FrictionDrift, FrictionMap
+        from nanopos_cli.diagnose.maps import ForceMap, FrictionDrift, FrictionMap
+        ripples = [shape for cand, shape, *_r in chosen if cand.name in RIPPLES]
+        hints = dict(self.hints, min_period_m=min(ripples)) if ripples else self.hints
         X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
                                                         ForceMap()],
-                                              self.hints, self.min_gain, self.folds, BASE_NAMES)
+                                              hints, self.min_gain, self.folds, BASE_NAMES)
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
             return X, chosen, cur_cv, note
+        note["named"] = _named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
-        # a friction ripple (or a cogging) of fewer than MIN_CYCLES periods over the record is
-        # a smooth friction (force) along the travel too, which the friction (force) map
-        # describes without a period: it is dropped when the map alone does as well held out
-        # (a few cycles of a long "period" are what a periodic candidate makes of a map)
-        span = float(np.ptp(s.q))
-        accepted = {c[0].name for c in extra}
-        for i, (cand, shape, *_r) in enumerate(chosen):
-            if SMOOTH_PARTNER.get(cand.name) in accepted and span / shape < MIN_CYCLES:
-                rest = chosen[:i] + chosen[i + 1:]
-                cv_r = cv_rms(self._stack(s, Xb, rest), y, self.folds)
-                if cv_r <= cv2 * (1 + self.min_gain):
-                    note["dropped_for_the_map"] = {"name": cand.name, "period_m": float(shape),
-                                                   "cycles": span / shape}
-                    chosen, cv2 = rest, cv_r
-                    break
         # a named form of the same variable is preferred when it does as well held out
         families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
                     "force_map": ("cogging", "position_linear")}
@@ -227,9 +206,10 @@ class Diagnosis:
         # than min_gain held out.  Which may go: beside a drift, any named effect (one that
         # soaked up part of a friction change with time, since the excitation's speeds come
         # one after another) but the named position effects beside a friction map (a named
-        # form is preferred, above); beside a position map alone, a data-driven effect or a
-        # spring (which a force map describes too), not a speed effect (a record visits each
-        # position at several speeds, so no position function stands in for one)
+        # form is preferred, above); beside a force map, a spring (which the map describes
+        # too); beside a position map alone, no speed effect (a record visits each position
+        # at several speeds, so no position function stands in for one).  The named model
+        # stays in the report (data_driven.named)
         while any(c[0].name in DATA_DRIVEN for c in chosen) and len(chosen) > 1:
             names = {c[0].name for c in chosen}
             trials = [(cv_rms(self._stack(s, Xb, chosen[:i] + chosen[i + 1:]), y, self.folds), i)

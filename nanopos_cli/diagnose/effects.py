@@ -12,64 +12,7 @@ import math
 
 import numpy as np
 
-
-class Signals:
-    """Processed signals at full rate (``*_full``) and the decimated samples used for fits.
-
-    Parallel filtering: the force went through the zero-phase filter, so every regressor that
-    is a non-linear function of the motion (sign(v), sign(v) cos(2 pi x / P), ...) is computed
-    at full rate and passed through the same filter before decimation (``project``); the
-    linear ones (a, v, x, t) come from the filtered position already.
-    """
-
-    def __init__(self, t, q, v, a, f, idx, ba, v_stuck=0.0):
-        self.t_full, self.q_full, self.v_full, self.a_full = t, q, v, a
-        self.idx, self.ba = idx, ba
-        # friction state: +-1 while sliding, 0 while stuck (|v| below the threshold), so
-        # the filtered friction columns do not carry the noise of sign(v) at rest
-        self.v_stuck = v_stuck
-        self.sgn_full = np.where(np.abs(v) >= v_stuck, np.sign(v), 0.0)
-        self.q_raw_full = q
-        self.lo, self.hi = 0, len(t)     # the stretch filtered (rows): all of it until crop()
-        self.t, self.q, self.v, self.a, self.f = t[idx], q[idx], v[idx], a[idx], f[idx]
-
-    def crop(self, pad: int) -> None:
-        """Filter only the stretch that holds the fitted samples (and ``pad`` samples either
-        side, many filter time constants): a long rest before or after costs nothing."""
-        self.lo = max(0, int(self.idx.min()) - pad)
-        self.hi = min(len(self.t_full), int(self.idx.max()) + pad + 1)
-
-    def win(self, x_full: np.ndarray) -> np.ndarray:
-        """A full-rate signal over the stretch ``project`` filters (a view): columns built
-        from it cost nothing for a long rest outside (a 600 s hold: 26 times fewer samples)."""
-        return x_full[self.lo:self.hi]
-
-    def project(self, cols_full: np.ndarray, filtered: bool = True) -> np.ndarray:
-        """Columns at full rate (the whole record, or ``win``'s stretch of it), filtered as
-        the force was, at the fitted samples."""
-        from nanopos_cli.estimators.inverse_dynamics import tail_samples
-        from nanopos_cli.estimators.zero_phase import filter_columns
-        c = np.asarray(cols_full, float)
-        if c.ndim == 1:
-            c = c[:, None]
-        lo, hi = self.lo, self.hi
-        if len(c) == len(self.t_full):
-            c = c[lo:hi]
-        elif len(c) != hi - lo:
-            raise ValueError(f"{len(c)} rows: neither the record ({len(self.t_full)}) nor "
-                             f"its filtered stretch ({hi - lo})")
-        if filtered and self.ba is not None:
-            b, a = self.ba
-            c = filter_columns(b, a, c, tail_samples(a))
-        return np.ascontiguousarray(c[self.idx - lo])
-
-
-BASE_NAMES = ("mass_kg", "viscous_Ns_per_m", "coulomb_friction_N", "offset_N")
-
-
-def base_columns(s: Signals) -> np.ndarray:
-    sg = s.project(s.sgn_full)[:, 0]
-    return np.column_stack([s.a, s.v, sg, np.ones_like(s.v)])
+from nanopos_cli.diagnose.signals import Signals
 
 
 class Candidate:
@@ -112,6 +55,9 @@ def periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
     return picks, periods, p
 
 
+MIN_CYCLES = 5      # a named ripple needs this many periods over the record
+
+
 class _Periodic(Candidate):
     n_params = 2
     with_sign = True
@@ -123,11 +69,14 @@ class _Periodic(Candidate):
         # constant along each constant-speed move and would only fit per-move offsets
         lo = max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000)
         y = residual * np.sign(s.v) if self.with_sign else residual
-        peaks, _, _ = periodogram_peaks(s.q, y, lo, span / 3)
-        known = [p for p in hints.get("periods_m", []) if lo <= p <= span / 3]
+        # and at least MIN_CYCLES periods over the record: a few cycles of a long "period" are
+        # no evidence of a period (a smooth map along the travel describes them)
+        hi = span / MIN_CYCLES
+        peaks, _, _ = periodogram_peaks(s.q, y, lo, hi)
+        known = [p for p in hints.get("periods_m", []) if lo <= p <= hi]
         out = []
         for p0 in peaks + known:
-            out += [p0 * f for f in np.linspace(0.97, 1.03, 13)]
+            out += [p0 * f for f in np.linspace(0.97, 1.03, 13) if p0 * f <= hi]
         return out
 
     def columns(self, s, period):
@@ -186,8 +135,9 @@ class PositionLinear(Candidate):
     n_params = 1
 
     def columns(self, s, _):
+        # linear in the position, filtered as the force was (zero while stuck: project)
         self._centre = float(s.q.mean())
-        return (s.q - self._centre)[:, None]     # linear in the filtered position
+        return s.project(s.win(s.q_raw_full) - self._centre)
 
     def params(self, coef, cov, _, base):
         # the rest position is not separable from the base model's offset (a constant force):
@@ -239,7 +189,7 @@ class Stribeck(Candidate):
         return list(np.geomspace(lo, max(vmax * 0.3, 1.5 * lo), 30))
 
     def columns(self, s, vs):
-        return s.project(s.win(s.sgn_full) * np.exp(-(np.abs(s.win(s.v_full)) / vs) ** 2))
+        return s.project(s.win(s.sgn_full) * np.exp(-(np.abs(s.win(s.v_state_full)) / vs) ** 2))
 
     def params(self, coef, cov, vs, base):
         return ({"extra_N": float(coef[0]), "velocity_m_per_s": float(vs)},
@@ -257,7 +207,7 @@ class VelocityNonlinear(Candidate):
     n_params = 1
 
     def columns(self, s, _):
-        v = s.win(s.v_full)
+        v = s.win(s.v_state_full)
         return s.project(v * np.abs(v))
 
     def params(self, coef, cov, _, base):
@@ -271,7 +221,7 @@ class TimeDrift(Candidate):
     n_params = 1
 
     def columns(self, s, _):
-        return (s.t - s.t.mean())[:, None]
+        return s.project(s.win(s.t_full) - s.t.mean())
 
     def params(self, coef, cov, _, base):
         return {"drift_N_per_s": float(coef[0])}, {"drift_N_per_s": math.sqrt(cov[0, 0])}
@@ -279,121 +229,3 @@ class TimeDrift(Candidate):
 
 LIBRARY = (PositionPeriodic(), Cogging(), PositionLinear(), DirectionAsymmetry(), Stribeck(),
            VelocityNonlinear(), TimeDrift())
-
-
-class FrictionMap(Candidate):
-    """Friction along the travel with no named form, data-driven: F_c m(x) sign(v), m linear
-    between k knots spread evenly over the record's positions (k chosen by blocked
-    cross-validation); the factors are relative to the fitted Coulomb friction of the same
-    report (m = 1 at the first knot), and ``mean_level_N`` is the friction's mean over the
-    record.  Tried only after the named candidates, and dropped when a named one explains as
-    much held out (core.py)."""
-    name = "friction_map"
-    profile_key = "friction_map"
-    shape_by_cv = True
-    KNOTS = (6, 12, 24, 48)
-
-    def __init__(self):
-        self._means: dict = {}
-        self._positions: dict = {}
-
-    def shapes(self, s, residual, hints):
-        return list(self.KNOTS)
-
-    def n_params_for(self, k) -> int:
-        return int(k) - 1
-
-    @staticmethod
-    def variable(s) -> np.ndarray:
-        """The variable the friction is a function of, at full rate: position."""
-        return s.q_raw_full
-
-    def knots(self, s, k) -> np.ndarray:
-        u = self.variable(s)[s.idx]
-        return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
-
-    def columns(self, s, k):
-        from nanopos_cli.physics.interpolation import hats
-        knots = self.knots(s, k)
-        h = hats(s.win(self.variable(s)), knots)
-        self._means[int(k)] = h[s.idx - s.lo].mean(axis=0)
-        self._positions[int(k)] = knots
-        # knot 0 is the base model's Coulomb friction: the others are relative to it
-        return s.project(h[:, 1:] * s.win(s.sgn_full)[:, None])
-
-    def params(self, coef, cov, k, base):
-        fc = base["coulomb_friction_N"]
-        levels = fc + np.concatenate([[0.0], np.asarray(coef, float)])
-        means = self._means.get(int(k))
-        mean_level = float(levels @ means) if means is not None else float(levels.mean())
-        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
-        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
-                 "factors": [float(v) for v in levels / fc], "mean_level_N": mean_level},
-                {"factors": [float(v) for v in sd / fc]})
-
-    def fragment(self, p):
-        f = p["factors"]
-        if min(f) <= 0:
-            return None
-        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
-                "factors": [round(v, 5) for v in f]}
-
-
-class FrictionDrift(FrictionMap):
-    """Friction that changed during the record with no named form (lubrication, temperature):
-    F_c m(t) sign(v), m linear between k knots over the record's time (k by blocked
-    cross-validation), relative to the fitted Coulomb friction (m = 1 at the first knot).  The
-    windowed re-identification of the Coulomb friction against time, as one least-squares fit.
-    Tried with the friction map, after the named candidates; the named time form (time_drift)
-    is preferred when it does as well held out (core.py)."""
-    name = "friction_drift"
-    profile_key = "friction_drift"
-    KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
-
-    @staticmethod
-    def variable(s) -> np.ndarray:
-        return s.t_full
-
-    def params(self, coef, cov, k, base):
-        p, sd = super().params(coef, cov, k, base)
-        p["times_s"] = p.pop("positions_m")
-        return p, sd
-
-    def fragment(self, p):
-        f = p["factors"]
-        if min(f) <= 0:
-            return None
-        return {"times": [f"{t:.6g} s" for t in p["times_s"]], "factors": [round(v, 5) for v in f]}
-
-
-
-class ForceMap(FrictionMap):
-    """A conservative force along the travel with no named form, data-driven: f(x) linear
-    between k knots over the record's positions (k by blocked cross-validation), the same in
-    both directions of motion.  The drive supplies -f(x); the base model's constant offset is
-    attributed to the map (as to a spring), so ``forces_N`` is the force on the stage at each
-    knot.  Tried with the friction map, after the named candidates; cogging and a spring are
-    preferred when they do as well held out (core.py)."""
-    name = "force_map"
-    profile_key = "force_map"
-    KNOTS = (4, 6, 12, 24, 48)
-
-    def columns(self, s, k):
-        from nanopos_cli.physics.interpolation import hats
-        knots = self.knots(s, k)
-        self._positions[int(k)] = knots
-        # knot 0 is the base model's offset: the others are relative to it
-        return s.project(hats(s.win(self.variable(s)), knots)[:, 1:])
-
-    def params(self, coef, cov, k, base):
-        drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])
-        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
-        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
-                 "forces_N": [float(-v) for v in drive]},
-                {"forces_N": [float(v) for v in sd]})
-
-    def fragment(self, p):
-        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
-                "forces": [f"{v:.6g} N" for v in p["forces_N"]]}

@@ -75,6 +75,24 @@ def _holds(q, thr, min_len):
     return out
 
 
+def _rest_threshold(q) -> float:
+    """How far the reading may wander and still be at rest: 1.5 quanta, or six standard
+    deviations of its noise (the robust spread of its second difference, / sqrt 6 for white
+    noise, which motion at these rates hardly touches)."""
+    d2 = np.diff(q, 2)
+    noise = float(np.median(np.abs(d2 - np.median(d2)))) * 1.4826 / math.sqrt(6)
+    return max(1.5 * _quantum(q), 6 * noise, 1e-12)
+
+
+def holds_s(s, min_hold_s=0.005) -> list[tuple[float, float]]:
+    """Every stretch the reading stays at rest for at least min_hold_s, as (start, end) in s
+    (the end is the first reading that leaves)."""
+    t, q = s.t_full, s.q_raw_full
+    dt = float(np.median(np.diff(t)))
+    return [(float(t[r0]), float(t[r1])) for r0, r1 in
+            _holds(q, _rest_threshold(q), max(2, int(round(min_hold_s / dt))))]
+
+
 def starts_of_motion(s, base: dict, min_hold_s=0.005) -> tuple[list[dict], float]:
     """Every instant the reading stops (a rest, or a pause at a turning point) for at least
     min_hold_s and then moves again.  Where the reading stops, the drive stops too (the slide
@@ -84,12 +102,7 @@ def starts_of_motion(s, base: dict, min_hold_s=0.005) -> tuple[list[dict], float
     reading does."""
     t, q, f = s.t_full, s.q_raw_full, s.f_raw_full
     dt = float(np.median(np.diff(t)))
-    quantum = _quantum(q)
-    # the reading's noise: robust spread of its second difference (/sqrt 6 for white noise),
-    # which motion at these rates hardly touches
-    d2 = np.diff(q, 2)
-    noise = float(np.median(np.abs(d2 - np.median(d2)))) * 1.4826 / math.sqrt(6)
-    thr = max(1.5 * quantum, 6 * noise, 1e-12)
+    thr = _rest_threshold(q)
     look = max(1, int(round(s.support_s / dt)))
     out = []
     fit_n = max(4, int(round(0.01 / dt)))          # 10 ms of approach

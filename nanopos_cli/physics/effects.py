@@ -7,9 +7,11 @@ slide offsets and sensor drift.
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
+from functools import cached_property
+
+from nanopos_cli.physics.interpolation import Spline
 
 
 @dataclass(frozen=True)
@@ -23,34 +25,29 @@ class PositionPeriodic:
         return 1.0 + self.amplitude * math.cos(2 * math.pi * x / self.period_m + self.phase_rad)
 
 
-def piecewise_linear(xs: tuple, fs: tuple, x: float) -> float:
-    """fs interpolated linearly between the knots xs (increasing), constant beyond the ends."""
-    if x <= xs[0]:
-        return fs[0]
-    if x >= xs[-1]:
-        return fs[-1]
-    j = bisect.bisect_right(xs, x) - 1
-    w = (x - xs[j]) / (xs[j + 1] - xs[j])
-    return fs[j] + w * (fs[j + 1] - fs[j])
-
-
 @dataclass(frozen=True)
 class _Knotted:
-    """A friction factor linear between knots (constant beyond the ends)."""
+    """A friction factor, a natural cubic spline through knots (constant beyond the ends):
+    smooth, as friction along a travel or over hours is, and linear in the knot values, so
+    that ``diagnose`` fits the same numbers."""
     knots: tuple
     factors: tuple
 
-    def friction_factor(self, u: float) -> float:
-        return piecewise_linear(self.knots, self.factors, u)
+    @cached_property
+    def spline(self) -> Spline:
+        return Spline(self.knots, self.factors)
 
-    @property
+    def friction_factor(self, u: float) -> float:
+        return self.spline(u)
+
+    @cached_property
     def min_factor(self) -> float:
-        return min(self.factors)
+        return min(self.spline.minimum(), min(self.factors))
 
 
 class FrictionMap(_Knotted):
     """Friction that varies along the travel with no named form: F_c, F_s times a factor
-    interpolated linearly between knots in position (m).  What ``diagnose`` fits from data
+    through knots in position (m), a natural cubic spline.  What ``diagnose`` fits from data
     when no named effect explains a position dependence."""
 
     @property
@@ -60,7 +57,7 @@ class FrictionMap(_Knotted):
 
 class FrictionDrift(_Knotted):
     """Friction that changes with time with no named form (lubrication, temperature): F_c, F_s
-    times a factor interpolated linearly between knots in time (s on the stage's clock, from
+    times a factor through knots in time, a natural cubic spline (s on the stage's clock, from
     the start of the world or record).  What ``diagnose`` fits when the residual is a function
     of time along the direction of motion."""
 
@@ -72,14 +69,18 @@ class FrictionDrift(_Knotted):
 @dataclass(frozen=True)
 class ForceMap:
     """A conservative force along the travel with no named form (a cable's drag, gravity on a
-    tilted axis, a magnet): the force on the stage linear between knots in position (m), N,
-    constant beyond the ends.  What ``diagnose`` fits when the residual is a function of
-    position that does not change sign with the motion."""
+    tilted axis, a magnet): the force on the stage through knots in position (m), N, a natural
+    cubic spline, constant beyond the ends.  What ``diagnose`` fits when the residual is a
+    function of position that does not change sign with the motion."""
     positions_m: tuple
     forces_N: tuple
 
+    @cached_property
+    def spline(self) -> Spline:
+        return Spline(self.positions_m, self.forces_N)
+
     def force(self, x: float) -> float:
-        return piecewise_linear(self.positions_m, self.forces_N, x)
+        return self.spline(x)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import os
 
 import numpy as np
 
+from nanopos_cli.physics.interpolation import second_derivatives
 from nanopos_cli.physics.plant import SLIP, STICK, Plant, PlantParams
 from nanopos_cli.physics.presliding import element_bank
 from nanopos_cli.physics.variability import Variability
@@ -78,13 +79,14 @@ def _parameters(params: PlantParams, k_sum: float) -> tuple[np.ndarray, np.ndarr
     tables = [(fm.knots, fm.factors) if fm else None, (fd.knots, fd.factors) if fd else None,
               (e.force_map.positions_m, e.force_map.forces_N) if e.force_map else None]
     width = max([len(t[0]) for t in tables if t] + [1])
-    KN = np.zeros((6, width))
+    KN = np.zeros((9, width))       # per map: knots, values, the spline's second derivatives
     for i, (flag, count) in enumerate(((_k.P_FMAP, _k.P_FMAP_N), (_k.P_FDRIFT, _k.P_FDRIFT_N),
                                         (_k.P_FORCE, _k.P_FORCE_N))):
         if tables[i] is not None:
             xs, ys = tables[i]
             P[flag], P[count] = 1.0, len(xs)
-            KN[2 * i, :len(xs)], KN[2 * i + 1, :len(ys)] = xs, ys
+            KN[3 * i, :len(xs)], KN[3 * i + 1, :len(ys)] = xs, ys
+            KN[3 * i + 2, :len(xs)] = second_derivatives(xs, ys)
     return P, KN
 
 

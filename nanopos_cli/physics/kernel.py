@@ -41,8 +41,8 @@ P_RISE, P_RISE_EXTRA, P_RISE_V = range(31, 34)
 P_DWELL, P_DWELL_EXTRA, P_DWELL_TAU, P_DWELL_LOG, P_DWELL_REV = range(34, 39)
 P_FMAP, P_FMAP_N, P_FDRIFT, P_FDRIFT_N, P_FORCE, P_FORCE_N = range(39, 45)
 P_SIZE = 45
-# the knot table KN, rows: friction map (positions, factors), friction drift (times,
-# factors), force map (positions, forces); row lengths in P_*_N
+# the knot table KN, three rows per map (knots, values, the spline's second derivatives):
+# friction map, friction drift, force map; row lengths in P_*_N
 
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
@@ -82,16 +82,21 @@ def micro_factor(S, P, W, FR, PH, KN, x, t):
 
 
 @njit(cache=True)
-def _piecewise(KN, row, count, x):
-    """effects.piecewise_linear on the knots KN[row, :count] and values KN[row + 1]."""
+def _spline(KN, row, count, x):
+    """interpolation.Spline on the knots KN[row, :count], values KN[row + 1] and second
+    derivatives KN[row + 2] (a natural cubic spline, constant beyond the ends)."""
     n = int(count)
     if x <= KN[row, 0]:
         return KN[row + 1, 0]
     if x >= KN[row, n - 1]:
         return KN[row + 1, n - 1]
     j = np.searchsorted(KN[row, :n], x, side="right") - 1
-    w = (x - KN[row, j]) / (KN[row, j + 1] - KN[row, j])
-    return KN[row + 1, j] + w * (KN[row + 1, j + 1] - KN[row + 1, j])
+    h = KN[row, j + 1] - KN[row, j]
+    t = (x - KN[row, j]) / h
+    r = 1.0 - t
+    m0, m1 = KN[row + 2, j], KN[row + 2, j + 1]
+    return (r * KN[row + 1, j] + t * KN[row + 1, j + 1]
+            + h * h / 6 * ((r * r * r - r) * m0 + (t * t * t - t) * m1))
 
 
 @njit(cache=True)
@@ -102,9 +107,9 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
     if P[P_PP] != 0:
         f *= 1.0 + P[P_PP_A] * math.cos(2 * math.pi * x / P[P_PP_PERIOD] + P[P_PP_PHASE])
     if P[P_FMAP] != 0:
-        f *= _piecewise(KN, 0, P[P_FMAP_N], x)
+        f *= _spline(KN, 0, P[P_FMAP_N], x)
     if P[P_FDRIFT] != 0:
-        f *= _piecewise(KN, 2, P[P_FDRIFT_N], t)
+        f *= _spline(KN, 3, P[P_FDRIFT_N], t)
     return f
 
 
@@ -117,7 +122,7 @@ def _external_force(P, KN, x):
     if P[P_SPRING] != 0:
         f += -P[P_SPRING_K] * (x - P[P_SPRING_X0])
     if P[P_FORCE] != 0:
-        f += _piecewise(KN, 4, P[P_FORCE_N], x)
+        f += _spline(KN, 6, P[P_FORCE_N], x)
     return f
 
 

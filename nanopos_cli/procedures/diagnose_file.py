@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.diagnose.core import Diagnosis, augmented_profile, diagnosis_processing
+from nanopos_cli.diagnose.core import Diagnosis, augmented_profile
+from nanopos_cli.diagnose.signals import diagnosis_processing
 from nanopos_cli.diagnose.tables import (
     diagnose_friction_points,
     diagnose_pulses,

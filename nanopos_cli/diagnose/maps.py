@@ -1,0 +1,133 @@
+"""Data-driven effects: friction along the travel, friction against time and a conservative
+force along the travel, each a natural cubic spline through knots chosen by blocked
+cross-validation (issue 14).  Tried after the named candidates (core.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.diagnose.effects import Candidate
+
+
+class FrictionMap(Candidate):
+    """Friction along the travel with no named form, data-driven: F_c m(x) sign(v), m a natural
+    cubic spline through k knots spread evenly over the record's positions (k chosen by blocked
+    cross-validation); the factors are relative to the fitted Coulomb friction of the same
+    report (m = 1 at the first knot), and ``mean_level_N`` is the friction's mean over the
+    record.  Tried only after the named candidates, and dropped when a named one explains as
+    much held out (core.py)."""
+    name = "friction_map"
+    profile_key = "friction_map"
+    shape_by_cv = True
+    KNOTS = (6, 12, 24, 48, 96)
+
+    def __init__(self):
+        self._means: dict = {}
+        self._positions: dict = {}
+
+    def shapes(self, s, residual, hints):
+        # beside a named ripple (hints["min_period_m"]), knots no closer than its period: a
+        # map that can draw the ripple would share its amplitude with it
+        period = hints.get("min_period_m") if self.variable is FrictionMap.variable else None
+        if not period:
+            return list(self.KNOTS)
+        span = float(np.ptp(self.variable(s)[s.idx]))
+        return [k for k in self.KNOTS if span / (k - 1) >= period] or [min(self.KNOTS)]
+
+    def n_params_for(self, k) -> int:
+        return int(k) - 1
+
+    @staticmethod
+    def variable(s) -> np.ndarray:
+        """The variable the friction is a function of, at full rate: position."""
+        return s.q_raw_full
+
+    def knots(self, s, k) -> np.ndarray:
+        u = self.variable(s)[s.idx]
+        return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
+
+    def columns(self, s, k):
+        from nanopos_cli.physics.interpolation import splines
+        knots = self.knots(s, k)
+        h = splines(s.win(self.variable(s)), knots)
+        self._means[int(k)] = h[s.idx - s.lo].mean(axis=0)
+        self._positions[int(k)] = knots
+        # knot 0 is the base model's Coulomb friction: the others are relative to it
+        return s.project(h[:, 1:] * s.win(s.sgn_full)[:, None])
+
+    def params(self, coef, cov, k, base):
+        fc = base["coulomb_friction_N"]
+        levels = fc + np.concatenate([[0.0], np.asarray(coef, float)])
+        means = self._means.get(int(k))
+        mean_level = float(levels @ means) if means is not None else float(levels.mean())
+        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
+        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
+        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+                 "factors": [float(v) for v in levels / fc], "mean_level_N": mean_level},
+                {"factors": [float(v) for v in sd / fc]})
+
+    def fragment(self, p):
+        f = p["factors"]
+        if min(f) <= 0:
+            return None
+        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
+                "factors": [round(v, 5) for v in f]}
+
+
+class FrictionDrift(FrictionMap):
+    """Friction that changed during the record with no named form (lubrication, temperature):
+    F_c m(t) sign(v), m a natural cubic spline through k knots over the record's time (k by
+    blocked cross-validation), relative to the fitted Coulomb friction (m = 1 at the first
+    knot).  The windowed re-identification of the Coulomb friction against time, as one
+    least-squares fit.
+    Tried with the friction map, after the named candidates; the named time form (time_drift)
+    is preferred when it does as well held out (core.py)."""
+    name = "friction_drift"
+    profile_key = "friction_drift"
+    KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
+
+    @staticmethod
+    def variable(s) -> np.ndarray:
+        return s.t_full
+
+    def params(self, coef, cov, k, base):
+        p, sd = super().params(coef, cov, k, base)
+        p["times_s"] = p.pop("positions_m")
+        return p, sd
+
+    def fragment(self, p):
+        f = p["factors"]
+        if min(f) <= 0:
+            return None
+        return {"times": [f"{t:.6g} s" for t in p["times_s"]], "factors": [round(v, 5) for v in f]}
+
+
+class ForceMap(FrictionMap):
+    """A conservative force along the travel with no named form, data-driven: f(x) a natural
+    cubic spline through k knots over the record's positions (k by blocked cross-validation),
+    the same in both directions of motion.  The drive supplies -f(x); the base model's
+    constant offset is attributed to the map (as to a spring), so ``forces_N`` is the force on
+    the stage at each knot.  Tried with the friction map, after the named candidates; cogging and a spring are
+    preferred when they do as well held out (core.py)."""
+    name = "force_map"
+    profile_key = "force_map"
+    KNOTS = (4, 6, 12, 24, 48, 96)
+
+    def columns(self, s, k):
+        from nanopos_cli.physics.interpolation import splines
+        knots = self.knots(s, k)
+        self._positions[int(k)] = knots
+        # knot 0 is the base model's offset: the others are relative to it
+        return s.project(splines(s.win(self.variable(s)), knots)[:, 1:])
+
+    def params(self, coef, cov, k, base):
+        drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])
+        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
+        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
+        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+                 "forces_N": [float(-v) for v in drive]},
+                {"forces_N": [float(v) for v in sd]})
+
+    def fragment(self, p):
+        return {"positions": [f"{x * 1e3:.6g} mm" for x in p["positions_m"]],
+                "forces": [f"{v:.6g} N" for v in p["forces_N"]]}

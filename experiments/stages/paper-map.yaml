@@ -1,7 +1,7 @@
 # The paper's stage with an undeclared friction that varies along the travel with no named
 # form: a random smooth factor (five Gaussian bumps of random place, width 0.4 to 1.2 mm and
-# height, drawn once with numpy's default_rng(2026)), linear between 21 knots.  No candidate of
-# diagnose's catalogue has this form: it is the test world of the data-driven friction map.
+# height, drawn once with numpy's default_rng(2026)), a natural cubic spline through 21
+# knots.  No candidate of diagnose's catalogue has this form: it is the test world of the data-driven friction map.
 name: paper-map
 description: The paper stage with an undeclared smooth friction map along the travel (no named form).
 mass: 0.723 Gg

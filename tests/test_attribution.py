@@ -237,3 +237,29 @@ def test_the_simulator_runs_a_friction_drift():
     assert plant.static_friction() == pytest.approx(1.1 * f0, rel=1e-12)
     plant.advance(0.0, 20.0)
     assert plant.static_friction() == pytest.approx(1.2 * f0, rel=1e-12)
+
+
+def test_spline_basis_is_the_simulators_spline():
+    """The maps' basis (diagnose) and the maps' evaluation (simulator) are the same natural
+    cubic spline: interpolating at the knots, zero curvature at the ends, constant beyond."""
+    from nanopos_cli.physics.interpolation import second_derivatives, splines
+    rng = np.random.default_rng(3)
+    knots = np.cumsum(rng.uniform(0.5, 2.0, 9))
+    y = rng.normal(1.0, 0.3, 9)
+    x = np.linspace(knots[0] - 1, knots[-1] + 1, 2001)
+    sp = Spline(knots, y)
+    assert np.allclose(splines(x, knots) @ y, [sp(float(u)) for u in x], atol=1e-12)
+    assert np.allclose(splines(knots, knots), np.eye(9), atol=1e-12)
+    m = second_derivatives(knots, y)
+    assert m[0] == 0 and m[-1] == 0 and np.any(np.abs(m[1:-1]) > 0.01)
+    inside = x[(x >= knots[0]) & (x <= knots[-1])]
+    lowest = min(sp(float(u)) for u in inside)
+    assert lowest - 1e-3 < sp.minimum() <= lowest
+
+
+def test_a_map_that_dips_below_zero_between_its_knots_is_refused():
+    from nanopos_cli.config.profile import FrictionMapSpec
+    ok = {"positions": [0.0, 1e-3, 2e-3, 3e-3, 4e-3], "factors": [1, 1.2, 0.9, 1.1, 1]}
+    FrictionMapSpec.model_validate(ok)
+    with pytest.raises(ValueError, match="dips to"):
+        FrictionMapSpec.model_validate({**ok, "factors": [0.1, 0.1, 3, 0.1, 0.1]})   # -0.38

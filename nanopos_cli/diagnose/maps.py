@@ -84,7 +84,7 @@ class FrictionDrift(FrictionMap):
     is preferred when it does as well held out (core.py)."""
     name = "friction_drift"
     profile_key = "friction_drift"
-    KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
+    KNOTS = (3, 4, 6, 8, 10, 12, 14, 16, 20, 24)
 
     @staticmethod
     def variable(s) -> np.ndarray:

@@ -13,10 +13,11 @@ from nanopos_cli.estimators.inverse_dynamics import InverseDynamics, Processing,
 class Signals:
     """Processed signals at full rate (``*_full``) and the decimated samples used for fits.
 
-    Parallel filtering: the force went through the zero-phase filter, so every regressor that
-    is a non-linear function of the motion (sign(v), sign(v) cos(2 pi x / P), ...) is computed
-    at full rate and passed through the same filter before decimation (``project``); the
-    linear ones (a, v, x, t) come from the filtered position already.
+    Parallel filtering: the force went through the zero-phase filter, so every regressor
+    (sign(v), sign(v) cos(2 pi x / P), a spring's x, a drift's t, ...) is computed at full
+    rate, zero while the slide is stuck as the force was, and passed through the same filter
+    before decimation (``project``); a and v come from the filtered position (zero while
+    stuck already).
     """
 
     def __init__(self, t, q, v, a, f, idx, ba, v_stuck=0.0, v_state=None):

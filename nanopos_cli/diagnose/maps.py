@@ -20,19 +20,30 @@ class FrictionMap(Candidate):
     profile_key = "friction_map"
     shape_by_cv = True
     KNOTS = (6, 12, 24, 48, 96)
+    FINER = (8, 16, 32, 64)      # tried beside the best of KNOTS: its neighbours in the grid
 
     def __init__(self):
         self._means: dict = {}
         self._positions: dict = {}
 
-    def shapes(self, s, residual, hints):
+    def _allowed(self, s, hints, counts) -> list:
         # beside a named ripple (hints["min_period_m"]), knots no closer than its period: a
         # map that can draw the ripple would share its amplitude with it
         period = hints.get("min_period_m") if self.variable is FrictionMap.variable else None
         if not period:
-            return list(self.KNOTS)
+            return list(counts)
         span = float(np.ptp(self.variable(s)[s.idx]))
-        return [k for k in self.KNOTS if span / (k - 1) >= period] or [min(self.KNOTS)]
+        return [k for k in counts if span / (k - 1) >= period]
+
+    def shapes(self, s, residual, hints):
+        return self._allowed(s, hints, self.KNOTS) or [min(self.KNOTS)]
+
+    def neighbours(self, s, hints, k) -> list:
+        """The counts of FINER next to ``k`` in the whole grid (the held-out score is smooth
+        in the count: the coarse grid finds the region, its neighbours the best)."""
+        grid = sorted(self.KNOTS + self.FINER)
+        i = grid.index(k)
+        return self._allowed(s, hints, [g for g in grid[max(0, i - 1):i + 2] if g in self.FINER])
 
     def n_params_for(self, k) -> int:
         return int(k) - 1
@@ -84,7 +95,8 @@ class FrictionDrift(FrictionMap):
     is preferred when it does as well held out (core.py)."""
     name = "friction_drift"
     profile_key = "friction_drift"
-    KNOTS = (3, 4, 6, 8, 10, 12, 14, 16, 20, 24)
+    KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
+    FINER = (14, 20)
 
     @staticmethod
     def variable(s) -> np.ndarray:

@@ -151,6 +151,12 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
                     best = (crit, shape, Z, rss)
             if best is None:
                 continue
+            if by_cv and hasattr(cand, "neighbours"):      # a finer grid beside the best size
+                for shape in cand.neighbours(data, hints, best[1]):
+                    Z = columns(cand, shape)
+                    crit = rnd.cv(Z)
+                    if crit < best[0]:
+                        best = (crit, shape, Z, rnd.rss(Z))
             _crit, shape, Z, rss = best
             if shape is not None and cand.refine_span > 1:
                 rss, shape, Z = _refine(cand, data, rnd, shape, rss, Z, cand.refine_span)

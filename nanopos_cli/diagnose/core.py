@@ -47,14 +47,16 @@ POSITION_NAMED = ("position_periodic", "cogging", "position_linear")
 
 def _named_model(X, y, chosen, heldout_rms) -> dict:
     """The named model (before the data-driven effects) as the report shows it beside the
-    final one: its effects with their parameters, and its held-out RMS."""
+    final one: its effects with their parameters and held-out RMS before and after each (as
+    selected), and its held-out RMS."""
     beta = lstsq(X, y)
     base = dict(zip(BASE_NAMES, map(float, beta[:4])))
     effects, col = [], 4
-    for cand, shape, *_r in chosen:
+    for cand, shape, cv_before, cv_after, *_r in chosen:
         k = param_count(cand, shape)
         params, _sd = cand.params(beta[col:col + k], np.zeros((k, k)), shape, base)
-        effects.append({"name": cand.name, "params": params})
+        effects.append({"name": cand.name, "params": params, "heldout_rms_before": cv_before,
+                        "heldout_rms_after": cv_after})
         col += k
     return {"effects": effects, "params": base, "heldout_rms": heldout_rms}
 

@@ -63,7 +63,18 @@ def _model_travel(f, dt, M, fv, fc, off, v0):
 
 def _holds(q, thr, min_len):
     """[r0, r1) runs where the reading stays within thr of q[r0], at least min_len long; r1 is
-    the first sample that leaves."""
+    the first sample that leaves.  Kept per (record, thr, min_len): a diagnosis asks twice."""
+    key = (id(q), len(q), float(thr), int(min_len))
+    if _HOLDS.get("key") != key:
+        _HOLDS.update(key=key, q=q, value=_scan_holds(q, thr, min_len))
+    return _HOLDS["value"]
+
+
+_HOLDS: dict = {}
+
+
+def _scan_holds(q, thr, min_len):
+    """See _holds."""
     out, r0, n = [], 0, len(q)
     while r0 < n - 1:
         r1 = r0 + 1

@@ -129,14 +129,6 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     v_stuck = 0.1 * thr
     vs = state_velocity(q, h, processing)
     bd = processing.border
-    if processing.filter_force:
-        # while the slide is stuck, static friction balances whatever the drive pushes (no
-        # column describes it): that force is taken out before the filter, so that a long
-        # hold (a reversal through a backlash gap) does not smear into the sliding samples;
-        # the offset's column is then the filtered moving state, as the friction's
-        b, a_ = est.filter_ba(h)
-        ff = zero_phase_filter(b, a_, fz * (np.abs(vs) >= v_stuck))
-        ff = ff[bd:len(ff) - bd] if bd else ff
     vs = vs[bd:len(vs) - bd] if bd else vs
     keep = np.abs(v) >= thr
     # samples within the filter's support of a standstill are not described by sign(v)
@@ -162,6 +154,12 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     sig.crop(int(round(20 * sig.support_s / h)))
     f_raw = np.asarray(f, float)
     sig.f_raw_full = f_raw[b:len(f_raw) - b] if b else f_raw
+    if processing.filter_force:
+        # while the slide is stuck, static friction balances whatever the drive pushes (no
+        # column describes it): the force is taken as zero there before the filter, as every
+        # column is (``project``), so that a long hold (a reversal through a backlash gap)
+        # does not smear into the sliding samples
+        sig.f = sig.project(fz[b:len(fz) - b] if b else fz)[:, 0]
     return sig
 
 

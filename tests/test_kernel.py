@@ -267,3 +267,18 @@ def test_compiled_ticks_resume_across_noise_buffers(paper, monkeypatch):
             assert np.allclose(a.samples[col], b.samples[col], rtol=REL, atol=1e-300), col
     assert p1.reason == p2.reason == "rested"
     assert x1 == x2 and t1 == pytest.approx(t2, rel=REL)
+
+
+def test_a_kernel_numba_cannot_cache_is_compiled_uncached():
+    """numba refuses cache=True where it finds no cache for a function (here: its source is
+    not a file, as when a source is being replaced under a running process); jit.njit then
+    compiles it uncached instead of failing."""
+    import numba
+
+    from nanopos_cli.physics.jit import njit
+    code = compile("def twice(x):\n    return 2.0 * x\n", "<not a file>", "exec")
+    ns: dict = {}
+    exec(code, ns)
+    with pytest.raises(RuntimeError, match="cannot cache"):
+        numba.njit(cache=True)(ns["twice"])
+    assert njit(cache=True)(ns["twice"])(1.5) == 3.0

@@ -5,7 +5,8 @@ calls into another file (backends/p_loop_kernel.py runs physics/kernel.py's ``st
 its constants would keep a stale compilation when only the other file changed.  So the cache
 lives in a directory named for the version and a hash of every kernel source, under the user's
 cache folder ($XDG_CACHE_HOME or ~/.cache, then nanopos/); ``NUMBA_CACHE_DIR``, when set, wins.
-Where the folder cannot be written numba compiles in every process instead (about 5 s).
+Where the folder cannot be written numba compiles in every process instead (about 5 s); where
+no cache can be found for a function at all, ``njit`` compiles it uncached (below).
 """
 
 from __future__ import annotations
@@ -37,4 +38,16 @@ def cache_dir(root: Path | None = None) -> Path:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(cache_dir())
 
-njit = numba.njit
+def njit(**options):
+    """``numba.njit(**options)``; with ``cache=True``, where numba finds no place to cache a
+    function (its source file not readable at that moment, no writable folder: "cannot cache
+    function ...: no locator available"), the function is compiled uncached instead: a slower
+    start, not an error."""
+    def decorate(func):
+        try:
+            return numba.njit(**options)(func)
+        except RuntimeError as e:
+            if not (options.get("cache") and "cannot cache" in str(e)):
+                raise
+            return numba.njit(**{**options, "cache": False})(func)
+    return decorate

@@ -113,12 +113,15 @@ class Diagnosis:
         self.rest_ = diagnose_rest(s.t_full, s.q_raw_full,
                                    rest_segments(s.t_full, s.v_full, s.v_stuck),
                                    self.min_gain, self.folds)
-        from nanopos_cli.diagnose.reversal import diagnose_reversals, holds_s
-        if diagnose_reversals(s, _base_fit(s), self.min_gain)["effects"]:
+        from nanopos_cli.diagnose.reversal import diagnose_reversals, rest_holds
+        holds = rest_holds(s)
+        if diagnose_reversals(s, _base_fit(s), self.min_gain, holds)["effects"]:
             # a backlash gap: where the drive takes it up after a rest, the slide jumps to the
             # drive's speed, an impulse no force column describes (smeared both ways by the
             # filter over a few supports): the samples beside every rest are not fitted
-            s.leave_out(holds_s(s), BACKLASH_GUARD_SUPPORTS * s.support_s)
+            t = s.t_full
+            s.leave_out([(t[r0], t[r1]) for r0, r1 in holds[0]],
+                        BACKLASH_GUARD_SUPPORTS * s.support_s)
         Xb = base_columns(s)
         y = s.f
         beta = lstsq(Xb, y)
@@ -163,7 +166,7 @@ class Diagnosis:
         # before and after, one table each, both as fractions of the residual before
         self.attribution_, self.attribution_after_ = attribute(s, [r0, r], self.folds,
                                                                reference=r0)
-        self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain)
+        self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain, holds)
         self._X_cols = [(c[0], c[1]) for c in chosen]
         self._beta = beta
         # rms after each effect is added (cumulative)

@@ -25,6 +25,10 @@ class Candidate:
         """Values of the shape parameter to try (None: the candidate has none)."""
         return [None]
 
+    def neighbours(self, s: Signals, hints: dict, shape) -> list:
+        """Shapes to try beside the best of ``shapes`` (a finer grid there; none by default)."""
+        return []
+
     def columns(self, s: Signals, shape) -> np.ndarray:
         raise NotImplementedError
 

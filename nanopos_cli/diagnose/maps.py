@@ -119,8 +119,8 @@ class ForceMap(FrictionMap):
     cubic spline through k knots over the record's positions (k by blocked cross-validation),
     the same in both directions of motion.  The drive supplies -f(x); the base model's
     constant offset is attributed to the map (as to a spring), so ``forces_N`` is the force on
-    the stage at each knot.  Tried with the friction map, after the named candidates; cogging and a spring are
-    preferred when they do as well held out (core.py)."""
+    the stage at each knot.  Tried with the friction map, after the named candidates; cogging
+    and a spring are preferred when they do as well held out (core.py)."""
     name = "force_map"
     profile_key = "force_map"
     KNOTS = (4, 6, 12, 24, 48, 96)

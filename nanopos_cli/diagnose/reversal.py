@@ -63,18 +63,7 @@ def _model_travel(f, dt, M, fv, fc, off, v0):
 
 def _holds(q, thr, min_len):
     """[r0, r1) runs where the reading stays within thr of q[r0], at least min_len long; r1 is
-    the first sample that leaves.  Kept per (record, thr, min_len): a diagnosis asks twice."""
-    key = (id(q), len(q), float(thr), int(min_len))
-    if _HOLDS.get("key") != key:
-        _HOLDS.update(key=key, q=q, value=_scan_holds(q, thr, min_len))
-    return _HOLDS["value"]
-
-
-_HOLDS: dict = {}
-
-
-def _scan_holds(q, thr, min_len):
-    """See _holds."""
+    the first sample that leaves."""
     out, r0, n = [], 0, len(q)
     while r0 < n - 1:
         r1 = r0 + 1
@@ -95,29 +84,30 @@ def _rest_threshold(q) -> float:
     return max(1.5 * _quantum(q), 6 * noise, 1e-12)
 
 
-def holds_s(s, min_hold_s=0.005) -> list[tuple[float, float]]:
-    """Every stretch the reading stays at rest for at least min_hold_s, as (start, end) in s
-    (the end is the first reading that leaves)."""
+def rest_holds(s, min_hold_s=0.005) -> tuple[list[tuple[int, int]], float]:
+    """Every stretch the reading stays at rest for at least min_hold_s, as [r0, r1) rows of
+    the record (r1 the first reading that leaves), and the threshold that decided it.  A
+    diagnosis scans once and passes the result to every test that needs it."""
     t, q = s.t_full, s.q_raw_full
     dt = float(np.median(np.diff(t)))
-    return [(float(t[r0]), float(t[r1])) for r0, r1 in
-            _holds(q, _rest_threshold(q), max(2, int(round(min_hold_s / dt))))]
+    thr = _rest_threshold(q)
+    return _holds(q, thr, max(2, int(round(min_hold_s / dt)))), thr
 
 
-def starts_of_motion(s, base: dict, min_hold_s=0.005) -> tuple[list[dict], float]:
+def starts_of_motion(s, base: dict, holds=None) -> tuple[list[dict], float]:
     """Every instant the reading stops (a rest, or a pause at a turning point) for at least
     min_hold_s and then moves again.  Where the reading stops, the drive stops too (the slide
     is pushed until then), so the declared model starts there at rest and is run under the
     measured force until the reading moves again; its travel is what the reading did not show.
     Without lost motion it is at most a quantum of the reading: the model breaks away when the
-    reading does."""
+    reading does.  ``holds``: what ``rest_holds`` returns (scanned here when not given)."""
     t, q, f = s.t_full, s.q_raw_full, s.f_raw_full
     dt = float(np.median(np.diff(t)))
-    thr = _rest_threshold(q)
+    runs, thr = holds if holds is not None else rest_holds(s)
     look = max(1, int(round(s.support_s / dt)))
     out = []
     fit_n = max(4, int(round(0.01 / dt)))          # 10 ms of approach
-    for r0, r1 in _holds(q, thr, max(2, int(round(min_hold_s / dt)))):
+    for r0, r1 in runs:
         if r0 < look + fit_n:
             continue
         away = np.flatnonzero(np.abs(q[r0 - look:r0] - q[r0]) > 2 * thr)
@@ -139,8 +129,8 @@ def starts_of_motion(s, base: dict, min_hold_s=0.005) -> tuple[list[dict], float
     return out, thr
 
 
-def diagnose_reversals(s, base: dict, min_gain=0.05) -> dict:
-    starts, thr = starts_of_motion(s, base)
+def diagnose_reversals(s, base: dict, min_gain=0.05, holds=None) -> dict:
+    starts, thr = starts_of_motion(s, base, holds)
     rev = np.array([x["lost_motion_m"] for x in starts if x["reversal"]])
     same = np.array([x["lost_motion_m"] for x in starts if not x["reversal"]])
     # starts in the same direction are the control: what the method reads without lost motion

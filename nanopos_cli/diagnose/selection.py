@@ -151,7 +151,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
                     best = (crit, shape, Z, rss)
             if best is None:
                 continue
-            if by_cv and hasattr(cand, "neighbours"):      # a finer grid beside the best size
+            if by_cv:                          # a basis size: a finer grid beside the best
                 for shape in cand.neighbours(data, hints, best[1]):
                     Z = columns(cand, shape)
                     crit = rnd.cv(Z)

@@ -107,9 +107,9 @@ STATE_CUTOFF_FACTOR = 5.0    # the friction state's velocity: 5x the cut-off (10
 def state_velocity(q, h: float, processing: Processing) -> np.ndarray:
     """The velocity the friction state is taken from: the raw position through the same
     zero-phase Butterworth at 5x the cut-off (below 0.4 x the sample rate), differentiated
-    centrally.  At the processing cut-off the filter smears a stop
-    over tens of ms, and sign(v) then switches where the filtered speed crosses zero, not
-    where the slide stopped.  The whole record (the caller drops the border)."""
+    centrally.  At the processing cut-off the filter smears a stop over tens of ms, and sign(v)
+    then switches where the filtered speed crosses zero, not where the slide stopped.  The
+    whole record (the caller drops the border)."""
     from scipy import signal
     fc = min(STATE_CUTOFF_FACTOR * processing.cutoff_Hz, 0.4 / h)
     b, a = signal.butter(processing.order, fc / (0.5 / h))
@@ -122,14 +122,16 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     the fitted samples (moving, away from every stop)."""
     est = InverseDynamics("symmetric", processing)
     fz = force_at_readings(f)
-    tt, qq, v, a, ff, h = est._signals(t, q, fz)
+    b = processing.border
+    fz_b = fz[b:len(fz) - b] if b else fz
+    # the filtered force is built with the columns below (project), not here
+    tt, qq, v, a, ff, h = est._signals(t, q, None if processing.filter_force else fz)
     thr = processing.min_speed_fraction * np.max(np.abs(v))
     # friction state: stuck below 0.2 % of the peak speed (samples below 2 % are not fitted,
     # but the filtered friction columns must carry the friction wherever the stage slides)
     v_stuck = 0.1 * thr
     vs = state_velocity(q, h, processing)
-    bd = processing.border
-    vs = vs[bd:len(vs) - bd] if bd else vs
+    vs = vs[b:len(vs) - b] if b else vs
     keep = np.abs(v) >= thr
     # samples within the filter's support of a standstill are not described by sign(v)
     # friction once the force is filtered: leave a guard of STOP_GUARD_SUPPORTS / cutoff
@@ -143,12 +145,12 @@ def prepare(t, q, f, processing: Processing) -> Signals:
     idx = np.flatnonzero(keep)[::d]
     if len(idx) < 200:
         raise DataError("too few moving samples for a diagnosis (need >= 200 after decimation)")
-    sig = Signals(tt, qq, v, a, ff, idx, est.filter_ba(h) if processing.filter_force else None,
+    sig = Signals(tt, qq, v, a, fz_b if ff is None else ff, idx,
+                  est.filter_ba(h) if processing.filter_force else None,
                   v_stuck=v_stuck, v_state=vs)
     # the raw position over the same samples: non-linear functions of position are computed
     # from it and filtered once, as the force was
     q_raw = np.asarray(q, float)
-    b = processing.border
     sig.q_raw_full = q_raw[b:len(q_raw) - b] if b else q_raw
     sig.support_s = 1.0 / processing.cutoff_Hz
     sig.crop(int(round(20 * sig.support_s / h)))
@@ -159,7 +161,7 @@ def prepare(t, q, f, processing: Processing) -> Signals:
         # column describes it): the force is taken as zero there before the filter, as every
         # column is (``project``), so that a long hold (a reversal through a backlash gap)
         # does not smear into the sliding samples
-        sig.f = sig.project(fz[b:len(fz) - b] if b else fz)[:, 0]
+        sig.f = sig.project(fz_b)[:, 0]
     return sig
 
 

@@ -132,7 +132,7 @@ class InverseDynamics:
     def _signals(self, t, q, f):
         t = np.asarray(t, float)
         q = np.asarray(q, float)
-        f = np.asarray(f, float)
+        f = None if f is None else np.asarray(f, float)      # None: positions only
         if len(t) < 500:
             raise DataError(f"too few samples for inverse dynamics ({len(t)}; need >= 500)")
         dt = np.diff(t)
@@ -151,9 +151,9 @@ class InverseDynamics:
         qf = zero_phase_filter(b, a, q)
         v = np.gradient(qf, h)
         acc = np.gradient(v, h)
-        ff = zero_phase_filter(b, a, f) if p.filter_force else f
+        ff = zero_phase_filter(b, a, f) if p.filter_force and f is not None else f
         s = slice(p.border, len(q) - (0 if p.name == "published" else p.border))
-        return t[s], qf[s], v[s], acc[s], ff[s], h
+        return t[s], qf[s], v[s], acc[s], None if ff is None else ff[s], h
 
     def _regressors(self, v, acc, vs=None):
         sg = np.sign(v)

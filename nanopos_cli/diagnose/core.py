@@ -34,11 +34,6 @@ from nanopos_cli.estimators.inverse_dynamics import Processing
 BACKLASH_GUARD_SUPPORTS = 4   # beside a rest with backlash, 4 filter supports (200 ms) not fitted
 
 
-def _base_fit(s: Signals) -> dict:
-    """The base model's least-squares parameters (BASE_NAMES) on the fitted samples."""
-    return dict(zip(BASE_NAMES, map(float, lstsq(base_columns(s), s.f))))
-
-
 DATA_DRIVEN = ("friction_map", "friction_drift", "force_map")
 RIPPLES = ("position_periodic", "cogging")     # named ripples: maps beside them stay coarser
 
@@ -115,16 +110,19 @@ class Diagnosis:
                                    self.min_gain, self.folds)
         from nanopos_cli.diagnose.reversal import diagnose_reversals, rest_holds
         holds = rest_holds(s)
-        if diagnose_reversals(s, _base_fit(s), self.min_gain, holds)["effects"]:
+        Xb = base_columns(s)
+        beta = lstsq(Xb, s.f)
+        if diagnose_reversals(s, dict(zip(BASE_NAMES, map(float, beta))), self.min_gain,
+                              holds)["effects"]:
             # a backlash gap: where the drive takes it up after a rest, the slide jumps to the
             # drive's speed, an impulse no force column describes (smeared both ways by the
             # filter over a few supports): the samples beside every rest are not fitted
             t = s.t_full
             s.leave_out([(t[r0], t[r1]) for r0, r1 in holds[0]],
                         BACKLASH_GUARD_SUPPORTS * s.support_s)
-        Xb = base_columns(s)
+            Xb = base_columns(s)
+            beta = lstsq(Xb, s.f)
         y = s.f
-        beta = lstsq(Xb, y)
         r0 = y - Xb @ beta
         self.base_ = dict(zip(BASE_NAMES, map(float, beta)))
         self.residual_before_ = r0

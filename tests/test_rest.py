@@ -54,6 +54,51 @@ def test_fit_is_exact_on_the_models_own_noise_free_motion(model):
     assert est.consistent
 
 
+def _fit_in_numpy(sb, tau, x, reading_sd):
+    """control/rest.fit_rest as numpy array operations (what rest_fit.py compiles)."""
+    n = x.size
+    y = sb.y(tau)
+    xm = x.mean()
+    if sb.shape.size == 0 or np.ptp(y) < 1e-9:
+        resid, rest, now, var00, params = x - xm, xm, xm, 1.0 / n, 1
+    else:
+        dy = y - y.mean()
+        slope = dy @ (x - xm) / (dy @ dy)
+        rest = xm - slope * y.mean()
+        fit = rest + slope * y
+        resid, now, var00, params = x - fit, fit[-1], 1.0 / n + y.mean() ** 2 / (dy @ dy), 2
+    rms = math.sqrt(resid @ resid / max(1, n - params))
+    sd = max(rms, reading_sd, 1e-15)
+    third = resid[-max(4, n // 3):]
+    trend_ok = abs(third.mean()) <= K_SIGMA * sd / math.sqrt(third.size)
+    return rest, now, sd * math.sqrt(var00), rms <= 1.5 * max(reading_sd, 1e-15) and trend_ok
+
+
+@pytest.mark.parametrize("case", range(8))
+def test_the_compiled_fit_is_the_least_squares_fit(model, case):
+    """rest_fit.py against the same fit in numpy: noisy readings from before the model's
+    stop (the shape's 1), over it and past its tabulated end (its 0), fitted from an index on,
+    with a shape and without one (the mean), a stage at rest and one still creeping."""
+    rng = np.random.default_rng(case)
+    sb = model.after_pulse(342.5, [0.004, 0.03, 0.2][case % 3])
+    if case == 7:
+        sb = type(sb)(sb.stop_after_s, sb.tau_s[:0], sb.shape[:0], 0.0)
+    tau = np.sort(rng.uniform(-0.05, 4.5 if case == 6 else 1.2, 300))
+    x = 1e-5 + 0.9 * sb.amplitude_m * sb.y(tau) + rng.normal(0, 3e-9, tau.size)
+    if case in (2, 5):
+        x += 150e-9 * tau
+    start = [0, 17, 0, 120, 296, 40, 0, 3][case]
+    est = fit_rest(sb, tau, x, model.reading_sd_m, start)
+    if tau.size - start < 4:
+        assert est is None
+        return
+    rest, now, se, consistent = _fit_in_numpy(sb, tau[start:], x[start:], model.reading_sd_m)
+    assert est.position_m == pytest.approx(rest, rel=1e-12, abs=1e-18)
+    assert est.now_m == pytest.approx(now, rel=1e-12, abs=1e-18)
+    assert est.se_m == pytest.approx(se, rel=1e-9)
+    assert est.samples == tau.size - start and est.consistent == consistent
+
+
 def test_a_stage_still_moving_is_not_consistent(model):
     sb = model.after_pulse(342.5, 0.03)
     tau = np.arange(0.02, 0.6, 1e-3)

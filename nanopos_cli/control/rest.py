@@ -33,7 +33,6 @@ by the hysteresis).  Library code: no backend, no terminal.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -42,8 +41,9 @@ import numpy as np
 
 from nanopos_cli.config.params import effects_of, plant_params
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.control.rest_fit import fit as _fit
 from nanopos_cli.physics.fast_plant import new_plant
-from nanopos_cli.physics.plant import STICK, Plant
+from nanopos_cli.physics.plant import Plant
 
 SHAPE_DT_S = 0.01        # the model's spring-back is tabulated at this step (interpolated)
 K_SIGMA = 3.0            # standard errors kept to spare in both decisions
@@ -102,15 +102,21 @@ class RestModel:
         self.observe_s = observe_s
         self.horizon_s = max(observe_s, min(120.0, 24.0 * self.tau_m_s))
         self._cache: dict[tuple[float, float], SpringBack] = {}
+        self._start: Plant | None = None
 
     def after_pulse(self, force_N: float, width_s: float) -> SpringBack:
         key = (float(f"{force_N:.4g}"), float(f"{width_s:.3g}"))   # 4 and 3 digits: one shape
         if key not in self._cache:
             if len(self._cache) > 512:
                 self._cache.clear()
-            self._cache[key] = self._simulate(new_plant(self.params, x0_m=self.at_m),
-                                              *key)
+            self._cache[key] = self._simulate(self._virgin().clone(), *key)
         return self._cache[key]
+
+    def _virgin(self) -> Plant:
+        """The model's plant at rest at the target, never moved (each pulse runs on a clone)."""
+        if self._start is None:
+            self._start = new_plant(self.params, x0_m=self.at_m)
+        return self._start
 
     def largest_amplitude_m(self, force_N: float, max_width_s: float) -> float:
         """The largest spring-back the model knows: after its longest pulse, m (>= 0)."""
@@ -124,7 +130,7 @@ class RestModel:
                   self._preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
-            amps = [self._simulate(copy.deepcopy(p), force_N, w, shape=False).amplitude_m
+            amps = [self._simulate(p.clone(), force_N, w, shape=False).amplitude_m
                     for p in starts]
             top = max(abs(a) for a in amps)
             if top > 0:
@@ -141,21 +147,12 @@ class RestModel:
 
     def _simulate(self, plant: Plant, force_N: float, width_s: float,
                   shape: bool = True) -> SpringBack:
-        plant.advance(force_N + self.bias_N, width_s)
-        t_end = plant.t
-        limit = t_end + 100 * max(width_s, 1e-3) + 10.0
-        while plant.mode != STICK and plant.t < limit:
-            plant.step(0.0, limit - plant.t)       # the plant finds the stop inside a step
-        t_stop = plant.t
         n = int(math.ceil(self.observe_s / SHAPE_DT_S)) if shape else 0
         tau = np.arange(n + 1) * SHAPE_DT_S
         # the plant's own steps (exact within each), read at SHAPE_DT_S by a cubic Hermite
         # through the steps' end points and velocities (as the simulator's fine captures)
-        xs = np.full(tau.size, plant.xs)
-        if n > 0:
-            plant.capture(0.0, t_stop + tau, xs, 0, math.inf, -math.inf, math.inf)
-        plant.advance(0.0, self.horizon_s - (plant.t - t_stop))
-        x_rest = plant.xs
+        t_end, t_stop, xs, x_rest = plant.pulse_response(force_N + self.bias_N, width_s, tau,
+                                                         self.horizon_s)
         amp = xs[0] - x_rest
         if abs(amp) < 1e-15 or not shape:
             return SpringBack(t_stop - t_end, tau[:0], tau[:0], float(amp))
@@ -181,40 +178,23 @@ def history_spread(model: RestModel, force_N: float, widths_s) -> float:
 
 
 def fit_rest(sb: SpringBack, tau_s: np.ndarray, position_m: np.ndarray,
-             reading_sd_m: float) -> RestEstimate | None:
-    """Least squares x = x_rest + D y(tau) over readings at tau (s after the model's stop).
-    None with fewer than 4 readings."""
-    tau_s = np.asarray(tau_s, float)
-    x = np.asarray(position_m, float)
-    n = x.size
-    if n < 4:
+             reading_sd_m: float, start: int = 0) -> RestEstimate | None:
+    """Least squares x = x_rest + D y(tau) over readings at tau (s after the model's stop,
+    increasing), from index ``start`` on.  None with fewer than 4 readings.
+
+    By the centred normal equations (two columns, well conditioned where y varies):
+    D = S_xy / S_yy, x_rest = mean(x) - D mean(y), and the variance factor of x_rest
+    (A^T A)^-1 [0, 0] = 1 / n + mean(y)^2 / S_yy; where y does not vary (no spring-back,
+    or all readings past it), the mean, with 1 / n.  The standard error is the residual's
+    (never below the sensor's own spread).  Misfit check: the residual no larger than the
+    sensor allows, and no trend left in the latest third (motion the model does not have:
+    creep, a stage still coasting).  Compiled in rest_fit.py."""
+    rest, now, se, n, consistent = _fit(sb.tau_s, sb.shape, np.asarray(tau_s, float),
+                                        np.asarray(position_m, float), int(start),
+                                        float(reading_sd_m), K_SIGMA)
+    if n == 0:
         return None
-    y = sb.y(tau_s)
-    xm = float(x.mean())
-    if sb.shape.size == 0 or np.ptp(y) < 1e-9:
-        # the mean; its variance factor (A^T A)^-1 = 1 / n
-        resid, rest, now, var00, params = x - xm, xm, xm, 1.0 / n, 1
-    else:
-        # x = x_rest + D y by the centred normal equations (two columns, well conditioned
-        # where y varies): D = S_xy / S_yy, x_rest = mean(x) - D mean(y), and
-        # (A^T A)^-1 [0, 0] = 1 / n + mean(y)^2 / S_yy
-        ym = float(y.mean())
-        dy = y - ym
-        syy = float(dy @ dy)
-        slope = float(dy @ (x - xm)) / syy
-        rest = xm - slope * ym
-        fit = rest + slope * y
-        resid, now, var00, params = x - fit, float(fit[-1]), 1.0 / n + ym * ym / syy, 2
-    dof = max(1, n - params)
-    rms = math.sqrt(float(resid @ resid) / dof)
-    sd = max(rms, reading_sd_m, 1e-15)
-    se = sd * math.sqrt(var00)
-    # misfit check: the residual no larger than the sensor allows, and no trend left in the
-    # latest third (motion the model does not have: creep, a stage still coasting)
-    third = resid[-max(4, n // 3):]
-    trend_ok = abs(float(third.mean())) <= K_SIGMA * sd / math.sqrt(third.size)
-    consistent = rms <= 1.5 * max(reading_sd_m, 1e-15) and trend_ok
-    return RestEstimate(float(rest), now, se, n, consistent)
+    return RestEstimate(float(rest), float(now), float(se), int(n), bool(consistent))
 
 
 def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,

@@ -21,6 +21,7 @@ from nanopos_cli.physics.variability import Variability
 
 try:                                    # a compiled kernel where numba is installed
     from nanopos_cli.physics import kernel as _k
+    from nanopos_cli.physics.kernel_response import pulse_response as _pulse_response
 except ImportError:                     # pragma: no cover - numba is a dependency
     _k = None
 
@@ -166,6 +167,20 @@ class CompiledPlant:
                 deadline_s: float, lo_m: float, hi_m: float) -> tuple[int, int]:
         return _k.capture(*self.kernel_state(), float(force_N), times, true, int(done),
                           float(deadline_s), float(lo_m), float(hi_m))
+
+    def pulse_response(self, force_N: float, width_s: float, tau_s: np.ndarray,
+                       rest_after_s: float) -> tuple[float, float, np.ndarray, float]:
+        xs = np.empty(tau_s.size)
+        t_end, t_stop, x_rest = _pulse_response(*self.kernel_state(), float(force_N),
+                                                float(width_s), tau_s, xs, float(rest_after_s))
+        return t_end, t_stop, xs, x_rest
+
+    def clone(self) -> "CompiledPlant":
+        """An independent copy: the state (S, z) copied, the constant tables shared."""
+        twin = object.__new__(CompiledPlant)
+        twin.__dict__.update(self.__dict__)
+        twin._S, twin._z = self._S.copy(), self._z.copy()
+        return twin
 
     def kernel_state(self) -> tuple:
         """The arrays the compiled functions take first (S, z, P, k, d, d_in, W, FR, PH, KN):

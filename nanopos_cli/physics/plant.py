@@ -354,6 +354,31 @@ class Plant:
                 break
         return done, 0
 
+    def pulse_response(self, force_N: float, width_s: float, tau_s: np.ndarray,
+                       rest_after_s: float) -> tuple[float, float, np.ndarray, float]:
+        """A pulse of ``force_N`` for ``width_s``, then no drive: the coast to the macro stop
+        (at most 100 widths + 10 s), the slide at ``tau_s`` after the stop (from 0, on a
+        grid; captured as ``capture`` does where there is more than the stop itself) and at
+        rest, ``rest_after_s`` after the stop.  Returns (the pulse's end, the stop, the
+        positions at tau_s, the rest position); the rest model's question (control/rest.py).
+        kernel_response.py compiles it."""
+        self.advance(force_N, width_s)
+        t_end = self.t
+        limit = t_end + 100 * max(width_s, 1e-3) + 10.0
+        while self.mode != STICK and self.t < limit:
+            self.step(0.0, limit - self.t)       # the plant finds the stop inside a step
+        t_stop = self.t
+        xs = np.full(tau_s.size, self.xs)
+        if tau_s.size > 1:
+            self.capture(0.0, t_stop + tau_s, xs, 0, math.inf, -math.inf, math.inf)
+        self.advance(0.0, rest_after_s - (self.t - t_stop))
+        return t_end, t_stop, xs, self.xs
+
+    def clone(self) -> "Plant":
+        """An independent copy of this plant, its state included."""
+        import copy
+        return copy.deepcopy(self)
+
     def micro_factor(self, x: float, t: float) -> float:
         """The pre-sliding scatter's multiplier at (x, t)."""
         return self.var.micro(x, t)

@@ -35,8 +35,7 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
     is pulsed from."""
     t_stop = pulse_end_s + sb.stop_after_s
     skip = 0.3 * sb.stop_after_s + 5e-3
-    times: list[np.ndarray] = []
-    xs: list[np.ndarray] = []
+    t, x, n = np.empty(0), np.empty(0), 0       # the readings so far (t from the stop)
     est = None
     ops = []
     while True:
@@ -45,13 +44,10 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
         if sink is not noop:
             sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
                           b_estimate=float("nan")))
-        times.append(op.samples["time_s"])
-        xs.append(op.samples["position_m"])
-        t = np.concatenate(times) - t_stop
-        x = np.concatenate(xs)
-        keep = t >= skip
-        est = fit_rest(sb, t[keep], x[keep], model.reading_sd_m)
-        if est is not None and not est.consistent and t[-1] > 2 * skip:
+        t, x, n = _append(t, x, n, op.samples["time_s"] - t_stop, op.samples["position_m"])
+        start = int(np.searchsorted(t[:n], skip, side="left"))     # the readings at >= skip
+        est = fit_rest(sb, t[:n], x[:n], model.reading_sd_m, start)
+        if est is not None and not est.consistent and t[n - 1] > 2 * skip:
             skip *= 2
         elapsed = stage.now() - pulse_end_s
         # patient: the standard error falls as 1 / sqrt(reading time) at best
@@ -60,3 +56,14 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
         d = decide(est, target_m, tolerance_m, guard_m, se_at_end_m=se_end)
         if d is not None or elapsed >= max_s or op.reason != "done":
             return Watch(d, est, elapsed, ops)
+
+
+def _append(t: np.ndarray, x: np.ndarray, n: int, t_new: np.ndarray,
+            x_new: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The readings ``t_new``, ``x_new`` after the first ``n`` of t, x (grown by doubling)."""
+    m = n + t_new.size
+    if m > t.size:
+        size = max(m, 2 * t.size, 256)
+        t, x = np.resize(t, size), np.resize(x, size)
+    t[n:m], x[n:m] = t_new, x_new
+    return t, x, m

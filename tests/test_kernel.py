@@ -117,6 +117,32 @@ def test_compiled_plant_equals_the_reference_for_any_force_history(steps, seed):
         assert_same_plant(a, b)
 
 
+@pytest.mark.parametrize("name", ["paper", "paper-slide", "everything"])
+def test_the_pulse_response_is_the_references(name):
+    """The rest model's question (Plant.pulse_response, compiled in kernel_response.py): a
+    pulse, the coast to the stop, the spring-back on a grid and the rest, on a clone of a
+    plant that had moved; the clone leaves its original where it was."""
+    a, b, pp = both(name)
+    f = 1.6 * pp.friction.static_N
+    for p in (a, b):
+        p.advance(f, 0.05)
+        p.advance(0.0, 3.0)
+    tau = np.arange(401) * 0.01
+    for width in (0.002, 0.03, 0.2):
+        ca, cb = a.clone(), b.clone()
+        ra, rb = ca.pulse_response(-f, width, tau, 20.0), cb.pulse_response(-f, width, tau, 20.0)
+        assert close(ra[0], rb[0], ra[0]) and close(ra[1], rb[1], ra[1])
+        assert np.allclose(ra[2], rb[2], rtol=REL, atol=0.0)
+        assert close(ra[3], rb[3], abs(ra[3]))
+        assert_same_plant(ca, cb)
+        assert ra[1] > ra[0] and ca.t == pytest.approx(ra[1] + 20.0)
+    assert_same_plant(a, b)
+    assert a.t == pytest.approx(3.05) and b.t == pytest.approx(3.05)
+    # no grid: the stop and the rest alone
+    t_end, t_stop, xs, rest = b.clone().pulse_response(f, 0.01, np.zeros(1), 20.0)
+    assert xs.shape == (1,) and t_stop >= t_end
+
+
 def test_capture_and_travel_stop_agree():
     a, b, pp = both("paper")
     times = 0.3 + 1e-3 * np.arange(1, 501)
@@ -159,6 +185,8 @@ def _session(stage):
     ref = x + 0.25e-3 * (1 - np.cos(np.linspace(0.0, np.pi, 5000)))
     ops.append(stage.track(ref, 1000.0, 160.18, 243.45 * 35.15065,
                            0.8 * stage.limits.max_force_N))
+    # a fine capture with more readings than a noise buffer holds (4 096)
+    ops.append(stage.hold_force(0.0, 4.5, record_dt_s=1e-3))
     return ops, stage
 
 

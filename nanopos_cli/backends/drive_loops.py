@@ -1,7 +1,8 @@
-"""The simulator's force ramp and its tracking loop compiled (numba), with the plant of
-physics/kernel.py: the loops of backends/sim.py ``_ramp_loop`` (the force raised every
-millisecond, one reading after each, stopped at the breakaway or the ramp's end) and
-``_track_impl`` (a P-P loop on the reading, one force per sample of a reference).
+"""The simulator's force ramp, its tracking loop and its fine capture compiled (numba), with
+the plant of physics/kernel.py: the loops of backends/sim.py ``_ramp_loop`` (the force raised
+every millisecond, one reading after each, stopped at the breakaway or the ramp's end),
+``_track_impl`` (a P-P loop on the reading, one force per sample of a reference) and
+``_capture`` (a hold read at 1 kHz, the rest watch's: some 20 per positioning run).
 
 Resumable as the P loop is (backends/p_loop_kernel.py): it returns NEED_NOISE where the
 sensor's ``scalar`` would draw a fresh noise buffer, and NEED_SPACE when its records are full,
@@ -17,7 +18,7 @@ import numpy as np
 from nanopos_cli.backends.p_loop import DEADLINE, NEED_NOISE, NEED_SPACE, TIMEOUT, TRAVEL
 from nanopos_cli.backends.p_loop_kernel import reading, resume
 from nanopos_cli.physics.jit import njit
-from nanopos_cli.physics.kernel import S_T, S_V, S_XS, advance
+from nanopos_cli.physics.kernel import S_T, S_V, S_XS, advance, capture
 
 # configuration
 (R_RATE, R_MAX_F, R_DEADLINE, R_LO, R_HI, R_Q, R_NOISE, R_EVERY, R_TOL, R_X0, R_F_PER_A, R_R,
@@ -149,3 +150,27 @@ def drive_follow(plant, sensor, motor_params, ref, rate_Hz: float, kp: float, kv
     state = plant.kernel_state()
     status = resume(lambda buf: follow(*state, buf, ref, rec, ints, cfg, last), sensor, ints, 0)
     return status, rec[:, :ints[1]]
+
+
+@njit(cache=True)
+def capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_start, dt, duration, deadline,
+                 lo, hi, buf, bi, noisy, q, rows):
+    """sim.py ``_capture`` in one call: the capture times (``t_start`` + dt, 2 dt, ..., the
+    last at ``t_start + duration``; n = rows' length) in rows[0], the true positions (the
+    plant's fine capture, kernel.capture) in rows[2], and where the noise buffer ``buf``
+    holds them from ``bi`` on, the readings (the sensor's ``measure``: the true position plus
+    the noise, quantised to q) in rows[1].  Returns (captures done, the capture's status,
+    True when the readings were filled)."""
+    n = rows.shape[1]
+    times, true = rows[0], rows[2]
+    for j in range(n):
+        times[j] = t_start + dt * (j + 1)
+    times[n - 1] = t_start + duration
+    done, status = capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, 0,
+                           deadline, lo, hi)
+    if noisy and bi + done > buf.size:
+        return done, status, False          # the sensor draws its next buffer first
+    for j in range(done):
+        x = true[j] + (buf[bi + j] if noisy else 0.0)
+        rows[1, j] = np.rint(x / q) * q if q > 0 else x
+    return done, status, True

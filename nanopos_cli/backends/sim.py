@@ -25,7 +25,7 @@ from nanopos_cli.physics.sensor import Interferometer, SensorParams
 try:                                    # the compiled P loop where numba is installed
     from nanopos_cli.backends import drive_loops, p_loop_kernel
 except ImportError:                     # pragma: no cover - numba is a dependency
-    p_loop_kernel = None
+    drive_loops = p_loop_kernel = None
 
 RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
 FINE_CAPTURE_S = 0.01     # holds captured finer than this: plant steps, readings interpolated
@@ -172,15 +172,29 @@ class SimStage(Stage):
         the captures inside a step read the step's trajectory, a cubic Hermite through its
         end points and velocities (on the paper stage's spring-back, 3.8 s period, a 0.2 s
         step's interpolation error is 1e-3 nm); one vectorised sensor draw for them all."""
-        plant, motor = self.plant, self.motor
+        plant, motor, lim = self.plant, self.motor, self.limits
         t_start = plant.t
         n = max(1, int(round(duration_s / dt_s)))
-        times = t_start + dt_s * np.arange(1, n + 1)
-        times[-1] = t_start + duration_s
-        true = np.empty(n)
-        lim = self.limits
-        done, status = plant.capture(force_N, times, true, 0, self.deadline_s,
-                                     lim.travel_min_m, lim.travel_max_m)
+        rows = np.empty((6, n))
+        if drive_loops is not None and isinstance(plant, CompiledPlant) and \
+                self.sensor.drift_fn is None:       # one compiled call, the same numbers
+            sensor = self.sensor
+            buf, bi = sensor.noise_buffer()
+            done, status, read = drive_loops.capture_rows(
+                *plant.kernel_state(), float(force_N), t_start, float(dt_s),
+                float(duration_s), self.deadline_s, lim.travel_min_m, lim.travel_max_m, buf,
+                bi, sensor.p.noise_rms_m > 0, sensor.p.resolution_m, rows)
+            rows = rows[:, :done]
+            if read:
+                sensor.used(bi + done if sensor.p.noise_rms_m > 0 else bi)
+        else:
+            rows[0] = t_start + dt_s * np.arange(1, n + 1)
+            rows[0, -1] = t_start + duration_s
+            done, status = plant.capture(force_N, rows[0], rows[2], 0, self.deadline_s,
+                                         lim.travel_min_m, lim.travel_max_m)
+            rows, read = rows[:, :done], False
+        if not read:
+            rows[1] = self.sensor.measure(rows[2], rows[0])
         # the amplifier's current and voltage as set before the last step
         motor.force_mode(force_N, plant.v_last_step_start)
         self._force = force_N
@@ -188,9 +202,6 @@ class SimStage(Stage):
             self._abort()
         elif status == 2:
             self._check_travel()
-        rows = np.empty((6, done))
-        rows[0], rows[2] = times[:done], true[:done]
-        rows[1] = self.sensor.measure(true[:done], times[:done])
         rows[3], rows[4], rows[5] = self._force, motor.current_A, motor.voltage_V
         rec.extend(rows)
 

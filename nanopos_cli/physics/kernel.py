@@ -2,10 +2,11 @@
 backlash.
 
 ``Plant`` in plant.py is the reference: readable, every effect.  This module repeats its
-``step`` with the state in flat arrays, so that a step costs about a
-microsecond instead of 30.  tests/test_kernel.py runs both on the same pulses, P loops and
-holds and requires the same trajectory (to rounding: the compiled code may fuse or reorder a
-sum differently from numpy's BLAS, 1e-15 of a value).  fast_plant.py wraps the state.
+``step`` with the state in flat arrays: a step costs about a microsecond instead of 30.
+Small helpers are inlined (a call passing the plant's arrays costs atomic reference counts):
+paper-stage slip steps 1.4 -> 0.9 us, stick 0.4 -> 0.26 us; 2.7 s more to compile.
+tests/test_kernel.py requires the reference's trajectory (to rounding, 1e-15 of a value: the
+compiled code may order a sum differently from numpy's BLAS).  fast_plant.py wraps the state.
 
 State ``S`` (float64): see the S_* indices.  Parameters ``P``: the P_* indices.  The friction
 scatter's four smooth functions (physics/variability.py) are the rows of W, FR, PH (weights,
@@ -55,7 +56,7 @@ def _smooth(W, FR, PH, row, u):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _scatter(S, a, slot, W, FR, PH, row, x, t):
     """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
     from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
@@ -69,13 +70,13 @@ def _scatter(S, a, slot, W, FR, PH, row, x, t):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def macro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.macro (with its cache); no undeclared effects here."""
     return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def micro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.micro, with its cache."""
     return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
@@ -99,7 +100,7 @@ def _spline(KN, row, count, x):
             + h * h / 6 * ((r * r * r - r) * m0 + (t * t * t - t) * m1))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_factor(S, P, W, FR, PH, KN, x, t):
     """Plant.friction_factor: the scatter times the position-periodic friction, the friction
     map along the travel and the friction drift in time."""
@@ -113,7 +114,7 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _external_force(P, KN, x):
     """Plant.external_force: cogging, the preload spring and the force map."""
     f = 0.0
@@ -172,12 +173,12 @@ def _propagate(x0, v0, A, K, c, M, t):
     return x0 + A / K + y, v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _elastic(k, z):
     return np.dot(k, z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tangent_for(P, k, d_in, z, direction):
     held = 0.0
     for j in range(z.size):
@@ -234,14 +235,14 @@ def _commit(S, P, k, d, z, x1, v1, dt):
             _set_position(S, z, d, S[S_XS] - S[S_XREF])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _contact_force(S, P, W, FR, PH, KN, k, z):
     if P[P_HAS_PS] == 0:
         return 0.0
     return micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) * _elastic(k, z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sliding_level(P, v):
     vs = P[P_VS]
     if vs != 0:

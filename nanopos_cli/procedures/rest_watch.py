@@ -35,7 +35,9 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
     is pulsed from."""
     t_stop = pulse_end_s + sb.stop_after_s
     skip = 0.3 * sb.stop_after_s + 5e-3
-    t, x, n = np.empty(0), np.empty(0), 0       # the readings so far (t from the stop)
+    # the readings so far (t from the stop), room for max_s of them
+    size = int(min(max_s, 60.0) / record_dt_s) + 256
+    t, x, n = np.empty(size), np.empty(size), 0
     est = None
     ops = []
     while True:

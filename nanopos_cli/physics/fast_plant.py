@@ -102,7 +102,8 @@ def _state(index: int, kind=float) -> property:
 
 class CompiledPlant:
     """The reference Plant's interface as the simulator and the rest model use it (t, x, xs,
-    v, mode, step, advance, capture, friction_factor, micro_factor) over the compiled state."""
+    v, mode, step, advance, capture, pulse_response, clone, friction_factor, micro_factor)
+    over the compiled state."""
 
     def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
         self.p = params

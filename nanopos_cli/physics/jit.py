@@ -20,8 +20,7 @@ import numba
 from nanopos_cli import __version__
 
 SOURCES = ("physics/kernel.py", "physics/kernel_response.py", "backends/p_loop_kernel.py",
-           "backends/p_loop.py",
-           "backends/drive_loops.py", "control/rest_fit.py",
+           "backends/p_loop.py", "backends/drive_loops.py", "control/rest_fit.py",
            "diagnose/periodogram.py", "estimators/zero_phase.py")
 
 

@@ -25,6 +25,7 @@ The plant knows nothing of clocks or sensors: ``step(F, dt)`` advances model tim
 from __future__ import annotations
 
 import cmath
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -376,7 +377,6 @@ class Plant:
 
     def clone(self) -> "Plant":
         """An independent copy of this plant, its state included."""
-        import copy
         return copy.deepcopy(self)
 
     def micro_factor(self, x: float, t: float) -> float:

@@ -31,7 +31,7 @@ I_BUF, I_REC, I_STEPS = range(3)
 BROKE = 6                      # a status of its own: the reading moved by the tolerance
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def ramp(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, ints, cfg, out):
     """``_ramp_impl``'s loop; the status: TIMEOUT (the ramp reached its end), BROKE,
     DEADLINE, TRAVEL (the plant state is after the step that left), NEED_NOISE, NEED_SPACE."""
@@ -103,7 +103,7 @@ F_SIZE = 12
 # ints: buffer index, samples done; out: the last reading
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def follow(S, z, P, k, d, d_in, W, FR, PH, KN, buf, ref, rec, ints, cfg, last):
     """``_track_impl``'s loop from sample ints[1] of ``ref``: read, the P-P force on the
     reading (and its difference from the last), recorded, one advance; the status: TIMEOUT
@@ -152,7 +152,7 @@ def drive_follow(plant, sensor, motor_params, ref, rate_Hz: float, kp: float, kv
     return status, rec[:, :ints[1]]
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_start, dt, duration, deadline,
                  lo, hi, buf, bi, noisy, q, rows):
     """sim.py ``_capture`` in one call: the capture times (``t_start`` + dt, 2 dt, ..., the

@@ -63,7 +63,7 @@ from nanopos_cli.physics.kernel import (
 I_K, I_REC, I_BUF = range(3)
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _braked(u, e, v, decel, gain, standoff):
     """backends/base.braked."""
     s = 1.0 if e >= 0 else -1.0
@@ -76,7 +76,7 @@ def _braked(u, e, v, decel, gain, standoff):
     return s * min(s * u, gain * (v_curve - s * v))
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def reading(x, buf, bi, noisy, q):
     """The sensor's ``scalar``: the true position x plus the next noise value buf[bi] (when
     noisy), quantised to q; returns (the reading, the next buffer index)."""
@@ -86,7 +86,7 @@ def reading(x, buf, bi, noisy, q):
     return (np.rint(x / q) * q if q > 0 else x), bi
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, buf, hist, rec, ints, cfg):
     """Run the P loop from the state in ``ints`` until it ends or must be resumed; returns
     the status (TIMEOUT .. NEED_SPACE)."""
@@ -192,7 +192,7 @@ M_R, M_L, M_KE_G, M_F_PER_A, M_V_MAX, M_STIFF, M_C_EMF = range(7)
 MS_CURRENT, MS_VOLTAGE, MS_FORCE = range(3)
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def voltage_ticks(S, z, P, k, d, d_in, W, FR, PH, KN, volts, t_tick, mp, ms, lo, hi):
     """A voltage held until ``t_tick``, as backends/sim.py ``_advance`` steps it: the motor's
     current (Motor.voltage_mode, exact for a constant speed) or, for a drive whose back-EMF
@@ -251,7 +251,7 @@ T_SIZE = 17
 I_MEAN_HEAD = 3          # ints: readings so far, records so far, buffer index, means' head
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, buf, rec, means, ints, cfg, last, mp, ms):
     """backends/sim.py ``_advance`` at a constant force, or a constant voltage (cfg[T_VOLTAGE]
     set: ``voltage_ticks`` with the motor's ``mp`` and state ``ms``): a block of readings at

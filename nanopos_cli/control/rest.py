@@ -189,9 +189,10 @@ def fit_rest(sb: SpringBack, tau_s: np.ndarray, position_m: np.ndarray,
     (never below the sensor's own spread).  Misfit check: the residual no larger than the
     sensor allows, and no trend left in the latest third (motion the model does not have:
     creep, a stage still coasting).  Compiled in rest_fit.py."""
-    rest, now, se, n, consistent = _fit(sb.tau_s, sb.shape, np.asarray(tau_s, float),
-                                        np.asarray(position_m, float), int(start),
-                                        float(reading_sd_m), K_SIGMA)
+    tau_s, x = np.asarray(tau_s, float), np.asarray(position_m, float)
+    work = np.empty((2, max(0, x.size - int(start))))
+    rest, now, se, n, consistent = _fit(sb.tau_s, sb.shape, tau_s, x, int(start),
+                                        float(reading_sd_m), K_SIGMA, work)
     if n == 0:
         return None
     return RestEstimate(float(rest), float(now), float(se), int(n), bool(consistent))

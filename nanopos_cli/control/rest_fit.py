@@ -11,16 +11,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from nanopos_cli.physics.jit import njit
 
 
-@njit(cache=True)
-def _interp(xq, xp, fp):
-    """np.interp(xq, xp, fp, left=1.0, right=0.0) for increasing xq (the spring-back's
-    shape: 1 before the stop, 0 after the tabulated range)."""
-    out = np.empty(xq.size)
+@njit(cache=True, refcounts=False)
+def _interp(xq, xp, fp, out):
+    """np.interp(xq, xp, fp, left=1.0, right=0.0) for increasing xq, into ``out`` (the
+    spring-back's shape: 1 before the stop, 0 after the tabulated range)."""
     n, j = xp.size, 0
     for i in range(xq.size):
         x = xq[i]
@@ -35,27 +32,30 @@ def _interp(xq, xp, fp):
                 j += 1
             slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
             out[i] = slope * (x - xp[j]) + fp[j]
-    return out
 
 
-@njit(cache=True)
-def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma):
-    """rest.fit_rest over tau_all[start:], x_all[start:] (tau increasing): returns (the
-    rest position, the fit's position at the last reading, the standard error, the readings,
-    consistent); readings 0 (and the rest NaN) with fewer than 4."""
+@njit(cache=True, refcounts=False)
+def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma, work):
+    """rest.fit_rest over tau_all[start:], x_all[start:] (tau increasing; ``work``: two rows
+    of at least as many values, the shape's y and the residual): returns (the rest position,
+    the fit's position at the last reading, the standard error, the readings, consistent);
+    readings 0 (and the rest NaN) with fewer than 4."""
     tau, x = tau_all[start:], x_all[start:]
     n = x.size
     if n < 4:
         return math.nan, math.nan, math.nan, 0, False
+    y, resid = work[0, :n], work[1, :n]
     xm = 0.0
     for i in range(n):
         xm += x[i]
     xm /= n
-    resid = np.empty(n)
-    flat, y = True, np.zeros(n)
+    flat = True
     if shape.size > 0:
-        y = _interp(tau, shape_tau, shape)
-        flat = y.max() - y.min() < 1e-9
+        _interp(tau, shape_tau, shape, y)
+        lo, hi = y[0], y[0]
+        for i in range(n):
+            lo, hi = min(lo, y[i]), max(hi, y[i])
+        flat = hi - lo < 1e-9
     if flat:
         for i in range(n):
             resid[i] = x[i] - xm

@@ -171,9 +171,10 @@ class CompiledPlant:
 
     def pulse_response(self, force_N: float, width_s: float, tau_s: np.ndarray,
                        rest_after_s: float) -> tuple[float, float, np.ndarray, float]:
-        xs = np.empty(tau_s.size)
+        times, xs = np.empty(tau_s.size), np.empty(tau_s.size)
         t_end, t_stop, x_rest = _pulse_response(*self.kernel_state(), float(force_N),
-                                                float(width_s), tau_s, xs, float(rest_after_s))
+                                                float(width_s), tau_s, times, xs,
+                                                float(rest_after_s))
         return t_end, t_stop, xs, x_rest
 
     def clone(self) -> "CompiledPlant":

@@ -38,11 +38,22 @@ def cache_dir(root: Path | None = None) -> Path:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(cache_dir())
 
-def njit(**options):
+def njit(refcounts: bool = True, **options):
     """``numba.njit(**options)``; with ``cache=True``, where numba finds no place to cache a
     function (its source file not readable at that moment, no writable folder: "cannot cache
     function ...: no locator available"), the function is compiled uncached instead: a slower
-    start, not an error."""
+    start, not an error.
+
+    ``refcounts=False`` compiles without numba's runtime (its ``_nrt`` option): the function
+    may not allocate or return an array (numba refuses to compile it then), and the arrays it
+    is passed are not reference counted.  numba counts them atomically on every call it cannot
+    prune, and in the plant's branching step it prunes few (numba issues 2345, 2350): the
+    plant's step cost 0.9 us on the paper stage with the counts, 0.36 us without (a stick step
+    0.26 -> 0.05 us), for the same numbers.  The kernels that only read and write arrays they
+    are given use it."""
+    if not refcounts:
+        options["_nrt"] = False
+
     def decorate(func):
         try:
             return numba.njit(**options)(func)

@@ -2,9 +2,9 @@
 backlash.
 
 ``Plant`` in plant.py is the reference: readable, every effect.  This module repeats its
-``step`` with the state in flat arrays: a step costs about a microsecond instead of 30.
-Small helpers are inlined (a call passing the plant's arrays costs atomic reference counts):
-paper-stage slip steps 1.4 -> 0.9 us, stick 0.4 -> 0.26 us; 2.7 s more to compile.
+``step`` with the state in flat arrays, without reference counts (jit.njit), small helpers
+inlined (numba cannot inline across its compiled functions): a paper-stage slip step costs
+0.35 us (1.4 us with the counts, not inlined), a stick step 0.05 us (0.4), instead of 30.
 tests/test_kernel.py requires the reference's trajectory (to rounding, 1e-15 of a value: the
 compiled code may order a sum differently from numpy's BLAS).  fast_plant.py wraps the state.
 
@@ -48,7 +48,7 @@ P_SIZE = 45
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _smooth(W, FR, PH, row, u):
     s = 0.0
     for j in range(W.shape[1]):
@@ -56,7 +56,7 @@ def _smooth(W, FR, PH, row, u):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _scatter(S, a, slot, W, FR, PH, row, x, t):
     """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
     from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
@@ -70,19 +70,19 @@ def _scatter(S, a, slot, W, FR, PH, row, x, t):
     return v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def macro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.macro (with its cache); no undeclared effects here."""
     return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def micro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.micro, with its cache."""
     return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _spline(KN, row, count, x):
     """interpolation.Spline on the knots KN[row, :count], values KN[row + 1] and second
     derivatives KN[row + 2] (a natural cubic spline, constant beyond the ends)."""
@@ -100,7 +100,7 @@ def _spline(KN, row, count, x):
             + h * h / 6 * ((r * r * r - r) * m0 + (t * t * t - t) * m1))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def friction_factor(S, P, W, FR, PH, KN, x, t):
     """Plant.friction_factor: the scatter times the position-periodic friction, the friction
     map along the travel and the friction drift in time."""
@@ -114,7 +114,7 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
     return f
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _external_force(P, KN, x):
     """Plant.external_force: cogging, the preload spring and the force map."""
     f = 0.0
@@ -127,7 +127,7 @@ def _external_force(P, KN, x):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _static_friction(S, P, W, FR, PH, KN, direction):
     """Plant.static_friction: what holds the stage against a drive in ``direction``."""
     f = P[P_STATIC] * friction_factor(S, P, W, FR, PH, KN, S[S_X], S[S_T])
@@ -143,13 +143,13 @@ def _static_friction(S, P, W, FR, PH, KN, direction):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def static_friction(S, z, P, k, d, d_in, W, FR, PH, KN, direction):
     """``_static_friction`` with the plant's arrays in kernel_state order."""
     return _static_friction(S, P, W, FR, PH, KN, direction)
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _propagate(x0, v0, A, K, c, M, t):
     """plant._propagate: M x'' + c x' + K (x - x0) = A after time t from (x0, v0)."""
     if K <= 1e-9 * (c * c / M + 1.0):
@@ -173,12 +173,12 @@ def _propagate(x0, v0, A, K, c, M, t):
     return x0 + A / K + y, v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _elastic(k, z):
     return np.dot(k, z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _tangent_for(P, k, d_in, z, direction):
     held = 0.0
     for j in range(z.size):
@@ -187,7 +187,7 @@ def _tangent_for(P, k, d_in, z, direction):
     return P[P_KSUM] - held
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _set_position(S, z, d, x):
     xe = x - (S[S_PLASTIC] + S[S_EXCURSION])
     dx = xe - S[S_XE_LAST]
@@ -202,7 +202,7 @@ def _set_position(S, z, d, x):
         S[S_XE_LAST] = xe
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _creep(S, P, k, z, dt):
     lam, alpha = P[P_LAMBDA], P[P_ALPHA]
     if lam <= 0 or alpha <= 0:
@@ -224,7 +224,7 @@ def _creep(S, P, k, z, dt):
     return step > 1e-15
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _commit(S, P, k, d, z, x1, v1, dt):
     S[S_X], S[S_V] = x1, v1
     S[S_T] += dt
@@ -235,14 +235,14 @@ def _commit(S, P, k, d, z, x1, v1, dt):
             _set_position(S, z, d, S[S_XS] - S[S_XREF])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _contact_force(S, P, W, FR, PH, KN, k, z):
     if P[P_HAS_PS] == 0:
         return 0.0
     return micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) * _elastic(k, z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", refcounts=False)
 def _sliding_level(P, v):
     vs = P[P_VS]
     if vs != 0:
@@ -251,7 +251,7 @@ def _sliding_level(P, v):
     return P[P_COULOMB]
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _slip_force(S, P, W, FR, PH, KN, force, x, v, t):
     """The drive, the external forces and the sliding friction against the slip, at (x, v, t)."""
     level = _sliding_level(P, v) * friction_factor(S, P, W, FR, PH, KN, x, t)
@@ -260,7 +260,7 @@ def _slip_force(S, P, W, FR, PH, KN, force, x, v, t):
     return force + _external_force(P, KN, x) - S[S_DIR] * level
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def _stop_time(S, A, K, c, M, dt):
     if K <= 1e-9 * (c * c / M + 1.0) and c > 0:
         v_inf = A / c
@@ -279,7 +279,7 @@ def _stop_time(S, A, K, c, M, dt):
     return hi
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
     """Plant.step (every effect but backlash); returns the time advanced."""
     S[S_V_LAST] = S[S_V]
@@ -339,13 +339,13 @@ def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
     return dt
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def advance(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration):
     """Plant.advance: exactly ``duration`` at constant force."""
     advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, -math.inf, math.inf)
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, lo, hi):
     """Plant.advance_within: stops after the first step that leaves [lo, hi]; True if so."""
     end = S[S_T] + duration
@@ -356,7 +356,7 @@ def advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, lo, hi):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, done, deadline, lo, hi):
     """The simulator's fine capture (backends/sim.py ``_capture``): plant steps at constant
     force until the last capture time, each capture read from its step's cubic Hermite (as
@@ -387,7 +387,7 @@ def capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, done, deadli
     return done, 0
 
 
-@njit(cache=True)
+@njit(cache=True, refcounts=False)
 def quantised_stats(noise, offset, q):
     """(mean, last) of the readings rint((noise + offset) / q) q: the sensor's block
     (physics/sensor.py); the readings are integers times q, so their sum is exact in any

@@ -11,19 +11,22 @@ from nanopos_cli.physics.jit import njit
 from nanopos_cli.physics.kernel import S_MODE, S_T, S_XS, advance, capture, step
 
 
-@njit(cache=True)
-def pulse_response(S, z, P, k, d, d_in, W, FR, PH, KN, force, width, tau, xs, rest_after):
-    """Plant.pulse_response; fills ``xs`` (the size of ``tau``) and returns (the pulse's
-    end, the stop, the rest position)."""
+@njit(cache=True, refcounts=False)
+def pulse_response(S, z, P, k, d, d_in, W, FR, PH, KN, force, width, tau, times, xs,
+                   rest_after):
+    """Plant.pulse_response; fills ``xs`` (the size of ``tau``; ``times``, as large, holds
+    the capture times) and returns (the pulse's end, the stop, the rest position)."""
     advance(S, z, P, k, d, d_in, W, FR, PH, KN, force, width)
     t_end = S[S_T]
     limit = t_end + 100 * max(width, 1e-3) + 10.0
     while S[S_MODE] != 0 and S[S_T] < limit:
         step(S, z, P, k, d, d_in, W, FR, PH, KN, 0.0, limit - S[S_T], 0.0)
     t_stop = S[S_T]
-    xs[:] = S[S_XS]
+    for j in range(tau.size):
+        xs[j] = S[S_XS]
+        times[j] = t_stop + tau[j]
     if tau.size > 1:
-        capture(S, z, P, k, d, d_in, W, FR, PH, KN, 0.0, t_stop + tau, xs, 0, math.inf,
-                -math.inf, math.inf)
+        capture(S, z, P, k, d, d_in, W, FR, PH, KN, 0.0, times, xs, 0, math.inf, -math.inf,
+                math.inf)
     advance(S, z, P, k, d, d_in, W, FR, PH, KN, 0.0, rest_after - (S[S_T] - t_stop))
     return t_end, t_stop, S[S_XS]

@@ -310,3 +310,31 @@ def test_a_kernel_numba_cannot_cache_is_compiled_uncached():
     with pytest.raises(RuntimeError, match="cannot cache"):
         numba.njit(cache=True)(ns["twice"])
     assert njit(cache=True)(ns["twice"])(1.5) == 3.0
+
+
+def test_kernels_without_reference_counts_write_only_into_arrays_they_are_given():
+    """jit.njit(refcounts=False) compiles without numba's runtime (the plant's kernels: a slip
+    step 0.35 us instead of 0.9): such a function fills an array it is passed, and one that
+    allocates is refused when it is compiled, not run wrong."""
+    import numba
+
+    from nanopos_cli.physics import kernel
+    from nanopos_cli.physics.jit import njit
+
+    @njit(refcounts=False)
+    def fill(out, v):
+        for i in range(out.size):
+            out[i] = v * i
+        return out.size
+
+    out = np.empty(4)
+    assert fill(out, 0.5) == 4 and list(out) == [0.0, 0.5, 1.0, 1.5]
+    assert fill.targetoptions["_nrt"] is False
+    assert kernel.step.targetoptions["_nrt"] is False
+
+    @njit(refcounts=False)
+    def allocates(n):
+        return np.zeros(n).sum()
+
+    with pytest.raises(numba.core.errors.NumbaError):
+        allocates(3)

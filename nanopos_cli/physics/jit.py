@@ -48,8 +48,8 @@ def njit(refcounts: bool = True, **options):
     may not allocate or return an array (numba refuses to compile it then), and the arrays it
     is passed are not reference counted.  numba counts them atomically on every call it cannot
     prune, and in the plant's branching step it prunes few (numba issues 2345, 2350): the
-    plant's step cost 0.9 us on the paper stage with the counts, 0.36 us without (a stick step
-    0.26 -> 0.05 us), for the same numbers.  The kernels that only read and write arrays they
+    plant's slip step cost 0.9 us on the paper stage with the counts, 0.35 us without (a stick
+    step 0.26 -> 0.05 us), for the same numbers.  The kernels that only read and write arrays they
     are given use it."""
     if not refcounts:
         options["_nrt"] = False

@@ -171,6 +171,5 @@ def capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, force, t_start, dt, duratio
     if noisy and bi + done > buf.size:
         return done, status, False          # the sensor draws its next buffer first
     for j in range(done):
-        x = true[j] + (buf[bi + j] if noisy else 0.0)
-        rows[1, j] = np.rint(x / q) * q if q > 0 else x
+        rows[1, j], bi = reading(true[j], buf, bi, noisy, q)
     return done, status, True

@@ -185,8 +185,8 @@ class SimStage(Stage):
                 float(duration_s), self.deadline_s, lim.travel_min_m, lim.travel_max_m, buf,
                 bi, sensor.p.noise_rms_m > 0, sensor.p.resolution_m, rows)
             rows = rows[:, :done]
-            if read:
-                sensor.used(bi + done if sensor.p.noise_rms_m > 0 else bi)
+            if read and sensor.p.noise_rms_m > 0:
+                sensor.used(bi + done)
         else:
             rows[0] = t_start + dt_s * np.arange(1, n + 1)
             rows[0, -1] = t_start + duration_s

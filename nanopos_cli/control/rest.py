@@ -126,7 +126,7 @@ class RestModel:
         """See history_spread (which caches it)."""
         if self.params.presliding is None:
             return 0.0
-        starts = [new_plant(self.params, x0_m=self.at_m), self._preloaded(1.0),
+        starts = [self._virgin().clone(), self._preloaded(1.0),
                   self._preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
@@ -139,7 +139,7 @@ class RestModel:
 
     def _preloaded(self, direction: float) -> Plant:
         """A plant at rest after a long pulse in ``direction`` (its contact fully slipped)."""
-        p = new_plant(self.params, x0_m=self.at_m)
+        p = self._virgin().clone()
         p.advance(direction * 1.25 * self.params.friction.static_N + self.bias_N,
                   PRELOAD_WIDTH_TAU * self.tau_m_s)
         p.advance(0.0, self.horizon_s)

@@ -19,6 +19,7 @@ from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import load_profile
 from nanopos_cli.control import rest, rest_fit
 from nanopos_cli.physics import fast_plant, kernel, kernel_response, sensor
+from nanopos_cli.procedures import rest_watch, rest_watch_kernel
 from nanopos_cli.procedures.bench import warm_up
 from nanopos_cli.procedures.position import plan_position, run_position
 
@@ -28,7 +29,8 @@ RUNS, UNMEASURED = 40, 5
 def _timed(calls: collections.Counter, wall: collections.Counter) -> None:
     """Replace every compiled function of the kernel modules by a timed wrapper (and the
     names other modules imported them under)."""
-    for mod in (kernel, kernel_response, p_loop_kernel, drive_loops, rest_fit):
+    for mod in (kernel, kernel_response, p_loop_kernel, drive_loops, rest_fit,
+                rest_watch_kernel):
         for name in dir(mod):
             f = getattr(mod, name)
             if isinstance(f, CPUDispatcher):
@@ -43,6 +45,7 @@ def _timed(calls: collections.Counter, wall: collections.Counter) -> None:
     fast_plant._pulse_response = kernel_response.pulse_response
     sensor.quantised_stats = kernel.quantised_stats
     rest._fit = rest_fit.fit
+    rest_watch.watch_kernel = rest_watch_kernel
 
 
 def main() -> None:

@@ -15,6 +15,7 @@ from nanopos_cli import __version__
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.backends.p_loop import DEADLINE, RESTED, TRAVEL, PLoop, run_python
 from nanopos_cli.backends.recorder import Recorder
+from nanopos_cli.backends.sim_drives import RampAndTrack
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.fast_plant import CompiledPlant, new_plant
@@ -27,12 +28,12 @@ try:                                    # the compiled P loop where numba is ins
 except ImportError:                     # pragma: no cover - numba is a dependency
     drive_loops = p_loop_kernel = None
 
-RAMP_COAST_S = 2.0        # after a breakaway ramp the drive is off: let the stage stop
 FINE_CAPTURE_S = 0.01     # holds captured finer than this: plant steps, readings interpolated
+HOLD_READS = 20           # a hold's position reads before and after: the mean of this many
 STOP_TIMEOUT_S = 2.0      # a stop waits at most this long (stage time) for the slide to stick
 
 
-class SimStage(Stage):
+class SimStage(RampAndTrack, Stage):
     def __init__(self, plant_params: PlantParams, drive: DriveParams, sensor: SensorParams,
                  limits: Limits, seed: int = 0, start_m: float = 0.0, name: str = "sim"):
         self.plant = new_plant(plant_params, seed=seed, x0_m=start_m)
@@ -272,14 +273,45 @@ class SimStage(Stage):
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         rec = self._start_op()
-        x0 = self._read_position_impl(20)
+        x0 = self._read_position_impl(HOLD_READS)
         if voltage_V is None and record_dt_s < FINE_CAPTURE_S and \
                 self.plant.p.effects.backlash is None:
             self._capture(duration_s, force_N, rec, record_dt_s)
         else:
             self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
-        x1 = self._read_position_impl(20)
+        x1 = self._read_position_impl(HOLD_READS)
         return OpResult(rec.arrays(), True, x0, x1, reason=self._reason(None))
+
+    def hold_loop(self, record_dt_s: float, loop, *args):
+        """A compiled loop of no-drive holds captured every ``record_dt_s`` (as ``hold_force``
+        does them, with HOLD_READS block reads before and after each), run on this plant and
+        sensor: ``loop(*state, *args)``, the state being the plant's kernel arrays, the travel
+        limits, the noise buffer and its index, the noise flag, the resolution, HOLD_READS and
+        the motor's force per amp, resistance and back-EMF per speed.  The loop returns (its
+        status: 0 or TRAVEL, the next noise index, ...); the rest of it is returned.  None where
+        the Python holds would not take the compiled capture (a drift, a backlash, a coarse
+        capture, an emulated device's deadline): the caller holds in Python."""
+        plant, s = self.plant, self.sensor
+        if drive_loops is None or not isinstance(plant, CompiledPlant) or \
+                s.drift_fn is not None or plant.p.effects.backlash is not None or \
+                record_dt_s >= FINE_CAPTURE_S or s.p.resolution_m <= 0 or \
+                self.deadline_s != math.inf:
+            return None
+        buf, bi = s.noise_buffer()
+        noisy = s.p.noise_rms_m > 0
+        d, lim = self.motor.p, self.limits
+        status, bi, *out = loop(*plant.kernel_state(), lim.travel_min_m, lim.travel_max_m, buf,
+                                bi, noisy, s.p.resolution_m, HOLD_READS,
+                                d.force_per_amp_N_per_A, d.resistance_ohm,
+                                d.emf_constant_Vs_per_rad * d.G_rad_per_m, *args)
+        if noisy:
+            s.used(bi)
+        self._aborted = False
+        self.motor.force_mode(0.0, plant.v_last_step_start)
+        self._force = 0.0
+        if status == TRAVEL:
+            self._check_travel()
+        return out
 
     def _settle_impl(self, settle) -> OpResult:
         rec = self._start_op()
@@ -287,85 +319,6 @@ class SimStage(Stage):
         rested, _ = self._advance(settle.timeout_s, 0.0, None, rec, tick_s=0.2, settle=settle)
         x1 = self._read_position_impl(20)
         return OpResult(rec.arrays(), rested, x0, x1, reason=self._reason(rested))
-
-    def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
-        rec = self._start_op()
-        x0 = self._read_position_impl(20)
-        every = max(1, int(round(record_dt_s / 1e-3)))    # the force is updated every ms
-        ramp = self._ramp_compiled if self._compiled_ticks() else self._ramp_loop
-        broke = ramp(rate, max_force, motion_tol, x0, every, rec)
-        aborted = self._aborted
-        self._drive_off()
-        self._advance(RAMP_COAST_S, 0.0, None, rec, tick_s=0.05)     # let it stop
-        self._aborted = self._aborted or aborted
-        x1 = self._read_position_impl(20)
-        return OpResult(rec.arrays(), True, x0, x1, {"breakaway_force_N": broke},
-                        self._reason(None))
-
-    def _ramp_compiled(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
-        """``_ramp_loop`` compiled (backends/drive_loops.py): the same numbers."""
-        lim = self.limits
-        status, rows, f, v0, broke = drive_loops.drive_ramp(
-            self.plant, self.sensor, self.motor.p, rate, max_force, self.deadline_s,
-            lim.travel_min_m, lim.travel_max_m, x0, motion_tol, every)
-        if f != 0.0:                       # the amplifier as set before the last step
-            self.motor.force_mode(f, v0)
-        self._ended(status, rows, rec)
-        return broke
-
-    def _ramp_loop(self, rate, max_force, motion_tol, x0, every, rec) -> float | None:
-        """The force raised by rate every ms from 0 to max_force, a reading after each step;
-        the force at which the reading has moved by motion_tol from x0 (None if it did not)."""
-        plant, motor = self.plant, self.motor
-        f, k, dt = 0.0, 0, 1e-3
-        while abs(f) < max_force:
-            if plant.t >= self.deadline_s:
-                self._abort()
-                break
-            f = min(max_force, abs(f) + abs(rate) * dt) * (1 if rate > 0 else -1)
-            motor.force_mode(f, plant.v)
-            plant.advance(f, dt)
-            self._check_travel()
-            k += 1
-            xm = self.sensor.scalar(plant.xs, plant.t)
-            if k % every == 0:
-                rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
-            if (xm - x0) * (1 if rate > 0 else -1) >= motion_tol:
-                return f
-        return None
-
-    def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
-        rec = self._start_op()
-        x0 = self._read_position_impl(1)
-        x_prev = self.sensor.scalar(self.plant.xs, self.plant.t)
-        if self._compiled_ticks():               # _track_loop, compiled
-            lim = self.limits
-            status, rows = drive_loops.drive_follow(
-                self.plant, self.sensor, self.motor.p, ref, rate_Hz, kp, kv, max_force,
-                self.deadline_s, lim.travel_min_m, lim.travel_max_m, x_prev)
-            self._ended(status, rows, rec)
-        else:
-            self._track_loop(ref, rate_Hz, kp, kv, max_force, x_prev, rec)
-        self._drive_off()
-        return OpResult(rec.arrays(), True, x0, self._read_position_impl(1),
-                        reason=self._reason(None))
-
-    def _track_loop(self, ref, rate_Hz, kp, kv, max_force, x_prev, rec) -> None:
-        """The P-P loop on the reading at rate_Hz, one force per sample of ``ref``."""
-        plant, motor = self.plant, self.motor
-        dt = 1.0 / rate_Hz
-        for r in ref:
-            if plant.t >= self.deadline_s:
-                self._abort()
-                break
-            xm = self.sensor.scalar(plant.xs, plant.t)
-            v_est = (xm - x_prev) / dt
-            x_prev = xm
-            f = max(-max_force, min(max_force, kv * (kp * (r - xm) - v_est)))
-            motor.force_mode(f, plant.v)
-            rec.add(plant.t, xm, plant.xs, f, motor.current_A, motor.voltage_V)
-            plant.advance(f, dt)
-            self._check_travel()
 
     def _ended(self, status: int, rows: np.ndarray, rec: Recorder | None) -> None:
         """A compiled loop's records kept, and its end taken as the Python loop takes it:

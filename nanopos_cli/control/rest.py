@@ -41,6 +41,7 @@ import numpy as np
 
 from nanopos_cli.config.params import effects_of, plant_params
 from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.control.rest_fit import PULSE, READ_ON, STOP, decide_code
 from nanopos_cli.control.rest_fit import fit as _fit
 from nanopos_cli.physics.fast_plant import new_plant
 from nanopos_cli.physics.plant import Plant
@@ -208,17 +209,13 @@ def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,
     K_SIGMA standard errors of its edge) is otherwise undecidable: the standard error stops
     shrinking at the fit's floor (0.07 nm on the paper stage), and such rests are common,
     since short pulses there only strain the contact."""
-    if est is None or not est.consistent:
+    if est is None:
         return None
-    margin = K_SIGMA * est.se_m
-    e_rest = abs(target_m - est.position_m)
-    e_now = abs(target_m - est.now_m)
-    if e_rest + guard_m + margin <= tolerance_m and e_now + guard_m + margin <= tolerance_m:
-        return "stop"
-    if margin > PLAN_PRECISION * e_rest:
-        return None
-    if e_rest - margin > tolerance_m - guard_m:
-        return "pulse"
-    if se_at_end_m is not None and e_rest + guard_m + K_SIGMA * se_at_end_m > tolerance_m:
-        return "pulse"
-    return None
+    code = decide_code(True, est.position_m, est.now_m, est.se_m, est.consistent, target_m,
+                       tolerance_m, guard_m, K_SIGMA, PLAN_PRECISION, se_at_end_m is not None,
+                       0.0 if se_at_end_m is None else se_at_end_m)
+    return DECISIONS[code]
+
+
+# the names of rest_fit's decision codes
+DECISIONS = {READ_ON: None, STOP: "stop", PULSE: "pulse"}

@@ -40,31 +40,40 @@ def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma, work):
     of at least as many values, the shape's y and the residual): returns (the rest position,
     the fit's position at the last reading, the standard error, the readings, consistent);
     readings 0 (and the rest NaN) with fewer than 4."""
-    tau, x = tau_all[start:], x_all[start:]
+    n = x_all.size - start
+    if n >= 4 and shape.size > 0:
+        _interp(tau_all[start:], shape_tau, shape, work[0, :n])
+    return fit_y(shape.size > 0, work[0, :n], x_all[start:], reading_sd, k_sigma, work[1])
+
+
+@njit(cache=True, refcounts=False)
+def fit_y(shaped, y, x, reading_sd, k_sigma, resid):
+    """``fit`` with the shape's y at the readings given (``shaped`` False: no shape, the
+    mean); ``resid``: room for the residuals.  Each sum adds in reading order."""
     n = x.size
     if n < 4:
         return math.nan, math.nan, math.nan, 0, False
-    y, resid = work[0, :n], work[1, :n]
     xm = 0.0
-    for i in range(n):
-        xm += x[i]
-    xm /= n
     flat = True
-    if shape.size > 0:
-        _interp(tau, shape_tau, shape, y)
-        lo, hi = y[0], y[0]
+    if shaped:
+        lo, hi, ym = y[0], y[0], 0.0
         for i in range(n):
+            xm += x[i]
+            ym += y[i]
             lo, hi = min(lo, y[i]), max(hi, y[i])
         flat = hi - lo < 1e-9
+        ym /= n
+    else:
+        for i in range(n):
+            xm += x[i]
+    xm /= n
+    ss = 0.0
     if flat:
         for i in range(n):
             resid[i] = x[i] - xm
+            ss += resid[i] * resid[i]
         rest, now, var00, params = xm, xm, 1.0 / n, 1
     else:
-        ym = 0.0
-        for i in range(n):
-            ym += y[i]
-        ym /= n
         syy, sxy = 0.0, 0.0
         for i in range(n):
             dy = y[i] - ym
@@ -74,10 +83,8 @@ def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma, work):
         rest = xm - slope * ym
         for i in range(n):
             resid[i] = x[i] - (rest + slope * y[i])
+            ss += resid[i] * resid[i]
         now, var00, params = rest + slope * y[n - 1], 1.0 / n + ym * ym / syy, 2
-    ss = 0.0
-    for i in range(n):
-        ss += resid[i] * resid[i]
     rms = math.sqrt(ss / max(1, n - params))
     floor = max(reading_sd, 1e-15)
     sd = max(rms, floor)
@@ -88,3 +95,59 @@ def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma, work):
         tail += resid[i]
     trend_ok = abs(tail / m) <= k_sigma * sd / math.sqrt(m)
     return rest, now, sd * math.sqrt(var00), n, rms <= 1.5 * floor and trend_ok
+
+
+# decide's answers as codes (rest.decide names them)
+READ_ON, STOP, PULSE = 0, 1, 2
+
+
+@njit(cache=True, refcounts=False)
+def decide_code(fitted, rest, now, se, consistent, target, tolerance, guard, k_sigma,
+                plan_precision, patient, se_at_end):
+    """rest.decide on a fit's numbers (``fitted`` False: no fit yet; ``patient`` False: no
+    se_at_end): READ_ON, STOP or PULSE."""
+    if not fitted or not consistent:
+        return READ_ON
+    margin = k_sigma * se
+    e_rest = abs(target - rest)
+    e_now = abs(target - now)
+    if e_rest + guard + margin <= tolerance and e_now + guard + margin <= tolerance:
+        return STOP
+    if margin > plan_precision * e_rest:
+        return READ_ON
+    if e_rest - margin > tolerance - guard:
+        return PULSE
+    if patient and e_rest + guard + k_sigma * se_at_end > tolerance:
+        return PULSE
+    return READ_ON
+
+
+@njit(cache=True, refcounts=False)
+def look(shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, elapsed, patience,
+         max_s, target, tolerance, guard, plan_precision):
+    """One look of the watch (procedures/rest_watch.py) at its first n readings (t from the
+    model's stop): the fit from the first reading at ``skip`` or later, the skip doubled
+    while the fit is not consistent with the sensor (the stage may coast longer than the
+    model), and the decision; after ``patience`` seconds from the pulse's end, with the
+    standard error the readings would reach by ``max_s``.  work[0] holds the shape's y at the
+    readings, the first ``ny`` of them computed before (each once); work[1] the residuals.
+    Returns (the decision code, the rest, now, the standard error, the readings fitted (0: no
+    fit), consistent, the skip, ny)."""
+    if shape.size > 0 and n > ny:
+        _interp(t[ny:n], shape_tau, shape, work[0, ny:n])
+    lo, hi = 0, n                        # np.searchsorted(t[:n], skip, side="left")
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t[mid] < skip:
+            lo = mid + 1
+        else:
+            hi = mid
+    rest, now, se, m, consistent = fit_y(shape.size > 0, work[0, lo:n], x[lo:n], reading_sd,
+                                         k_sigma, work[1])
+    if m > 0 and not consistent and t[n - 1] > 2 * skip:
+        skip *= 2
+    patient = m > 0 and elapsed >= patience
+    se_end = se * (elapsed / max_s) ** 0.5 if patient else 0.0
+    d = decide_code(m > 0, rest, now, se, consistent, target, tolerance, guard, k_sigma,
+                    plan_precision, patient, se_end)
+    return d, rest, now, se, m, consistent, skip, n

@@ -290,15 +290,16 @@ class SimStage(RampAndTrack, Stage):
         the motor's force per amp, resistance and back-EMF per speed.  The loop returns (its
         status: 0 or TRAVEL, the next noise index, ...); the rest of it is returned.  None where
         the Python holds would not take the compiled capture (a drift, a backlash, a coarse
-        capture, an emulated device's deadline): the caller holds in Python."""
+        capture, noise without a quantiser, an emulated device's deadline): the caller holds
+        in Python."""
         plant, s = self.plant, self.sensor
+        noisy = s.p.noise_rms_m > 0
         if drive_loops is None or not isinstance(plant, CompiledPlant) or \
                 s.drift_fn is not None or plant.p.effects.backlash is not None or \
-                record_dt_s >= FINE_CAPTURE_S or s.p.resolution_m <= 0 or \
+                record_dt_s >= FINE_CAPTURE_S or (noisy and s.p.resolution_m <= 0) or \
                 self.deadline_s != math.inf:
             return None
         buf, bi = s.noise_buffer()
-        noisy = s.p.noise_rms_m > 0
         d, lim = self.motor.p, self.limits
         status, bi, *out = loop(*plant.kernel_state(), lim.travel_min_m, lim.travel_max_m, buf,
                                 bi, noisy, s.p.resolution_m, HOLD_READS,

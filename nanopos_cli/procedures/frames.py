@@ -26,6 +26,12 @@ def frame_of(op: OpResult, **extra) -> dict:
     return out
 
 
+def record(sink: Sink, op: OpResult, **extra) -> None:
+    """``sink(frame_of(op, **extra))``, the frame built only where a sink takes it."""
+    if sink is not noop:
+        sink(frame_of(op, **extra))
+
+
 # moving a real stage to a procedure's start position (a simulated world begins there)
 APPROACH_FORCE_FRACTION = 0.6     # of the force limit
 APPROACH_SETTLE = (0.5, 2.0)      # rest window (tau) and tolerance (sensor steps)

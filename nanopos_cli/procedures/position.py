@@ -26,7 +26,7 @@ from nanopos_cli.control.rest import (
 )
 from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.procedures.frames import Progress, Sink, frame_of, noop
+from nanopos_cli.procedures.frames import Progress, Sink, noop, record
 
 
 @dataclass
@@ -213,15 +213,15 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         op = stage.p_move(target, plan.p.gain_N_per_m, plan.p.max_force_N,
                           plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz,
                           plan.p.damping_Ns_per_m, brake_of(plan.p))
-        sink(frame_of(op, phase="p", pulse_index=-1, width_s=float("nan"),
-                      b_estimate=float("nan")))
+        record(sink, op, phase="p", pulse_index=-1, width_s=float("nan"),
+                      b_estimate=float("nan"))
         overshoot_track(op)
         p_phase = {"used": True, "rested": op.rested,
                    "time_s": float(stage.now() - t_start)}
         if plan.controller != "p" and not _rest_known_after_p(plan, stage):
             op = stage.settle(plan.settle)
-            sink(frame_of(op, phase="settle", pulse_index=-1, width_s=float("nan"),
-                          b_estimate=float("nan")))
+            record(sink, op, phase="settle", pulse_index=-1, width_s=float("nan"),
+                          b_estimate=float("nan"))
         x = stage.read_position(plan.average_samples)
         p_phase["error_after_m"] = target - x
     if plan.controller == "p":
@@ -370,8 +370,8 @@ def _pulse_to_rest(plan: PositionPlan, stage: Stage, cmd, b_used: float, sink: S
     from nanopos_cli.procedures.rest_watch import watch_rest
     predict = plan.rest_rule == "predict" and plan.rest_model is not None
     op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
-    sink(frame_of(op, phase="pulse", pulse_index=index, width_s=cmd.width_s,
-                  b_estimate=b_used))
+    record(sink, op, phase="pulse", pulse_index=index, width_s=cmd.width_s,
+                  b_estimate=b_used)
     if not predict:
         return stage.read_position(plan.average_samples), [op], False
     sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
@@ -384,8 +384,8 @@ def _pulse_to_rest(plan: PositionPlan, stage: Stage, cmd, b_used: float, sink: S
         return w.estimate.position_m, [op] + w.ops, w.decision == "pulse"
     watched["fallbacks"] += 1
     rest = stage.settle(plan.settle)
-    sink(frame_of(rest, phase="settle", pulse_index=index, width_s=float("nan"),
-                  b_estimate=float("nan")))
+    record(sink, rest, phase="settle", pulse_index=index, width_s=float("nan"),
+                  b_estimate=float("nan"))
     return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False
 
 

@@ -21,9 +21,10 @@ from nanopos_cli.control.rest import (
 )
 from nanopos_cli.control.rest_fit import READ_ON
 from nanopos_cli.procedures import rest_watch_kernel as watch_kernel
-from nanopos_cli.procedures.frames import Sink, frame_of, noop
+from nanopos_cli.procedures.frames import Sink, noop, record
 
 CHUNK_S = 0.1            # one no-drive hold between two looks at the readings
+REC_HOLDS = 12           # the compiled holds recorded per call (a watch takes about 6)
 
 
 @dataclass
@@ -49,13 +50,16 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
     rule = (sb.tau_s, sb.shape, model.reading_sd_m, K_SIGMA)
     goal = (patience_s, max_s, target_m, tolerance_m, guard_m, PLAN_PRECISION)
     n_chunk = max(1, int(round(CHUNK_S / record_dt_s)))
-    rec = np.empty((min(64, int(max_s / CHUNK_S) + 2), 6, n_chunk))
+    # the compiled holds' records, REC_HOLDS at a time
+    rec = np.empty((min(REC_HOLDS, int(max_s / CHUNK_S) + 2), 6, n_chunk))
     ends = np.empty((rec.shape[0], 2))
     compiled = True
     ops = []
     while True:
         if compiled:
-            # as many holds as the simulator can take compiled (None: it cannot)
+            # as many holds as the simulator can take compiled (None: it cannot); where it
+            # hands back without one (the sensor's next noise buffer, the buffers full), one
+            # hold in Python
             out = stage.hold_loop(record_dt_s, watch_kernel.watch, CHUNK_S, record_dt_s,
                                   t_stop, pulse_end_s, w.t, w.x, w.n, w.ny, w.skip, rec, ends,
                                   *rule, w.work, *goal)
@@ -65,11 +69,12 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
                 ops += _ops(rec, ends, done, sink, pulse_index)
                 if ended:
                     return Watch(DECISIONS[res[0]], _estimate(*res[1:6]), res[-1], ops)
+                if done:
+                    continue
         op = stage.hold_force(0.0, CHUNK_S, record_dt_s=record_dt_s)
         ops.append(op)
-        if sink is not noop:
-            sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
-                          b_estimate=float("nan")))
+        record(sink, op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
+               b_estimate=float("nan"))
         w.append(op.samples["time_s"] - t_stop, op.samples["position_m"])
         elapsed = stage.now() - pulse_end_s
         code, *fit, w.skip, w.ny = rest_fit.look(*rule[:2], w.t, w.x, w.n, w.ny, w.skip,
@@ -96,8 +101,8 @@ def _ops(rec: np.ndarray, ends: np.ndarray, done: int, sink: Sink, pulse_index: 
     for c in range(done):
         op = OpResult(dict(zip(COLUMNS, rec[c].copy())), True, float(ends[c, 0]),
                       float(ends[c, 1]), reason="done")
-        sink(frame_of(op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
-                      b_estimate=float("nan")))
+        record(sink, op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
+               b_estimate=float("nan"))
         ops.append(op)
     return ops
 

@@ -22,11 +22,11 @@ from nanopos_cli.physics.kernel import S_T, S_V_LAST, S_XS, quantised_stats
 
 @njit(cache=True, refcounts=False)
 def _block(true_m, buf, bi, n, noisy, q):
-    """The sensor's ``block`` mean of n readings (q > 0, no drift); returns it and the next
-    noise index."""
+    """The sensor's ``block`` mean of n readings (no drift; with noise, q > 0); returns it and
+    the next noise index."""
     if noisy:
         return quantised_stats(buf[bi:bi + n], true_m, q)[0], bi + n
-    return round(true_m / q) * q, bi
+    return round(true_m / q) * q if q > 0 else true_m, bi
 
 
 @njit(cache=True, refcounts=False)

@@ -17,7 +17,7 @@ from nanopos_cli.backends import drive_loops, p_loop_kernel
 from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import load_profile
-from nanopos_cli.control import rest, rest_fit
+from nanopos_cli.control import adaptive, adaptive_rls, rest, rest_fit
 from nanopos_cli.physics import fast_plant, kernel, kernel_response, sensor
 from nanopos_cli.procedures import rest_watch, rest_watch_kernel
 from nanopos_cli.procedures.bench import warm_up
@@ -30,7 +30,7 @@ def _timed(calls: collections.Counter, wall: collections.Counter) -> None:
     """Replace every compiled function of the kernel modules by a timed wrapper (and the
     names other modules imported them under)."""
     for mod in (kernel, kernel_response, p_loop_kernel, drive_loops, rest_fit,
-                rest_watch_kernel):
+                rest_watch_kernel, adaptive_rls):
         for name in dir(mod):
             f = getattr(mod, name)
             if isinstance(f, CPUDispatcher):
@@ -46,6 +46,7 @@ def _timed(calls: collections.Counter, wall: collections.Counter) -> None:
     sensor.quantised_stats = kernel.quantised_stats
     rest._fit = rest_fit.fit
     rest_watch.watch_kernel = rest_watch_kernel
+    adaptive.rls_step = adaptive_rls.rls_step
 
 
 def main() -> None:

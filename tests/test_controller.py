@@ -1,5 +1,6 @@
 """The controllers on the simulator: adaptive beats fixed b and P control."""
 
+import numpy as np
 import pytest
 
 from nanopos_cli.backends.factory import open_stage
@@ -180,3 +181,39 @@ def test_a_declared_force_map_is_simulated_and_fed_forward():
     assert plant.external_force(5e-3) == pytest.approx(30.0)       # constant beyond the ends
     assert local_model(prof, 1.5e-3).bias_N == pytest.approx(-20.0)
     assert local_model(paper, 1.5e-3).bias_N == 0.0
+
+
+def test_the_adaptation_step_is_its_arithmetic_exactly():
+    """control/adaptive_rls.rls_step on 2 000 random steps: each operation as written, the two
+    dot products fused (one rounding, computed here with exact rationals), bit for bit."""
+    from fractions import Fraction
+
+    from nanopos_cli.control.adaptive_rls import rls_step
+
+    def fma(a, b, c):
+        return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+    rng = np.random.default_rng(11)
+    fused_mattered = 0
+    for _ in range(2000):
+        th0, th1 = rng.normal(-12, 4), rng.normal(2.5, 1)
+        a = rng.normal(size=(2, 2))
+        p = a @ a.T * 10.0 ** rng.uniform(-3, 2)
+        p00, p01, p10, p11 = map(float, p.ravel())
+        phi1, y, lam = rng.normal(0, 1.5), rng.normal(-14, 3), rng.uniform(0.4, 1.0)
+        floor = rng.normal(-20, 3)
+        eps = y - fma(phi1, th1, th0)
+        q0, q1 = p00 + p01 * phi1, p10 + p11 * phi1
+        den = lam + fma(phi1, q1, q0)
+        g0, g1 = q0 / den, q1 / den
+        t0, t1 = th0 + g0 * eps, th1 + g1 * eps
+        n = [(p00 - g0 * q0) / lam, (p01 - g0 * q1) / lam, (p10 - g1 * q0) / lam,
+             (p11 - g1 * q1) / lam]
+        if n[0] > 36.0 and n[3] > 1.96:
+            n = [min(n[0], 36.0), min(n[1], 0.0), min(n[2], 0.0), min(n[3], 1.96)]
+        free, t1 = t1, min(max(t1, 1.5), 4.5)
+        t0 = max(t0 + (free - t1) * phi1, floor)
+        got = rls_step(th0, th1, p00, p01, p10, p11, phi1, y, lam, 36.0, 1.96, 1.5, 4.5, floor)
+        assert got == (t0, t1, *n)
+        fused_mattered += eps != y - (th0 + phi1 * th1)
+    assert fused_mattered > 100          # the fused products are not the plain ones

@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nanopos_cli.control.adaptive_rls import rls_step
+
 # the models' keys, as reports name them: per direction (or one shared), and per direction
 # after a reversal
 KEY_LABELS = {1.0: "+", -1.0: "-", 0.0: "shared", 2.0: "+ after reversal",
@@ -173,24 +175,16 @@ class AdaptivePulseWidth:
         sprang_back = moved < 0.25 * expected
         if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
             y = math.log(max(moved, 0.25 * expected))
-            phi = np.array([1.0, math.log(cmd.width_s / self.t_ref_s)])
-            th, P, lam = self.theta_[k], self.P_[k], self.forgetting
-            eps = y - phi @ th
-            Pphi = P @ phi
-            gain = Pphi / (lam + phi @ Pphi)
-            th = th + gain * eps
-            P = (P - np.outer(gain, Pphi)) / lam
-            # bound P (no wind-up), keep p physical and b above its floor
-            P = np.minimum(P, self._P0() * 4) if np.all(np.diag(P) > self._P0().diagonal() * 4) \
-                else P
-            p_free = th[1]
-            th[1] = min(max(th[1], self.exponent_bounds[0]), self.exponent_bounds[1])
-            # what the clip took from p goes back into ln b, so the model still passes
-            # through the latest measurement
-            th[0] += (p_free - th[1]) * phi[1]
+            phi1 = math.log(cmd.width_s / self.t_ref_s)          # phi = [1, ln(t / t_ref)]
+            th, P = self.theta_[k], self.P_[k]
+            caps = self._P0().diagonal() * 4                      # no wind-up of P
             floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
-            th[0] = max(th[0], floor)
-            self.theta_[k], self.P_[k] = th, P
+            t0, t1, p00, p01, p10, p11 = rls_step(
+                float(th[0]), float(th[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 0]),
+                float(P[1, 1]), phi1, y, self.forgetting, float(caps[0]), float(caps[1]),
+                *map(float, self.exponent_bounds), floor)
+            self.theta_[k] = np.array([t0, t1])
+            self.P_[k] = np.array([[p00, p01], [p10, p11]])
             adapted = True
         rec["b_after"] = self._b_of(k, cmd.width_s)
         rec["p_after"] = float(self.theta_[k][1])

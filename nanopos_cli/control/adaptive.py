@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nanopos_cli.control.adaptive_rls import rls_step
+from nanopos_cli.control import adaptive_kernel as K
 
 # the models' keys, as reports name them: per direction (or one shared), and per direction
 # after a reversal
@@ -69,47 +69,41 @@ class AdaptivePulseWidth:
     exponent_prior_sd: float = 0.7
     t_ref_s: float = 0.02
     exponent_bounds: tuple = (1.5, 4.5)
-    theta_: dict = field(default_factory=dict)
-    P_: dict = field(default_factory=dict)
     history_: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
         keys = (1.0, -1.0) if self.per_direction else (0.0,)
         if self.per_direction and self.after_reversal:
             keys = (1.0, -1.0, 2.0, -2.0)
+        self.keys = keys
+        A = self.state = np.zeros(K.STATE_SIZE)      # the law's state (adaptive_kernel.py)
+        A[[K.G_AMP, K.G_AMP0, K.G_B0, K.G_MIN_W, K.G_MAX_W, K.G_B_FLOOR, K.G_LAM, K.G_DEAD,
+           K.G_PER_DIR, K.G_AFTER_REV, K.G_ADAPT, K.G_PRIOR_VAR, K.G_T_REF, K.G_P_LO,
+           K.G_P_HI]] = (
+            self.amplitude_N, self.amplitude_N, self.b0, self.min_width_s, self.max_width_s,
+            self.b_floor, self.forgetting, self.dead_zone_m, self.per_direction,
+            self.after_reversal, self.adapt, self.exponent_prior_sd ** 2, self.t_ref_s,
+            *self.exponent_bounds)
+        lnb = math.log(self.b0 * self.t_ref_s ** 2)
         for k in keys:
-            self.theta_[k] = np.array([math.log(self.b0 * self.t_ref_s ** 2), 2.0])
-            self.P_[k] = self._P0()
-        self._used: set = set()
-        self._amplitude0 = self.amplitude_N
-        self._last_direction = 0.0
+            A[K.slot(k) + K.EXISTS] = 1.0
+            K.reset_key(A, k, lnb)
 
-    def _P0(self) -> np.ndarray:
-        # ln b' prior sd 3 (a factor 20: a preset is a guess), p prior sd exponent_prior_sd
-        return np.diag([9.0, self.exponent_prior_sd ** 2])
+    @property
+    def theta_(self) -> dict:
+        """Each key's theta = [ln b', p] (views of the state)."""
+        return {k: self.state[K.slot(k) + K.TH:K.slot(k) + K.TH + 2] for k in self.keys}
 
-    def _key(self, direction: float) -> float:
-        """The model the next pulse in ``direction`` uses: one per direction, and with
-        ``after_reversal`` one more for a pulse against the previous one (keys +-2): the
-        contact it starts from is strained the other way and takes more of the pulse."""
-        if not self.per_direction:
-            return 0.0
-        if self.after_reversal and self._last_direction * direction < 0:
-            return 2.0 * direction
-        return direction
-
-    def _relatives(self, k: float) -> list:
-        """Where a key's first pulse starts from, nearest first: the same direction's other
-        key, then the other direction's of the same kind, then its other one."""
-        if not self.after_reversal:
-            return [-k]
-        twin = math.copysign(3.0 - abs(k), k)
-        return [twin, -k, -twin]
+    @property
+    def P_(self) -> dict:
+        """Each key's P (2 x 2 copies)."""
+        return {k: self.state[K.slot(k) + K.PP:K.slot(k) + K.PP + 4].reshape(2, 2).copy()
+                for k in self.keys}
 
     @property
     def b_(self) -> dict:
         """Quadratic-equivalent b at t_ref for each key, m/s^2 (for reports)."""
-        return {k: self._b_of(k, self.t_ref_s) for k in self.theta_}
+        return {k: self._b_of(k, self.t_ref_s) for k in self.keys}
 
     @property
     def b_labelled(self) -> dict:
@@ -117,77 +111,45 @@ class AdaptivePulseWidth:
         return {KEY_LABELS[k]: v for k, v in self.b_.items()}
 
     def _b_of(self, k: float, t: float) -> float:
-        lnb, p = self.theta_[k]
-        return math.exp(lnb + p * math.log(t / self.t_ref_s)) / t ** 2
+        return K.b_of(self.state, k, t)
 
     def b_estimate(self, direction: float, width_s: float | None = None) -> float:
         """b of X = b t^2 that the model implies at ``width_s`` (default t_ref) for the next
         pulse in ``direction``, m/s^2."""
-        return self._b_of(self._key(direction), width_s or self.t_ref_s)
+        return self._b_of(K.key_of(self.state, direction), width_s or self.t_ref_s)
 
     def exponent(self, direction: float) -> float:
-        return float(self.theta_[self._key(direction)][1])
+        return float(self.state[K.slot(K.key_of(self.state, direction)) + K.TH + 1])
 
     def predict(self, direction: float, width_s: float) -> float:
-        return self._b_of(self._key(direction), width_s) * width_s ** 2
+        return self._b_of(K.key_of(self.state, direction), width_s) * width_s ** 2
 
     def escalate(self, factor: float, coulomb_N: float, max_amplitude_N: float) -> bool:
         """Raise the amplitude by ``factor`` (at most ``max_amplitude_N``): where the local
         static friction is above the planned amplitude, a pulse of any width only deforms the
         contact, and b was driven to its floor by pulses that never broke away.  The model
         starts again from the preset b scaled as eq. (2), F (F - F_c); False at the maximum."""
-        new = min(self.amplitude_N * factor, max_amplitude_N)
-        if new <= self.amplitude_N * (1 + 1e-9):
-            return False
-        a0 = self._amplitude0
-        b_new = self.b0 * new * max(new - coulomb_N, 1e-12) / (a0 * max(a0 - coulomb_N, 1e-12))
-        for k in self.theta_:
-            self.theta_[k] = np.array([math.log(b_new * self.t_ref_s ** 2), 2.0])
-            self.P_[k] = self._P0()
-        self.amplitude_N = new
-        return True
+        raised = K.escalate(self.state, factor, coulomb_N, max_amplitude_N)
+        self.amplitude_N = float(self.state[K.G_AMP])
+        return raised
 
     def at_floor(self, direction: float, width_s: float) -> bool:
         """b is held at its floor: the pulses have stopped moving the stage."""
-        return self.b_estimate(direction, width_s) <= 1.05 * max(self.b_floor, 1e-300)
+        return K.at_floor(self.state, direction, width_s)
 
     def command(self, error_m: float) -> PulseCommand:
-        d = 1.0 if error_m >= 0 else -1.0
-        k = self._key(d)
-        if self.per_direction and k not in self._used and self._used:
-            other = next(j for j in self._relatives(k) if j in self._used)
-            self.theta_[k] = self.theta_[other].copy()
-            self.P_[k] = self.P_[other].copy()
-        self._used.add(k)
-        lnb, p = self.theta_[k]
-        w = self.t_ref_s * math.exp((math.log(abs(error_m)) - lnb) / p)
-        w = min(max(w, self.min_width_s), self.max_width_s)
-        return PulseCommand(d, w, d * self.amplitude_N)
+        return PulseCommand(*K.command(self.state, error_m))
 
     def update(self, cmd: PulseCommand, displacement_m: float) -> bool:
         """Feed the measured displacement of the pulse; True when the model was adapted."""
-        k = self._key(cmd.direction)
-        moved = displacement_m * cmd.direction
-        expected = self._b_of(k, cmd.width_s) * cmd.width_s ** 2
-        rec = {"width_s": cmd.width_s, "moved_m": moved, "expected_m": expected,
-               "b_before": self._b_of(k, cmd.width_s), "p_before": float(self.theta_[k][1])}
-        adapted = False
-        sprang_back = moved < 0.25 * expected
-        if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
-            y = math.log(max(moved, 0.25 * expected))
-            phi1 = math.log(cmd.width_s / self.t_ref_s)          # phi = [1, ln(t / t_ref)]
-            th, P = self.theta_[k], self.P_[k]
-            caps = self._P0().diagonal() * 4                      # no wind-up of P
-            floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
-            t0, t1, p00, p01, p10, p11 = rls_step(
-                float(th[0]), float(th[1]), float(P[0, 0]), float(P[0, 1]), float(P[1, 0]),
-                float(P[1, 1]), phi1, y, self.forgetting, float(caps[0]), float(caps[1]),
-                *map(float, self.exponent_bounds), floor)
-            self.theta_[k] = np.array([t0, t1])
-            self.P_[k] = np.array([[p00, p01], [p10, p11]])
-            adapted = True
-        rec["b_after"] = self._b_of(k, cmd.width_s)
-        rec["p_after"] = float(self.theta_[k][1])
-        self.history_.append(rec)
-        self._last_direction = cmd.direction
+        rec = np.empty(K.RECORD_SIZE)
+        adapted = K.update(self.state, cmd.direction, cmd.width_s, displacement_m, rec)
+        self.record(rec)
         return adapted
+
+    def record(self, rec) -> None:
+        """A pulse's record (adaptive_kernel.update's) into history_."""
+        self.history_.append({"width_s": float(rec[0]), "moved_m": float(rec[1]),
+                              "expected_m": float(rec[2]), "b_before": float(rec[3]),
+                              "p_before": float(rec[4]), "b_after": float(rec[5]),
+                              "p_after": float(rec[6])})

@@ -9,30 +9,13 @@ where numpy's dot did and plain products elsewhere: the positioning tables measu
 numpy law stay bit for bit (tests/test_controller.py checks the step against exact rational
 arithmetic), and the law no longer depends on which BLAS kernel a machine picks.  ``fma`` is
 LLVM's intrinsic: fused and correctly rounded on every CPU (in software where the CPU has no
-FMA instruction).
+FMA instruction; physics/exact.py).
 """
 
 from __future__ import annotations
 
-from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
-
+from nanopos_cli.physics.exact import fma
 from nanopos_cli.physics.jit import njit
-
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """a b + c with one rounding (LLVM's llvm.fma.f64), for float64 a, b, c."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        d = ir.DoubleType()
-        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
-                                           "llvm.fma.f64")
-        return builder.call(f, args)
-    return sig, codegen
 
 
 @njit(cache=True, refcounts=False)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from nanopos_cli.physics.exact import pow_
 from nanopos_cli.physics.jit import njit
 
 
@@ -147,7 +148,7 @@ def look(shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, elapsed
     if m > 0 and not consistent and t[n - 1] > 2 * skip:
         skip *= 2
     patient = m > 0 and elapsed >= patience
-    se_end = se * (elapsed / max_s) ** 0.5 if patient else 0.0
+    se_end = se * pow_(elapsed / max_s, 0.5) if patient else 0.0    # libm: as Python
     d = decide_code(m > 0, rest, now, se, consistent, target, tolerance, guard, k_sigma,
                     plan_precision, patient, se_end)
     return d, rest, now, se, m, consistent, skip, n

@@ -286,9 +286,10 @@ class SimStage(RampAndTrack, Stage):
         """A compiled loop of no-drive holds captured every ``record_dt_s`` (as ``hold_force``
         does them, with HOLD_READS block reads before and after each), run on this plant and
         sensor: ``loop(*state, *args)``, the state being the plant's kernel arrays, the travel
-        limits, the noise buffer and its index, the noise flag, the resolution, HOLD_READS and
-        the motor's force per amp, resistance and back-EMF per speed.  The loop returns (its
-        status: 0 or TRAVEL, the next noise index, ...); the rest of it is returned.  None where
+        limits, the sensor's noise stream and its state (``Interferometer.ahead``, updated by
+        the loop), the noise flag, the resolution, HOLD_READS and the motor's force per amp,
+        resistance and back-EMF per speed.  The loop returns (its status: 0 or TRAVEL, ...);
+        the rest of it is returned.  None where
         the Python holds would not take the compiled capture (a drift, a backlash, a coarse
         capture, noise without a quantiser, an emulated device's deadline): the caller holds
         in Python."""
@@ -299,14 +300,13 @@ class SimStage(RampAndTrack, Stage):
                 record_dt_s >= FINE_CAPTURE_S or (noisy and s.p.resolution_m <= 0) or \
                 self.deadline_s != math.inf:
             return None
-        buf, bi = s.noise_buffer()
+        noise, state = s.ahead(0)
         d, lim = self.motor.p, self.limits
-        status, bi, *out = loop(*plant.kernel_state(), lim.travel_min_m, lim.travel_max_m, buf,
-                                bi, noisy, s.p.resolution_m, HOLD_READS,
-                                d.force_per_amp_N_per_A, d.resistance_ohm,
-                                d.emf_constant_Vs_per_rad * d.G_rad_per_m, *args)
-        if noisy:
-            s.used(bi)
+        status, *out = loop(*plant.kernel_state(), lim.travel_min_m, lim.travel_max_m, noise,
+                            state, noisy, s.p.resolution_m, HOLD_READS,
+                            d.force_per_amp_N_per_A, d.resistance_ohm,
+                            d.emf_constant_Vs_per_rad * d.G_rad_per_m, *args)
+        s.used_ahead(state)
         self._aborted = False
         self.motor.force_mode(0.0, plant.v_last_step_start)
         self._force = 0.0

@@ -19,12 +19,22 @@ class SensorParams:
     sample_rate_Hz: float = 1000.0
 
 
+BUFFER = 4096          # noise values drawn at a time (more where one read needs more)
+
+
 class Interferometer:
+    """Readings of a true position: its noise drawn by ``rng`` a buffer at a time.  The
+    buffers are views of one stream; a compiled loop may draw some ahead (``ahead``), which
+    the next refills then take: numpy's normal draws are the same values whether drawn at
+    once or in pieces, so the readings do not change."""
+
     def __init__(self, params: SensorParams, rng: np.random.Generator, drift_fn=None):
         self.p = params
         self.rng = rng
         self.drift_fn = drift_fn
-        self._buf = np.empty(0)
+        self._stream = np.empty(0)      # the noise drawn: the current buffer, then ahead
+        self._pos = self._size = 0      # the current buffer: stream[pos:pos + size]
+        self._buf = self._stream
         self._i = 0
 
     def _noise(self, n: int) -> np.ndarray:
@@ -46,11 +56,40 @@ class Interferometer:
         return self._buf, self._i
 
     def refill(self, n: int = 1) -> np.ndarray:
-        """The next noise buffer (at least 4096 values), drawn whenever the present one cannot
-        hold the n readings asked for; what it had left is not used."""
-        self._buf = self.rng.normal(0.0, self.p.noise_rms_m, max(4096, n))
-        self._i = 0
+        """The next noise buffer (at least BUFFER values), drawn whenever the present one
+        cannot hold the n readings asked for; what it had left is not used."""
+        size = max(BUFFER, n)
+        self._ensure(self._pos + self._size + size)
+        self._pos += self._size
+        self._size, self._i = size, 0
+        self._buf = self._stream[self._pos:self._pos + size]
         return self._buf
+
+    def _ensure(self, end: int) -> None:
+        """The stream drawn up to ``end`` (what lies before the current buffer dropped)."""
+        if end <= self._stream.size:
+            return
+        draw = self.rng.normal(0.0, self.p.noise_rms_m, end - self._stream.size)
+        self._stream = np.concatenate([self._stream[self._pos:], draw]) if self._pos < \
+            self._stream.size else draw
+        self._buf = self._stream[:self._size]
+        self._pos = 0
+
+    def ahead(self, buffers: int) -> tuple[np.ndarray, np.ndarray]:
+        """For a compiled loop: the stream with ``buffers`` more BUFFER-sized buffers drawn
+        after the current one, and its state [start of the current buffer, its size, the
+        next index in it, the buffers drawn after it]."""
+        if self.p.noise_rms_m > 0:
+            self._ensure(self._pos + self._size + buffers * BUFFER)
+        after = (self._stream.size - self._pos - self._size) // BUFFER
+        return self._stream, np.array([self._pos, self._size, self._i, after],
+                                      dtype=np.int64)
+
+    def used_ahead(self, state: np.ndarray) -> None:
+        """A compiled loop's stream state handed back (``ahead``'s): the buffer it reads now
+        and the index in it."""
+        self._pos, self._size, self._i = int(state[0]), int(state[1]), int(state[2])
+        self._buf = self._stream[self._pos:self._pos + self._size]
 
     def used(self, i: int) -> None:
         self._i = i

@@ -21,6 +21,7 @@ from nanopos_cli.control.rest import (
     fit_rest,
 )
 from nanopos_cli.errors import LimitError
+from nanopos_cli.procedures import position
 from nanopos_cli.procedures.frames import noop
 from nanopos_cli.procedures.montecarlo import position_once
 from nanopos_cli.procedures.rest_watch import watch_rest
@@ -45,6 +46,8 @@ def _runs(monkeypatch, compiled: bool, with_sink: bool) -> tuple[list, list, dic
         return real_hold(self, force_N, duration_s, record_dt_s)
     monkeypatch.setattr(SimStage, "hold_loop", hold_loop)
     monkeypatch.setattr(SimStage, "hold_force", hold_force)
+    # the watch step by step (not the whole run compiled: procedures/position_fast.py)
+    monkeypatch.setattr(position, "run_compiled", lambda *a, **k: None)
     results, frames = [], []
     for name, target, seed in CASES:
         out = position_once(PositionSpec(target=target), load_profile(name).model, seed,

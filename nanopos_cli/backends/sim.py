@@ -282,6 +282,18 @@ class SimStage(RampAndTrack, Stage):
         x1 = self._read_position_impl(HOLD_READS)
         return OpResult(rec.arrays(), True, x0, x1, reason=self._reason(None))
 
+    def compiled_loops(self, record_dt_s: float) -> bool:
+        """True where ``hold_loop`` runs compiled: a compiled plant without backlash, a
+        sensor without drift (with noise, quantised), captures finer than FINE_CAPTURE_S and
+        no emulated device's deadline."""
+        plant, s = self.plant, self.sensor
+        if drive_loops is None or not isinstance(plant, CompiledPlant) or \
+                s.drift_fn is not None or plant.p.effects.backlash is not None or \
+                record_dt_s >= FINE_CAPTURE_S or \
+                (s.p.noise_rms_m > 0 and s.p.resolution_m <= 0) or self.deadline_s != math.inf:
+            return False
+        return True
+
     def hold_loop(self, record_dt_s: float, loop, *args):
         """A compiled loop of no-drive holds captured every ``record_dt_s`` (as ``hold_force``
         does them, with HOLD_READS block reads before and after each), run on this plant and
@@ -293,13 +305,10 @@ class SimStage(RampAndTrack, Stage):
         the Python holds would not take the compiled capture (a drift, a backlash, a coarse
         capture, noise without a quantiser, an emulated device's deadline): the caller holds
         in Python."""
+        if not self.compiled_loops(record_dt_s):
+            return None
         plant, s = self.plant, self.sensor
         noisy = s.p.noise_rms_m > 0
-        if drive_loops is None or not isinstance(plant, CompiledPlant) or \
-                s.drift_fn is not None or plant.p.effects.backlash is not None or \
-                record_dt_s >= FINE_CAPTURE_S or (noisy and s.p.resolution_m <= 0) or \
-                self.deadline_s != math.inf:
-            return None
         noise, state = s.ahead(0)
         d, lim = self.motor.p, self.limits
         status, *out = loop(*plant.kernel_state(), lim.travel_min_m, lim.travel_max_m, noise,
@@ -313,6 +322,40 @@ class SimStage(RampAndTrack, Stage):
         if status == TRAVEL:
             self._check_travel()
         return out
+
+    def run_loop(self, record_dt_s: float, ahead: int, loop, *args):
+        """A compiled loop of this stage's operations (procedures/position_kernel.py): run
+        on copies of the plant's state with the sensor's noise drawn ``ahead`` buffers ahead,
+        ``loop(S, z, <the plant's other kernel arrays>, noise, noise state, *args)``; where it
+        returns 0 its state becomes the stage's, else (a reason it declined) nothing changed.
+        None where the stage's operations would not run compiled (as ``hold_loop``, and the
+        tick loop compiled)."""
+        if not self.compiled_loops(record_dt_s) or not self._compiled_ticks():
+            return None
+        state = self.plant.kernel_state()
+        S, z = state[0].copy(), state[1].copy()
+        noise, N = self.sensor.ahead(ahead)
+        reason = loop(S, z, *state[2:], noise, N, *args)
+        if reason == 0:
+            state[0][:], state[1][:] = S, z
+            self.sensor.used_ahead(N)
+            self._aborted = False
+        return reason
+
+    def loop_constants(self) -> dict:
+        """What a compiled loop of this stage's operations needs to know of it (SI)."""
+        d, lim, s = self.motor.p, self.limits, self.sensor.p
+        return {"lo_m": lim.travel_min_m, "hi_m": lim.travel_max_m,
+                "max_force_N": lim.max_force_N, "min_width_s": lim.min_width_s,
+                "max_width_s": lim.max_width_s, "resolution_m": s.resolution_m,
+                "noisy": s.noise_rms_m > 0, "noise_rms_m": s.noise_rms_m,
+                "force_per_amp": d.force_per_amp_N_per_A, "resistance_ohm": d.resistance_ohm,
+                "ke_g": d.emf_constant_Vs_per_rad * d.G_rad_per_m, "reads": HOLD_READS}
+
+    def drive_off_at(self, velocity_m_per_s: float) -> None:
+        """The amplifier as a compiled loop left it: no force, at this speed."""
+        self._force = 0.0
+        self.motor.force_mode(0.0, velocity_m_per_s)
 
     def _settle_impl(self, settle) -> OpResult:
         rec = self._start_op()

@@ -32,9 +32,10 @@ class Interferometer:
         self.p = params
         self.rng = rng
         self.drift_fn = drift_fn
-        self._stream = np.empty(0)      # the noise drawn: the current buffer, then ahead
-        self._pos = self._size = 0      # the current buffer: stream[pos:pos + size]
-        self._buf = self._stream
+        self._store = np.empty(0)       # the noise drawn: the current buffer, then ahead
+        self._end = 0                   # drawn up to here
+        self._pos = self._size = 0      # the current buffer: store[pos:pos + size]
+        self._buf = self._store
         self._i = 0
 
     def _noise(self, n: int) -> np.ndarray:
@@ -62,34 +63,42 @@ class Interferometer:
         self._ensure(self._pos + self._size + size)
         self._pos += self._size
         self._size, self._i = size, 0
-        self._buf = self._stream[self._pos:self._pos + size]
+        self._buf = self._store[self._pos:self._pos + size]
         return self._buf
 
     def _ensure(self, end: int) -> None:
-        """The stream drawn up to ``end`` (what lies before the current buffer dropped)."""
-        if end <= self._stream.size:
+        """The stream drawn up to ``end`` (a position in the store), into the store's room
+        after what is drawn; where the room runs out, the values from the current buffer on
+        move to the store's start (the store grows where they need more).  Drawn as numpy's
+        ``normal`` draws them: the scale times a standard normal, value by value."""
+        if end <= self._end:
             return
-        draw = self.rng.normal(0.0, self.p.noise_rms_m, end - self._stream.size)
-        self._stream = np.concatenate([self._stream[self._pos:], draw]) if self._pos < \
-            self._stream.size else draw
-        self._buf = self._stream[:self._size]
-        self._pos = 0
+        if end > self._store.size:
+            need = end - self._pos
+            store = self._store if 2 * need <= self._store.size else \
+                np.empty(max(4 * need, 8 * BUFFER))
+            store[:self._end - self._pos] = self._store[self._pos:self._end].copy()
+            self._end, end, self._pos, self._store = self._end - self._pos, need, 0, store
+        room = self._store[self._end:end]
+        self.rng.standard_normal(out=room)
+        room *= self.p.noise_rms_m
+        self._end = end
+        self._buf = self._store[self._pos:self._pos + self._size]
 
     def ahead(self, buffers: int) -> tuple[np.ndarray, np.ndarray]:
         """For a compiled loop: the stream with ``buffers`` more BUFFER-sized buffers drawn
         after the current one, and its state [start of the current buffer, its size, the
-        next index in it, the buffers drawn after it]."""
+        next index in it, the buffers drawn after it] (positions in the stream)."""
         if self.p.noise_rms_m > 0:
             self._ensure(self._pos + self._size + buffers * BUFFER)
-        after = (self._stream.size - self._pos - self._size) // BUFFER
-        return self._stream, np.array([self._pos, self._size, self._i, after],
-                                      dtype=np.int64)
+        after = (self._end - self._pos - self._size) // BUFFER
+        return self._store, np.array([self._pos, self._size, self._i, after], dtype=np.int64)
 
     def used_ahead(self, state: np.ndarray) -> None:
         """A compiled loop's stream state handed back (``ahead``'s): the buffer it reads now
         and the index in it."""
         self._pos, self._size, self._i = int(state[0]), int(state[1]), int(state[2])
-        self._buf = self._stream[self._pos:self._pos + self._size]
+        self._buf = self._store[self._pos:self._pos + self._size]
 
     def used(self, i: int) -> None:
         self._i = i

@@ -18,15 +18,14 @@ from nanopos_cli.control.adaptive import AdaptivePulseWidth
 from nanopos_cli.control.pcontrol import PControl
 from nanopos_cli.control.rest import (
     HISTORY_SPREAD_MAX,
-    K_SIGMA,
-    RestEstimate,
     RestModel,
-    decide,
     history_spread,
 )
 from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Progress, Sink, noop, record
+from nanopos_cli.procedures.position_fast import run_compiled
+from nanopos_cli.procedures.pulse_rest import pulse_to_rest, rest_known_after_p
 
 
 @dataclass
@@ -189,6 +188,29 @@ def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: 
 
 def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
                  progress: Progress = noop) -> dict:
+    """The run: compiled on the simulator where it applies (procedures/position_fast.py: the
+    same steps and numbers), else step by step; then, simulated, the truth and the hold."""
+    target = plan.target_m
+    out = run_compiled(plan, stage, brake_of(plan.p), ESCALATE_FACTOR, sink, progress) or \
+        _run_steps(plan, stage, sink, progress)
+    if stage.is_simulated:
+        out["final_error_true_m"] = target - stage.true_position()
+        if plan.hold_s > 0:
+            # the result must stay: the same world, no drive, plan.hold_s later (not in the
+            # settle time, not journaled: a check of the simulated truth, not an operation)
+            stage.hold_force(0.0, plan.hold_s, record_dt_s=min(1.0, plan.hold_s))
+            out["held_error_true_m"] = target - stage.true_position()
+            out["hold_s"] = plan.hold_s
+        out["sensor_step_m"] = plan.sensor_step_m
+    if plan.adaptive is not None:
+        out["b_final"] = plan.adaptive.b_labelled
+        out["b0"] = plan.adaptive.b0
+    return out
+
+
+def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress) -> dict:
+    """The run step by step: P control until the stage rests, then pulses until the reading
+    is within tolerance (the results before the simulator's truth)."""
     t_start = stage.now()
     target = plan.target_m
     x = stage.read_position(plan.average_samples)
@@ -218,7 +240,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         overshoot_track(op)
         p_phase = {"used": True, "rested": op.rested,
                    "time_s": float(stage.now() - t_start)}
-        if plan.controller != "p" and not _rest_known_after_p(plan, stage):
+        if plan.controller != "p" and not rest_known_after_p(plan, stage):
             op = stage.settle(plan.settle)
             record(sink, op, phase="settle", pulse_index=-1, width_s=float("nan"),
                           b_estimate=float("nan"))
@@ -251,7 +273,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
             pulses += 1
-            x_new, ops, must_pulse = _pulse_to_rest(plan, stage, cmd, b_used, sink, pulses,
+            x_new, ops, must_pulse = pulse_to_rest(plan, stage, cmd, b_used, sink, pulses,
                                                     watched)
             ctrl.update(cmd, x_new - x)
             if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
@@ -263,7 +285,7 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
                 overshoot_track(op)
             x = x_new
     final_meas = target - x
-    out = {
+    return {
         "controller": plan.controller,
         "target_m": target, "start_m": plan.start_m,
         "final_error_m": final_meas,
@@ -278,19 +300,6 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
         "rest_watch": watched,
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
     }
-    if stage.is_simulated:
-        out["final_error_true_m"] = target - stage.true_position()
-        if plan.hold_s > 0:
-            # the result must stay: the same world, no drive, plan.hold_s later (not in the
-            # settle time, not journaled: a check of the simulated truth, not an operation)
-            stage.hold_force(0.0, plan.hold_s, record_dt_s=min(1.0, plan.hold_s))
-            out["held_error_true_m"] = target - stage.true_position()
-            out["hold_s"] = plan.hold_s
-        out["sensor_step_m"] = plan.sensor_step_m
-    if plan.adaptive is not None:
-        out["b_final"] = plan.adaptive.b_labelled
-        out["b0"] = plan.adaptive.b0
-    return out
 
 
 def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: float) -> dict:
@@ -345,48 +354,6 @@ def _rest_rule(asked: str, model: RestModel, amplitude_N: float, q: dict) -> tup
     if asked != "auto":
         return asked, spread
     return ("predict" if spread <= HISTORY_SPREAD_MAX else "window"), spread
-
-
-def _rest_known_after_p(plan: PositionPlan, stage: Stage) -> bool:
-    """Predict rule after the P phase (which ended on its own rest window): the spring-back
-    still to come is at most the model's largest (a fully slipped contact); if the error is
-    known well enough with that bound, the first pulse need not wait for it."""
-    if plan.rest_rule != "predict" or plan.rest_model is None or plan.adaptive is None:
-        return False
-    x = stage.read_position(plan.average_samples)
-    bound = plan.rest_model.largest_amplitude_m(plan.adaptive.amplitude_N,
-                                                plan.adaptive.max_width_s)
-    est = RestEstimate(x, x, bound / K_SIGMA, plan.average_samples, True)
-    return decide(est, plan.target_m, plan.tolerance_m, plan.guard_m) == "pulse"
-
-
-def _pulse_to_rest(plan: PositionPlan, stage: Stage, cmd, b_used: float, sink: Sink,
-                   index: int, watched: dict) -> tuple[float, list[OpResult], bool]:
-    """One pulse, then the reading at rest: the window rule waits for a settle window on the
-    device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
-    to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows.  The
-    flag: the watch decided to pulse again (its estimate may lie inside the tolerance without
-    the margin a stop needs)."""
-    from nanopos_cli.procedures.rest_watch import watch_rest
-    predict = plan.rest_rule == "predict" and plan.rest_model is not None
-    op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
-    record(sink, op, phase="pulse", pulse_index=index, width_s=cmd.width_s,
-                  b_estimate=b_used)
-    if not predict:
-        return stage.read_position(plan.average_samples), [op], False
-    sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
-    w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
-                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
-                   patience_s=plan.settle.window_s)
-    watched["observed_s"] += w.observed_s
-    if w.decision is not None:
-        watched["decided"] += 1
-        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse"
-    watched["fallbacks"] += 1
-    rest = stage.settle(plan.settle)
-    record(sink, rest, phase="settle", pulse_index=index, width_s=float("nan"),
-                  b_estimate=float("nan"))
-    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False
 
 
 def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:

@@ -24,7 +24,7 @@ from nanopos_cli.physics.sensor import BUFFER
 
 
 @njit(cache=True, refcounts=False)
-def _block(true_m, buf, bi, n, noisy, q):
+def block_mean(true_m, buf, bi, n, noisy, q):
     """The sensor's ``block`` mean of n readings (no drift; with noise, q > 0); returns it and
     the next noise index."""
     if noisy:
@@ -33,7 +33,7 @@ def _block(true_m, buf, bi, n, noisy, q):
 
 
 @njit(cache=True, refcounts=False, inline="always")
-def _room(N, n, noisy):
+def room(N, n, noisy):
     """Make the noise state N (physics/sensor.py ``ahead``: the current buffer's start, size,
     next index, the buffers drawn after it) hold n more values, as the sensor's refill does
     (the next buffer, from its start); False where none is drawn."""
@@ -67,13 +67,13 @@ def watch(S, z, P, k, d, d_in, W, FR, PH, KN, lo_m, hi_m, noise, N, noisy, q, re
                 (noisy and N[2] + 2 * reads + n_chunk > N[1] and N[3] == 0):
             return 0, False, n, ny, c, skip, code, rest, now, se, m, consistent, elapsed
         rows = rec[c]
-        _room(N, reads, noisy)
-        ends[c, 0], N[2] = _block(S[S_XS], noise[N[0]:N[0] + N[1]], N[2], reads, noisy, q)
+        room(N, reads, noisy)
+        ends[c, 0], N[2] = block_mean(S[S_XS], noise[N[0]:N[0] + N[1]], N[2], reads, noisy, q)
         done, status, read = capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, 0.0, S[S_T], dt,
                                           chunk_s, float("inf"), lo_m, hi_m,
                                           noise[N[0]:N[0] + N[1]], N[2], noisy, q, rows)
         if not read:                    # (noisy) the readings from the next buffer
-            _room(N, done, noisy)
+            room(N, done, noisy)
             bi = N[2]
             for j in range(done):
                 rows[1, j], bi = reading(rows[2, j], noise[N[0]:N[0] + N[1]], bi, noisy, q)
@@ -89,8 +89,8 @@ def watch(S, z, P, k, d, d_in, W, FR, PH, KN, lo_m, hi_m, noise, N, noisy, q, re
             t[n + j] = rows[0, j] - t_stop
             x[n + j] = rows[1, j]
         n += n_chunk
-        _room(N, reads, noisy)
-        ends[c, 1], N[2] = _block(S[S_XS], noise[N[0]:N[0] + N[1]], N[2], reads, noisy, q)
+        room(N, reads, noisy)
+        ends[c, 1], N[2] = block_mean(S[S_XS], noise[N[0]:N[0] + N[1]], N[2], reads, noisy, q)
         c += 1
         elapsed = S[S_T] - pulse_end
         code, rest, now, se, m, consistent, skip, ny = look(

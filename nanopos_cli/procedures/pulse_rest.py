@@ -1,0 +1,49 @@
+"""One pulse and the reading at rest after it, and whether the first pulse after the P phase
+must wait for the rest: the step-by-step positioning run's (procedures/position.py)."""
+
+from __future__ import annotations
+
+from nanopos_cli.backends.base import OpResult, Stage
+from nanopos_cli.control.rest import K_SIGMA, RestEstimate, decide
+from nanopos_cli.procedures.frames import Sink, record
+from nanopos_cli.procedures.rest_watch import watch_rest
+
+
+def rest_known_after_p(plan, stage: Stage) -> bool:
+    """Predict rule after the P phase (which ended on its own rest window): the spring-back
+    still to come is at most the model's largest (a fully slipped contact); if the error is
+    known well enough with that bound, the first pulse need not wait for it."""
+    if plan.rest_rule != "predict" or plan.rest_model is None or plan.adaptive is None:
+        return False
+    x = stage.read_position(plan.average_samples)
+    bound = plan.rest_model.largest_amplitude_m(plan.adaptive.amplitude_N,
+                                                plan.adaptive.max_width_s)
+    est = RestEstimate(x, x, bound / K_SIGMA, plan.average_samples, True)
+    return decide(est, plan.target_m, plan.tolerance_m, plan.guard_m) == "pulse"
+
+
+def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int,
+                  watched: dict) -> tuple[float, list[OpResult], bool]:
+    """One pulse, then the reading at rest: the window rule waits for a settle window on the
+    device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
+    to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows.  The
+    flag: the watch decided to pulse again (its estimate may lie inside the tolerance without
+    the margin a stop needs)."""
+    predict = plan.rest_rule == "predict" and plan.rest_model is not None
+    op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
+    record(sink, op, phase="pulse", pulse_index=index, width_s=cmd.width_s, b_estimate=b_used)
+    if not predict:
+        return stage.read_position(plan.average_samples), [op], False
+    sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
+    w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
+                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
+                   patience_s=plan.settle.window_s)
+    watched["observed_s"] += w.observed_s
+    if w.decision is not None:
+        watched["decided"] += 1
+        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse"
+    watched["fallbacks"] += 1
+    rest = stage.settle(plan.settle)
+    record(sink, rest, phase="settle", pulse_index=index, width_s=float("nan"),
+           b_estimate=float("nan"))
+    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False

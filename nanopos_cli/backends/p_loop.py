@@ -56,19 +56,15 @@ class PLoop:
 
     def kernel_cfg(self, resolution_m: float, noisy: bool, force_per_amp: float,
                    resistance_ohm: float, ke_g: float) -> np.ndarray:
-        c = np.zeros(C_SIZE)
         b = self.brake
-        c[[C_TARGET, C_GAIN, C_MAX_F, C_T_END, C_DEADLINE, C_DT, C_DAMPING]] = (
+        brake = (0.0, 0.0, 0.0, 0.0) if b is None else (
+            1.0, b.decel_m_per_s2, b.gain_Ns_per_m, b.standoff_m)
+        c = np.array([                   # in the order of C_*
             self.target_m, self.gain, self.max_force, self.t_end_s, self.deadline_s,
-            self.dt_s, self.damping)
-        if b is not None:
-            c[[C_BRAKE, C_DECEL, C_BRAKE_GAIN, C_STANDOFF]] = (
-                1.0, b.decel_m_per_s2, b.gain_Ns_per_m, b.standoff_m)
-        c[[C_LAG, C_N_WINDOW, C_CHECK_EVERY, C_RECORD_EVERY]] = (
-            self.lag, self.n_window, self.check_every, self.record_every)
-        c[[C_TOL, C_SPREAD_TOL, C_Q, C_F_PER_A, C_R, C_KE_G, C_LO, C_HI, C_NOISE]] = (
-            self.tol_m, self.spread_tol_m, resolution_m, force_per_amp, resistance_ohm, ke_g,
-            self.lo_m, self.hi_m, float(noisy))
+            self.dt_s, self.damping, *brake, self.lag, self.n_window, self.check_every,
+            self.record_every, self.tol_m, self.spread_tol_m, resolution_m, force_per_amp,
+            resistance_ohm, ke_g, self.lo_m, self.hi_m, float(noisy)], dtype=float)
+        assert c.size == C_SIZE
         return c
 
 

@@ -103,21 +103,18 @@ class RestModel:
         self.observe_s = observe_s
         self.horizon_s = max(observe_s, min(120.0, 24.0 * self.tau_m_s))
         self._cache: dict[tuple[float, float], SpringBack] = {}
-        self._start: Plant | None = None
+        # the model's plant at rest at the target, never moved (each pulse runs on a clone),
+        # and the shape's grid
+        self.virgin: Plant = new_plant(self.params, x0_m=self.at_m)
+        self.tau_s = np.arange(int(math.ceil(self.observe_s / SHAPE_DT_S)) + 1) * SHAPE_DT_S
 
     def after_pulse(self, force_N: float, width_s: float) -> SpringBack:
         key = (float(f"{force_N:.4g}"), float(f"{width_s:.3g}"))   # 4 and 3 digits: one shape
         if key not in self._cache:
             if len(self._cache) > 512:
                 self._cache.clear()
-            self._cache[key] = self._simulate(self._virgin().clone(), *key)
+            self._cache[key] = self._simulate(self.virgin.clone(), *key)
         return self._cache[key]
-
-    def _virgin(self) -> Plant:
-        """The model's plant at rest at the target, never moved (each pulse runs on a clone)."""
-        if self._start is None:
-            self._start = new_plant(self.params, x0_m=self.at_m)
-        return self._start
 
     def largest_amplitude_m(self, force_N: float, max_width_s: float) -> float:
         """The largest spring-back the model knows: after its longest pulse, m (>= 0)."""
@@ -127,7 +124,7 @@ class RestModel:
         """See history_spread (which caches it)."""
         if self.params.presliding is None:
             return 0.0
-        starts = [self._virgin().clone(), self._preloaded(1.0),
+        starts = [self.virgin.clone(), self._preloaded(1.0),
                   self._preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
@@ -140,7 +137,7 @@ class RestModel:
 
     def _preloaded(self, direction: float) -> Plant:
         """A plant at rest after a long pulse in ``direction`` (its contact fully slipped)."""
-        p = self._virgin().clone()
+        p = self.virgin.clone()
         p.advance(direction * 1.25 * self.params.friction.static_N + self.bias_N,
                   PRELOAD_WIDTH_TAU * self.tau_m_s)
         p.advance(0.0, self.horizon_s)
@@ -148,8 +145,7 @@ class RestModel:
 
     def _simulate(self, plant: Plant, force_N: float, width_s: float,
                   shape: bool = True) -> SpringBack:
-        n = int(math.ceil(self.observe_s / SHAPE_DT_S)) if shape else 0
-        tau = np.arange(n + 1) * SHAPE_DT_S
+        tau = self.tau_s if shape else self.tau_s[:1]
         # the plant's own steps (exact within each), read at SHAPE_DT_S by a cubic Hermite
         # through the steps' end points and velocities (as the simulator's fine captures)
         t_end, t_stop, xs, x_rest = plant.pulse_response(force_N + self.bias_N, width_s, tau,

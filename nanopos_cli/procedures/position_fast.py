@@ -14,8 +14,9 @@ import threading
 import numpy as np
 
 from nanopos_cli.backends.p_loop import PLoop
+from nanopos_cli.backends.p_loop_kernel import T_SIZE
 from nanopos_cli.control import adaptive_kernel as law
-from nanopos_cli.control.rest import K_SIGMA, PLAN_PRECISION, SHAPE_DT_S
+from nanopos_cli.control.rest import K_SIGMA, PLAN_PRECISION
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.fast_plant import CompiledPlant
 from nanopos_cli.procedures import position_kernel as pk
@@ -38,7 +39,7 @@ def run_compiled(plan, stage, brake, escalate_factor: float, sink=noop,
             or plan.rest_model is None or plan.confirm_windows or \
             not hasattr(stage, "run_loop") or not _p_move_allowed(plan, stage, brake):
         return None
-    virgin = plan.rest_model._virgin()
+    virgin = plan.rest_model.virgin
     if not isinstance(virgin, CompiledPlant):
         return None
     args, A, H, out = _arguments(plan, stage, virgin, brake, escalate_factor)
@@ -83,41 +84,18 @@ def _scratch(name: str, shape: tuple, dtype=float) -> np.ndarray:
 def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
     """pk.run's arguments after the stage's plant and noise (SimStage.run_loop's), and of
     them the law's state, its records and the results."""
-    from nanopos_cli.backends.p_loop_kernel import (
-        T_BLOCK,
-        T_DEADLINE,
-        T_F_PER_A,
-        T_HI,
-        T_KE_G,
-        T_LO,
-        T_NOISE,
-        T_Q,
-        T_R,
-        T_SIZE,
-        T_TOL,
-        T_WINDOW,
-    )
     k = stage.loop_constants()
     model, ctrl, p, ps = plan.rest_model, plan.adaptive, plan.p, plan.p_settle
-    C = np.zeros(pk.X_SIZE)
-    for i, v in ((pk.X_TARGET, plan.target_m), (pk.X_START, plan.start_m),
-                 (pk.X_TOL, plan.tolerance_m), (pk.X_P_THR, plan.p_threshold_m),
-                 (pk.X_MAX_PULSES, plan.max_pulses), (pk.X_MAX_TIME, plan.max_time_s),
-                 (pk.X_AVG, plan.average_samples), (pk.X_GUARD, plan.guard_m),
-                 (pk.X_SET_TIMEOUT, plan.settle.timeout_s), (pk.X_BIAS, plan.bias_N),
-                 (pk.X_P_TIMEOUT, p.timeout_s), (pk.X_COULOMB, plan.coulomb_N),
-                 (pk.X_MAX_AMP, plan.max_amplitude_N), (pk.X_REC_DT, plan.record_dt_s),
-                 (pk.X_LO, k["lo_m"]), (pk.X_HI, k["hi_m"]), (pk.X_F_LIMIT, k["max_force_N"]),
-                 (pk.X_W_MIN, k["min_width_s"]), (pk.X_W_MAX, k["max_width_s"]),
-                 (pk.X_Q, k["resolution_m"]), (pk.X_NOISY, k["noisy"]),
-                 (pk.X_F_PER_A, k["force_per_amp"]), (pk.X_R, k["resistance_ohm"]),
-                 (pk.X_KE_G, k["ke_g"]), (pk.X_M_BIAS, model.bias_N),
-                 (pk.X_HORIZON, model.horizon_s), (pk.X_OBSERVE, model.observe_s),
-                 (pk.X_SD, model.reading_sd_m), (pk.X_PATIENCE, plan.settle.window_s),
-                 (pk.X_CHUNK, CHUNK_S), (pk.X_ESCALATE, escalate_factor),
-                 (pk.X_READS, k["reads"]), (pk.X_K_SIGMA, K_SIGMA),
-                 (pk.X_PLAN_PREC, PLAN_PRECISION)):
-        C[i] = v
+    C = np.array([                       # in the order of position_kernel's X_*
+        plan.target_m, plan.start_m, plan.tolerance_m, plan.p_threshold_m, plan.max_pulses,
+        plan.max_time_s, plan.average_samples, plan.guard_m, plan.settle.timeout_s,
+        plan.bias_N, p.timeout_s, plan.coulomb_N, plan.max_amplitude_N, plan.record_dt_s,
+        k["lo_m"], k["hi_m"], k["max_force_N"], k["min_width_s"], k["max_width_s"],
+        k["resolution_m"], k["noisy"], k["force_per_amp"], k["resistance_ohm"], k["ke_g"],
+        model.bias_N, model.horizon_s, model.observe_s, model.reading_sd_m,
+        plan.settle.window_s, CHUNK_S, escalate_factor, k["reads"], K_SIGMA, PLAN_PRECISION],
+        dtype=float)
+    assert C.size == pk.X_SIZE
     # the P move's loop as SimStage._p_move_impl configures it (its end set in the run)
     loop = PLoop(plan.target_m, p.gain_N_per_m, p.max_force_N, 0.0, math.inf, p.rate_Hz,
                  p.damping_Ns_per_m, brake, ps.window_s, ps.tol_m,
@@ -129,13 +107,11 @@ def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
     prec = _scratch("prec", (6, hist.size // loop.record_every + 2))
     pints = np.zeros(3, dtype=np.int64)
     # the tick loop as SimStage._advance configures it (force, end, tick, settle per call)
-    tcfg = np.zeros(T_SIZE)
-    for i, v in ((T_DEADLINE, math.inf), (T_LO, k["lo_m"]), (T_HI, k["hi_m"]),
-                 (T_BLOCK, k["reads"]), (T_Q, k["resolution_m"]), (T_NOISE, k["noisy"]),
-                 (T_WINDOW, plan.settle.window_s), (T_TOL, plan.settle.tol_m),
-                 (T_F_PER_A, k["force_per_amp"]), (T_R, k["resistance_ohm"]),
-                 (T_KE_G, k["ke_g"])):
-        tcfg[i] = v
+    tcfg = np.array([                    # in the order of p_loop_kernel's T_*
+        0.0, 0.0, 0.0, math.inf, k["lo_m"], k["hi_m"], k["reads"], k["resolution_m"],
+        k["noisy"], 0.0, plan.settle.window_s, plan.settle.tol_m, k["force_per_amp"],
+        k["resistance_ohm"], k["ke_g"], 0.0, 0.0], dtype=float)
+    assert tcfg.size == T_SIZE
     n_ticks = int(max(plan.settle.timeout_s / 0.2, k["max_width_s"] / 5e-3)) + 8
     trec, tmeans = _scratch("trec", (6, n_ticks)), _scratch("tmeans", (2, n_ticks))
     tints, tlast = np.zeros(4, dtype=np.int64), np.full(1, np.nan)
@@ -145,9 +121,8 @@ def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
     n_chunk = max(1, int(round(CHUNK_S / plan.record_dt_s)))
     wt, wx, wwork = _scratch("wt", (size,)), _scratch("wx", (size,)), _scratch("ww", (2, size))
     wrec, wends = _scratch("wrec", (REC_HOLDS, 6, n_chunk)), _scratch("wends", (REC_HOLDS, 2))
-    n = int(math.ceil(model.observe_s / SHAPE_DT_S))
-    tau = np.arange(n + 1) * SHAPE_DT_S
-    rtimes, rxs, shape = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
+    tau = model.tau_s
+    rtimes, rxs, shape = (_scratch(name, tau.shape) for name in ("rtimes", "rxs", "shape"))
     vs = virgin.kernel_state()
     cS, cz = np.empty_like(vs[0]), np.empty_like(vs[1])
     A = ctrl.state.copy()

@@ -105,6 +105,7 @@ def test_the_kept_fit_is_the_fit_from_scratch(paper):
         q = paper.sensor.resolution
         x = np.rint((5e-9 + sb.amplitude_m * sb.y(tau) + rng.normal(0, 3e-9, tau.size)) / q) * q
         t, xb, work = np.empty(3000), np.empty(3000), np.empty((2, 3000))
+        acc = np.zeros(rest_fit.ACC_SIZE)
         n = ny = 0
         skip = 0.3 * sb.stop_after_s + 5e-3
         decided = 0
@@ -114,7 +115,7 @@ def test_the_kept_fit_is_the_fit_from_scratch(paper):
             elapsed = sb.stop_after_s + tau[n - 1]
             before = skip
             code, rest, now, se, m, ok, skip, ny = rest_fit.look(
-                sb.tau_s, sb.shape, t, xb, n, ny, skip, model.reading_sd_m, K_SIGMA, work,
+                sb.tau_s, sb.shape, t, xb, n, ny, skip, model.reading_sd_m, K_SIGMA, work, acc,
                 elapsed, 1.0, 4.0, 0.0, 10e-9, 1.4e-9, PLAN_PRECISION)
             est = fit_rest(sb, tau[:n], x[:n], model.reading_sd_m,
                            int(np.searchsorted(tau[:n], before)))

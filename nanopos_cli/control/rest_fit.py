@@ -38,41 +38,68 @@ def _interp(xq, xp, fp, out):
 @njit(cache=True, refcounts=False)
 def fit(shape_tau, shape, tau_all, x_all, start, reading_sd, k_sigma, work):
     """rest.fit_rest over tau_all[start:], x_all[start:] (tau increasing; ``work``: two rows
-    of at least as many values, the shape's y and the residual): returns (the rest position,
+    of at least as many values; the first gets the shape's y): returns (the rest position,
     the fit's position at the last reading, the standard error, the readings, consistent);
     readings 0 (and the rest NaN) with fewer than 4."""
     n = x_all.size - start
     if n >= 4 and shape.size > 0:
         _interp(tau_all[start:], shape_tau, shape, work[0, :n])
-    return fit_y(shape.size > 0, work[0, :n], x_all[start:], reading_sd, k_sigma, work[1])
+    return fit_y(shape.size > 0, work[0, :n], x_all[start:], reading_sd, k_sigma)
 
 
 @njit(cache=True, refcounts=False)
-def fit_y(shaped, y, x, reading_sd, k_sigma, resid):
+def fit_y(shaped, y, x, reading_sd, k_sigma):
     """``fit`` with the shape's y at the readings given (``shaped`` False: no shape, the
-    mean); ``resid``: room for the residuals.  Each sum adds in reading order."""
+    mean).  Each sum adds in reading order."""
     n = x.size
     if n < 4:
         return math.nan, math.nan, math.nan, 0, False
-    xm = 0.0
-    flat = True
+    y0 = y[0] if shaped else 0.0
+    sx, sy, lo, hi = _sums(shaped, y, x, 0, n, 0.0, 0.0, y0, y0)
+    return _fit_from_sums(shaped, y, x, sx, sy, lo, hi, reading_sd, k_sigma)
+
+
+# the look's first-pass sums kept between looks: of x, of y, y's least and largest, the
+# readings summed, the reading they start from
+ACC_SX, ACC_SY, ACC_LO, ACC_HI, ACC_N, ACC_START = range(6)
+ACC_SIZE = 6
+
+
+@njit(cache=True, refcounts=False, inline="always")
+def _sums(shaped, y, x, start, end, sx, sy, lo, hi):
+    """The sums of x and y and y's range, continued over readings [start, end) from those
+    of the readings before: in reading order."""
+    for i in range(start, end):
+        sx += x[i]
     if shaped:
-        lo, hi, ym = y[0], y[0], 0.0
-        for i in range(n):
-            xm += x[i]
-            ym += y[i]
+        for i in range(start, end):
+            sy += y[i]
             lo, hi = min(lo, y[i]), max(hi, y[i])
+    return sx, sy, lo, hi
+
+
+@njit(cache=True, refcounts=False)
+def _fit_from_sums(shaped, y, x, sx, sy, lo, hi, reading_sd, k_sigma):
+    """The fit's second and third passes from the first's sums (``_sums`` over all n)."""
+    n = x.size
+    xm = sx / n
+    flat = True
+    ym = 0.0
+    if shaped:
         flat = hi - lo < 1e-9
-        ym /= n
-    else:
-        for i in range(n):
-            xm += x[i]
-    xm /= n
+        ym = sy / n
     ss = 0.0
+    # the misfit check's trend: the residuals' sum over the latest third (from n - m on)
+    m = max(4, n // 3)
+    tail = 0.0
     if flat:
-        for i in range(n):
-            resid[i] = x[i] - xm
-            ss += resid[i] * resid[i]
+        for i in range(n - m):
+            r = x[i] - xm
+            ss += r * r
+        for i in range(n - m, n):
+            r = x[i] - xm
+            ss += r * r
+            tail += r
         rest, now, var00, params = xm, xm, 1.0 / n, 1
     else:
         syy, sxy = 0.0, 0.0
@@ -82,18 +109,17 @@ def fit_y(shaped, y, x, reading_sd, k_sigma, resid):
             sxy += dy * (x[i] - xm)
         slope = sxy / syy
         rest = xm - slope * ym
-        for i in range(n):
-            resid[i] = x[i] - (rest + slope * y[i])
-            ss += resid[i] * resid[i]
+        for i in range(n - m):
+            r = x[i] - (rest + slope * y[i])
+            ss += r * r
+        for i in range(n - m, n):
+            r = x[i] - (rest + slope * y[i])
+            ss += r * r
+            tail += r
         now, var00, params = rest + slope * y[n - 1], 1.0 / n + ym * ym / syy, 2
     rms = math.sqrt(ss / max(1, n - params))
     floor = max(reading_sd, 1e-15)
     sd = max(rms, floor)
-    # the misfit check: no trend left in the latest third
-    m = max(4, n // 3)
-    tail = 0.0
-    for i in range(n - m, n):
-        tail += resid[i]
     trend_ok = abs(tail / m) <= k_sigma * sd / math.sqrt(m)
     return rest, now, sd * math.sqrt(var00), n, rms <= 1.5 * floor and trend_ok
 
@@ -124,14 +150,16 @@ def decide_code(fitted, rest, now, se, consistent, target, tolerance, guard, k_s
 
 
 @njit(cache=True, refcounts=False)
-def look(shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, elapsed, patience,
-         max_s, target, tolerance, guard, plan_precision):
+def look(shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, acc, elapsed,
+         patience, max_s, target, tolerance, guard, plan_precision):
     """One look of the watch (procedures/rest_watch.py) at its first n readings (t from the
     model's stop): the fit from the first reading at ``skip`` or later, the skip doubled
     while the fit is not consistent with the sensor (the stage may coast longer than the
     model), and the decision; after ``patience`` seconds from the pulse's end, with the
     standard error the readings would reach by ``max_s``.  work[0] holds the shape's y at the
-    readings, the first ``ny`` of them computed before (each once); work[1] the residuals.
+    readings, the first ``ny`` of them computed before (each once); ``acc`` (ACC_*) the first
+    pass's sums from the last look, continued where the fit starts at the same reading (the
+    same sums in the same order; zeros: none kept).
     Returns (the decision code, the rest, now, the standard error, the readings fitted (0: no
     fit), consistent, the skip, ny)."""
     if shape.size > 0 and n > ny:
@@ -143,8 +171,21 @@ def look(shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, elapsed
             lo = mid + 1
         else:
             hi = mid
-    rest, now, se, m, consistent = fit_y(shape.size > 0, work[0, lo:n], x[lo:n], reading_sd,
-                                         k_sigma, work[1])
+    m, rest, now, se, consistent = 0, math.nan, math.nan, math.nan, False
+    if n - lo >= 4:
+        shaped = shape.size > 0
+        y, xs = work[0, lo:n], x[lo:n]
+        if acc[ACC_START] != lo or acc[ACC_N] == 0:      # a new start: the sums from it
+            y0 = y[0] if shaped else 0.0
+            acc[ACC_SX], acc[ACC_SY], acc[ACC_LO], acc[ACC_HI] = 0.0, 0.0, y0, y0
+            acc[ACC_N], acc[ACC_START] = 0, lo
+        (acc[ACC_SX], acc[ACC_SY], acc[ACC_LO], acc[ACC_HI]) = _sums(
+            shaped, y, xs, int(acc[ACC_N]), n - lo, acc[ACC_SX], acc[ACC_SY], acc[ACC_LO],
+            acc[ACC_HI])
+        acc[ACC_N] = n - lo
+        rest, now, se, m, consistent = _fit_from_sums(shaped, y, xs, acc[ACC_SX], acc[ACC_SY],
+                                                      acc[ACC_LO], acc[ACC_HI], reading_sd,
+                                                      k_sigma)
     if m > 0 and not consistent and t[n - 1] > 2 * skip:
         skip *= 2
     patient = m > 0 and elapsed >= patience

@@ -17,6 +17,7 @@ from nanopos_cli.backends.p_loop import PLoop
 from nanopos_cli.backends.p_loop_kernel import T_SIZE
 from nanopos_cli.control import adaptive_kernel as law
 from nanopos_cli.control.rest import K_SIGMA, PLAN_PRECISION
+from nanopos_cli.control.rest_fit import ACC_SIZE
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.fast_plant import CompiledPlant
 from nanopos_cli.procedures import position_kernel as pk
@@ -129,7 +130,8 @@ def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
     H = np.empty((plan.max_pulses, law.RECORD_SIZE))
     out = np.full(pk.O_SIZE, np.nan)
     return (*vs, cS, cz, A, H, C, pcfg, hist, prec, pints, tcfg, trec, tmeans, tints, tlast,
-            mp, ms, wt, wx, wwork, wrec, wends, tau, rtimes, rxs, shape, out), A, H, out
+            mp, ms, wt, wx, wwork, np.zeros(ACC_SIZE), wrec, wends, tau, rtimes, rxs, shape,
+            out), A, H, out
 
 
 def _results(plan, out: np.ndarray) -> dict:

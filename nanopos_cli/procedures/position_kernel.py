@@ -116,7 +116,7 @@ def _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans, tin
 @njit(cache=True, refcounts=False)
 def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in, mW, mFR, mPH,
         mKN, cS, cz, A, H, C, pcfg, hist, prec, pints, tcfg, trec, tmeans, tints, tlast, mp, ms,
-        wt, wx, wwork, wrec, wends, tau, rtimes, rxs, shape, out):
+        wt, wx, wwork, wacc, wrec, wends, tau, rtimes, rxs, shape, out):
     """The run (position.run_position's steps); ``out`` gets its results (O_*), H the law's
     record of each pulse.  Returns 0, or the reason it declined (D_*)."""
     noisy, q, reads = C[X_NOISY] != 0, C[X_Q], int(C[X_READS])
@@ -218,13 +218,15 @@ def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in,
         pulse_end = S[S_T]
         t_stop = pulse_end + stop_after
         n, ny, skip = 0, 0, 0.3 * stop_after + 5e-3
+        for i in range(wacc.size):
+            wacc[i] = 0.0
         while True:
             (status, ended, n, ny, done, skip, code, rest, now, se, m, consistent,
              elapsed) = watch(S, z, P, k, d, d_in, W, FR, PH, KN, C[X_LO], C[X_HI], noise, N,
                               noisy, q, reads, C[X_F_PER_A], C[X_R], C[X_KE_G], C[X_CHUNK],
                               C[X_REC_DT], t_stop, pulse_end, wt, wx, n, ny, skip, wrec,
                               wends, tau[:ns], shape[:ns], C[X_SD], C[X_K_SIGMA], wwork,
-                              C[X_PATIENCE], C[X_OBSERVE], target, C[X_TOL], C[X_GUARD],
+                              wacc, C[X_PATIENCE], C[X_OBSERVE], target, C[X_TOL], C[X_GUARD],
                               C[X_PLAN_PREC])
             if status != 0:
                 return D_TRAVEL

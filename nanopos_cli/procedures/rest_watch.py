@@ -62,7 +62,7 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
             # hold in Python
             out = stage.hold_loop(record_dt_s, watch_kernel.watch, CHUNK_S, record_dt_s,
                                   t_stop, pulse_end_s, w.t, w.x, w.n, w.ny, w.skip, rec, ends,
-                                  *rule, w.work, *goal)
+                                  *rule, w.work, w.acc, *goal)
             compiled = out is not None
             if compiled:
                 ended, w.n, w.ny, done, w.skip, *res = out
@@ -78,7 +78,7 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
         w.append(op.samples["time_s"] - t_stop, op.samples["position_m"])
         elapsed = stage.now() - pulse_end_s
         code, *fit, w.skip, w.ny = rest_fit.look(*rule[:2], w.t, w.x, w.n, w.ny, w.skip,
-                                                 *rule[2:], w.work, elapsed, *goal)
+                                                 *rule[2:], w.work, w.acc, elapsed, *goal)
         if code != READ_ON or elapsed >= max_s or op.reason != "done":
             return Watch(DECISIONS[code], _estimate(*fit), elapsed, ops)
 
@@ -114,6 +114,7 @@ class _Readings:
 
     def __init__(self, size: int, skip: float):
         self.t, self.x, self.work = np.empty(size), np.empty(size), np.empty((2, size))
+        self.acc = np.zeros(rest_fit.ACC_SIZE)      # the look's sums (rest_fit.look)
         self.n, self.ny, self.skip = 0, 0, skip
 
     def append(self, t_new: np.ndarray, x_new: np.ndarray) -> None:

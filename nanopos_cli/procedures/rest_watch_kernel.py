@@ -49,11 +49,12 @@ def room(N, n, noisy):
 def watch(S, z, P, k, d, d_in, W, FR, PH, KN, lo_m, hi_m, noise, N, noisy, q, reads,
           f_per_A, R, ke_g,
           chunk_s, dt, t_stop, pulse_end, t, x, n, ny, skip, rec, ends, shape_tau, shape,
-          reading_sd, k_sigma, work, patience, max_s, target, tolerance, guard,
+          reading_sd, k_sigma, work, acc, patience, max_s, target, tolerance, guard,
           plan_precision):
     """Holds of ``chunk_s`` (rows of rec[c]: time, reading, true position, force, current,
     voltage; ends[c]: the block reads before and after) with the readings appended to t (from
-    the model's stop ``t_stop``) and x after the first n, each followed by rest_fit.look.
+    the model's stop ``t_stop``) and x after the first n, each followed by rest_fit.look
+    (its ``work`` and ``acc`` kept between looks).
     The noise: ``noise[N[0]:N[0] + N[1]]`` from index N[2], and N[3] more buffers after it
     (N is updated).  Returns (status: 0 or TRAVEL, ENDED (decided or ``max_s`` after the
     pulse's end), the readings n, how many of them have their y in work[0] (look's ny), the
@@ -94,7 +95,7 @@ def watch(S, z, P, k, d, d_in, W, FR, PH, KN, lo_m, hi_m, noise, N, noisy, q, re
         c += 1
         elapsed = S[S_T] - pulse_end
         code, rest, now, se, m, consistent, skip, ny = look(
-            shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, elapsed, patience,
-            max_s, target, tolerance, guard, plan_precision)
+            shape_tau, shape, t, x, n, ny, skip, reading_sd, k_sigma, work, acc, elapsed,
+            patience, max_s, target, tolerance, guard, plan_precision)
         if code != READ_ON or elapsed >= max_s:
             return 0, True, n, ny, c, skip, code, rest, now, se, m, consistent, elapsed

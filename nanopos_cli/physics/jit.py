@@ -22,6 +22,7 @@ from nanopos_cli import __version__
 SOURCES = ("physics/kernel.py", "physics/kernel_response.py", "backends/p_loop_kernel.py",
            "backends/p_loop.py", "backends/drive_loops.py", "control/rest_fit.py",
            "control/adaptive_rls.py", "control/adaptive_kernel.py", "physics/exact.py",
+           "physics/normal_draws.py",
            "procedures/rest_watch_kernel.py", "procedures/position_kernel.py",
            "diagnose/periodogram.py", "estimators/zero_phase.py")
 

@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 try:                                    # compiled where numba is installed (the same numbers)
+    from nanopos_cli.physics import normal_draws
     from nanopos_cli.physics.kernel import quantised_stats
 except ImportError:                     # pragma: no cover - numba is a dependency
-    quantised_stats = None
+    normal_draws = quantised_stats = None
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,8 @@ class Interferometer:
         """The stream drawn up to ``end`` (a position in the store), into the store's room
         after what is drawn; where the room runs out, the values from the current buffer on
         move to the store's start (the store grows where they need more).  Drawn as numpy's
-        ``normal`` draws them: the scale times a standard normal, value by value."""
+        ``normal`` draws them: the scale times a standard normal, value by value (compiled:
+        physics/normal_draws.py)."""
         if end <= self._end:
             return
         if end > self._store.size:
@@ -80,8 +82,11 @@ class Interferometer:
             store[:self._end - self._pos] = self._store[self._pos:self._end].copy()
             self._end, end, self._pos, self._store = self._end - self._pos, need, 0, store
         room = self._store[self._end:end]
-        self.rng.standard_normal(out=room)
-        room *= self.p.noise_rms_m
+        if normal_draws is not None:
+            normal_draws.draw(self.rng, room, self.p.noise_rms_m)
+        else:                           # pragma: no cover - numba is a dependency
+            self.rng.standard_normal(out=room)
+            room *= self.p.noise_rms_m
         self._end = end
         self._buf = self._store[self._pos:self._pos + self._size]
 

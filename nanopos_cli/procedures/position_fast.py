@@ -74,11 +74,18 @@ def _p_move_allowed(plan, stage, b) -> bool:
         (b is None or (b.decel_m_per_s2 > 0 and b.gain_Ns_per_m > 0 and b.standoff_m >= 0))
 
 
-def _scratch(name: str, shape: tuple, dtype=float) -> np.ndarray:
-    have = getattr(_SCRATCH, name, None)
-    if have is None or have.shape != shape:
-        have = np.empty(shape, dtype=dtype)
-        setattr(_SCRATCH, name, have)
+def _scratch(name: str, shape: tuple) -> np.ndarray:
+    """A work array of the kernel's, kept per thread and shape (runs of different plans
+    alternate without allocating)."""
+    kept = getattr(_SCRATCH, "arrays", None)
+    if kept is None:
+        kept = _SCRATCH.arrays = {}
+    key = (name, shape)
+    have = kept.get(key)
+    if have is None:
+        if len(kept) > 256:
+            kept.clear()
+        have = kept[key] = np.empty(shape)
     return have
 
 

@@ -74,18 +74,30 @@ def _p_move_allowed(plan, stage, b) -> bool:
         (b is None or (b.decel_m_per_s2 > 0 and b.gain_Ns_per_m > 0 and b.standoff_m >= 0))
 
 
-def _scratch(name: str, shape: tuple) -> np.ndarray:
-    """A work array of the kernel's, kept per thread and shape (runs of different plans
-    alternate without allocating)."""
-    kept = getattr(_SCRATCH, "arrays", None)
+def _work(hist_n: int, prec_n: int, ticks_n: int, watch_n: int, chunk_n: int, tau_n: int,
+          plant_n: tuple, pulses_n: int) -> tuple:
+    """The kernel's work arrays, kept per thread and sizes (runs of different plans alternate
+    without allocating; the kernel sets what it reads): the P loop's (history, records,
+    ints), the tick loop's (records, means, ints, last mean, motor arrays), the watch's
+    (times, readings, fit rows, sums, hold records and reads), the rest model's (times,
+    positions, shape, the clone's state), the law's (state, records) and the results."""
+    kept = getattr(_SCRATCH, "work", None)
     if kept is None:
-        kept = _SCRATCH.arrays = {}
-    key = (name, shape)
+        kept = _SCRATCH.work = {}
+    key = (hist_n, prec_n, ticks_n, watch_n, chunk_n, tau_n, plant_n, pulses_n)
     have = kept.get(key)
     if have is None:
-        if len(kept) > 256:
+        if len(kept) > 16:
             kept.clear()
-        have = kept[key] = np.empty(shape)
+        e = np.empty
+        have = kept[key] = (
+            e(hist_n), e((6, prec_n)), np.zeros(3, dtype=np.int64),
+            e((6, ticks_n)), e((2, ticks_n)), np.zeros(4, dtype=np.int64), e(1), np.zeros(7),
+            np.zeros(3),
+            e(watch_n), e(watch_n), e((2, watch_n)), np.zeros(ACC_SIZE),
+            e((REC_HOLDS, 6, chunk_n)), e((REC_HOLDS, 2)),
+            e(tau_n), e(tau_n), e(tau_n), e(plant_n[0]), e(plant_n[1]),
+            e(law.STATE_SIZE), e((pulses_n, law.RECORD_SIZE)), e(pk.O_SIZE))
     return have
 
 
@@ -93,17 +105,16 @@ def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
     """pk.run's arguments after the stage's plant and noise (SimStage.run_loop's), and of
     them the law's state, its records and the results."""
     k = stage.loop_constants()
-    model, ctrl, p, ps = plan.rest_model, plan.adaptive, plan.p, plan.p_settle
+    model, p, ps, settle = plan.rest_model, plan.p, plan.p_settle, plan.settle
     C = np.array([                       # in the order of position_kernel's X_*
         plan.target_m, plan.start_m, plan.tolerance_m, plan.p_threshold_m, plan.max_pulses,
-        plan.max_time_s, plan.average_samples, plan.guard_m, plan.settle.timeout_s,
+        plan.max_time_s, plan.average_samples, plan.guard_m, settle.timeout_s,
         plan.bias_N, p.timeout_s, plan.coulomb_N, plan.max_amplitude_N, plan.record_dt_s,
         k["lo_m"], k["hi_m"], k["max_force_N"], k["min_width_s"], k["max_width_s"],
         k["resolution_m"], k["noisy"], k["force_per_amp"], k["resistance_ohm"], k["ke_g"],
         model.bias_N, model.horizon_s, model.observe_s, model.reading_sd_m,
-        plan.settle.window_s, CHUNK_S, escalate_factor, k["reads"], K_SIGMA, PLAN_PRECISION],
+        settle.window_s, CHUNK_S, escalate_factor, k["reads"], K_SIGMA, PLAN_PRECISION],
         dtype=float)
-    assert C.size == pk.X_SIZE
     # the P move's loop as SimStage._p_move_impl configures it (its end set in the run)
     loop = PLoop(plan.target_m, p.gain_N_per_m, p.max_force_N, 0.0, math.inf, p.rate_Hz,
                  p.damping_Ns_per_m, brake, ps.window_s, ps.tol_m,
@@ -111,33 +122,23 @@ def _arguments(plan, stage, virgin, brake, escalate_factor: float) -> tuple:
                  k["hi_m"])
     pcfg = loop.kernel_cfg(k["resolution_m"], k["noisy"], k["force_per_amp"],
                            k["resistance_ohm"], k["ke_g"])
-    hist = _scratch("hist", (max(16, int(p.timeout_s * p.rate_Hz) + 2),))
-    prec = _scratch("prec", (6, hist.size // loop.record_every + 2))
-    pints = np.zeros(3, dtype=np.int64)
     # the tick loop as SimStage._advance configures it (force, end, tick, settle per call)
     tcfg = np.array([                    # in the order of p_loop_kernel's T_*
         0.0, 0.0, 0.0, math.inf, k["lo_m"], k["hi_m"], k["reads"], k["resolution_m"],
-        k["noisy"], 0.0, plan.settle.window_s, plan.settle.tol_m, k["force_per_amp"],
+        k["noisy"], 0.0, settle.window_s, settle.tol_m, k["force_per_amp"],
         k["resistance_ohm"], k["ke_g"], 0.0, 0.0], dtype=float)
-    assert tcfg.size == T_SIZE
-    n_ticks = int(max(plan.settle.timeout_s / 0.2, k["max_width_s"] / 5e-3)) + 8
-    trec, tmeans = _scratch("trec", (6, n_ticks)), _scratch("tmeans", (2, n_ticks))
-    tints, tlast = np.zeros(4, dtype=np.int64), np.full(1, np.nan)
-    mp, ms = np.zeros(7), np.zeros(3)
-    # the watch (rest_watch.watch_rest's buffers) and the rest model's pulse response
-    size = int(min(model.observe_s, 60.0) / plan.record_dt_s) + 256
-    n_chunk = max(1, int(round(CHUNK_S / plan.record_dt_s)))
-    wt, wx, wwork = _scratch("wt", (size,)), _scratch("wx", (size,)), _scratch("ww", (2, size))
-    wrec, wends = _scratch("wrec", (REC_HOLDS, 6, n_chunk)), _scratch("wends", (REC_HOLDS, 2))
-    tau = model.tau_s
-    rtimes, rxs, shape = (_scratch(name, tau.shape) for name in ("rtimes", "rxs", "shape"))
+    assert C.size == pk.X_SIZE and tcfg.size == T_SIZE
+    hist_n = max(16, int(p.timeout_s * p.rate_Hz) + 2)
     vs = virgin.kernel_state()
-    cS, cz = np.empty_like(vs[0]), np.empty_like(vs[1])
-    A = ctrl.state.copy()
-    H = np.empty((plan.max_pulses, law.RECORD_SIZE))
-    out = np.full(pk.O_SIZE, np.nan)
+    work = _work(hist_n, hist_n // loop.record_every + 2,
+                 int(max(settle.timeout_s / 0.2, k["max_width_s"] / 5e-3)) + 8,
+                 int(min(model.observe_s, 60.0) / plan.record_dt_s) + 256,
+                 max(1, int(round(CHUNK_S / plan.record_dt_s))), model.tau_s.size,
+                 (vs[0].size, vs[1].size), plan.max_pulses)
+    (hist, prec, pints, trec, tmeans, tints, tlast, mp, ms, wt, wx, wwork, wacc, wrec, wends,
+     rtimes, rxs, shape, cS, cz, A, H, out) = work
     return (*vs, cS, cz, A, H, C, pcfg, hist, prec, pints, tcfg, trec, tmeans, tints, tlast,
-            mp, ms, wt, wx, wwork, np.zeros(ACC_SIZE), wrec, wends, tau, rtimes, rxs, shape,
+            mp, ms, wt, wx, wwork, wacc, wrec, wends, model.tau_s, rtimes, rxs, shape,
             out), A, H, out
 
 

@@ -38,6 +38,7 @@ class Interferometer:
         self._pos = self._size = 0      # the current buffer: store[pos:pos + size]
         self._buf = self._store
         self._i = 0
+        self._normals = None            # the compiled draws (physics/normal_draws.py)
 
     def _noise(self, n: int) -> np.ndarray:
         out = self._take(n)
@@ -83,7 +84,9 @@ class Interferometer:
             self._end, end, self._pos, self._store = self._end - self._pos, need, 0, store
         room = self._store[self._end:end]
         if normal_draws is not None:
-            normal_draws.draw(self.rng, room, self.p.noise_rms_m)
+            if self._normals is None:
+                self._normals = normal_draws.Stream(self.rng)
+            self._normals.draw(room, self.p.noise_rms_m)
         else:                           # pragma: no cover - numba is a dependency
             self.rng.standard_normal(out=room)
             room *= self.p.noise_rms_m

@@ -2,12 +2,13 @@
 
 Workload per model (integrated = the paper stage with pre-sliding, scatter and noise; macro =
 paper-macro): a pulse train (widths 5 to 200 ms, alternating direction, each followed by rest
-detection), five 10 um positioning runs (P phase, pulses, the rest rule's watch; each with the
-result check's 60 s hold), and a 10-minute hold below F_s.  The positioning is reported three
-ways: with the check hold (``realtime_factor_position``), without it (``_active``: the P loop,
-pulses and watch, where the controller's own computing between operations counts too), and
-the simulator alone in those runs (``_simulator``: the stage time over the wall time spent
-inside the stage's operations).
+detection), twenty 10 um positioning runs (P phase, pulses, the rest rule's watch; each with
+the result check's 60 s hold), and a 10-minute hold below F_s.  The positioning is reported
+three ways: with the check hold (``realtime_factor_position``), without it (``_active``: the P
+loop, pulses and watch, where the controller's own computing between operations counts too),
+and inside the stage's operations (``_simulator``: the stage time over the wall time spent in
+them; on the simulator a whole positioning run is one such operation where it runs compiled,
+procedures/position_fast.py, so this then counts the controller's computing too).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from nanopos_cli.config.loading import load_profile
 from nanopos_cli.procedures.position import plan_position, run_position
 
 WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
-POSITION_RUNS = 5
+POSITION_RUNS = 20      # five until session 13: 0.4 ms of wall time in all, too short to time
 CHECK_HOLD_S = 60.0     # position's result check (PositionSpec.hold's default)
 
 

@@ -30,7 +30,7 @@ def _kill_at(args, rows: int, out: Path, resume: Path | None = None) -> Path:
     """Run ``args`` (or resume ``resume``), SIGKILL it once its journal holds ``rows`` rows
     (or when it ends by itself); the run directory.  A resume is killed only once it has
     journaled a row of its own: the simulator is fast enough that the run killed before may
-    already have journaled past ``rows`` in the 5 ms between two looks."""
+    already have journaled past ``rows`` in the 1 ms between two looks."""
     cmd = [NANOPOS, *args, "--out", str(out)] if resume is None else \
         [NANOPOS, args[0], "--resume", str(resume)]
     if resume is not None:
@@ -45,7 +45,7 @@ def _kill_at(args, rows: int, out: Path, resume: Path | None = None) -> Path:
         if run is not None and _journal_rows(run) >= rows:
             p.send_signal(signal.SIGKILL)
             break
-        time.sleep(0.005)
+        time.sleep(0.001)
     p.wait(30)
     return run
 
@@ -73,7 +73,9 @@ def test_killed_and_resumed_equals_uninterrupted(args, key, tmp_path):
     full = _uninterrupted(args, tmp_path / "full")
     full_rows = _canonical(Path(full["run_dir"]), key)
     rng = np.random.default_rng([13, len(args)])
-    kills = sorted(rng.integers(1, len(full_rows) - 1, size=3))
+    # in the first 60 % of the rows: the simulator finishes the last rows of a sweep within
+    # a few ms, and a run that ends before it is killed is no test of a kill
+    kills = sorted(rng.integers(1, int(0.6 * len(full_rows)), size=3))
     work = tmp_path / "killed"
     work.mkdir()
     run = None

@@ -93,3 +93,37 @@ def _python_run(plan, stage):
         return position.run_position(plan, stage)
     finally:
         position.run_compiled = saved
+
+
+@pytest.mark.parametrize("stage,model,seeds", [
+    ("paper-slide", "paper", (3, 17, 23)),      # the watch cannot decide: the window rule's rest
+    ("nano-slide", None, (27,))])               # the P phase ends too near to plan a pulse
+def test_the_compiled_run_takes_the_rare_paths_as_the_python_run(monkeypatch, stage, model,
+                                                                 seeds):
+    """The predict rule forced where its model is wrong (a 1 N slide planned as the paper
+    stage: the watch falls back to a rest window) and a P phase that ends within the
+    tolerance (it waits for a rest window before the first pulse): both run compiled and
+    give the Python run's results."""
+    profile = load_profile(stage).model
+    spec = PositionSpec(target=10e-6, model=model, rest="predict")
+    settles = {"n": 0}
+    real_settle = SimStage.settle
+
+    def settle(self, *a, **k):
+        settles["n"] += 1
+        return real_settle(self, *a, **k)
+    taken = []
+    real = SimStage.run_loop
+    monkeypatch.setattr(SimStage, "run_loop",
+                        lambda self, *a: taken.append(real(self, *a)) or taken[-1])
+    fast = [position_once(spec, profile, s) for s in seeds]
+    monkeypatch.undo()
+    monkeypatch.setattr(position, "run_compiled", lambda *a, **k: None)
+    monkeypatch.setattr(SimStage, "settle", settle)
+    slow = [position_once(spec, profile, s) for s in seeds]
+    for r in fast + slow:
+        r.pop("wall_s")
+    assert taken.count(0) == len(seeds) and fast == slow      # (after retries for noise)
+    assert settles["n"] >= len(seeds)           # the rare path ran (step by step, counted)
+    if model is not None:
+        assert all(r["rest_watch"]["fallbacks"] > 0 for r in fast)

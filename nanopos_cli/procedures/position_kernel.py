@@ -49,7 +49,8 @@ X_SIZE = 34
  O_ESC, O_OBS, O_DECIDED, O_FALLBACKS, O_PEAK, O_MOTOR, O_V_MOTOR, O_T) = range(17)
 O_SIZE = 17
 STOP_WITHIN, STOP_MAX_PULSES, STOP_MAX_TIME = 1, 2, 3
-# why it declined
+# why it declined: the noise drawn ran out; records full (or a deadline); the travel's end;
+# a limit; the watch's buffers full
 (D_NOISE, D_SPACE, D_TRAVEL, D_LIMIT, D_WATCH) = range(1, 6)
 
 
@@ -114,6 +115,24 @@ def _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans, tin
 
 
 @njit(cache=True, refcounts=False)
+def _settle(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans, tints, tlast,
+            mp, ms, C, out):
+    """stage.settle(plan.settle): a read, no drive until a rest window (the tick loop), a
+    read.  0, or the reason to decline."""
+    if math.isnan(_read(S, noise, N, int(C[X_READS]), C)):
+        return D_NOISE
+    status = _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans, tints,
+                    tlast, mp, ms, 0.0, C[X_SET_TIMEOUT], 0.2, True)
+    if status < 0 or status == DEADLINE or status == TRAVEL:
+        return D_TRAVEL if status == TRAVEL else D_SPACE
+    if tints[I_REC] > 0:                        # the amplifier as the last tick left it
+        out[O_MOTOR], out[O_V_MOTOR] = 1.0, S[S_V_LAST]
+    if math.isnan(_read(S, noise, N, int(C[X_READS]), C)):
+        return D_NOISE
+    return 0
+
+
+@njit(cache=True, refcounts=False)
 def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in, mW, mFR, mPH,
         mKN, cS, cz, A, H, C, pcfg, hist, prec, pints, tcfg, trec, tmeans, tints, tlast, mp, ms,
         wt, wx, wwork, wacc, wrec, wends, tau, rtimes, rxs, shape, out):
@@ -159,25 +178,19 @@ def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in,
         out[O_P_TIME] = S[S_T] - t_start
         # the rest known after the P phase (position._rest_known_after_p)
         x = _read(S, noise, N, avg, C)
+        if math.isnan(x):
+            return D_NOISE
         _, _, amp = _spring(mS, mz, mP, mk, md, md_in, mW, mFR, mPH, mKN, cS, cz,
                             round_sig(abs(A[law.G_AMP]), 4), round_sig(A[law.G_MAX_W], 3),
                             C[X_M_BIAS], C[X_HORIZON], tau, rtimes, rxs, shape)
         known = decide_code(True, x, x, abs(amp) / C[X_K_SIGMA], True, target,
                             C[X_TOL], C[X_GUARD], C[X_K_SIGMA], C[X_PLAN_PREC], False,
                             0.0) == PULSE
-        if math.isnan(x):
-            return D_NOISE
-        if not known:                                             # stage.settle
-            if math.isnan(_read(S, noise, N, reads, C)):
-                return D_NOISE
-            status = _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans,
-                            tints, tlast, mp, ms, 0.0, C[X_SET_TIMEOUT], 0.2, True)
-            if status < 0 or status == DEADLINE or status == TRAVEL:
-                return D_TRAVEL if status == TRAVEL else D_SPACE
-            if tints[I_REC] > 0:
-                out[O_MOTOR], out[O_V_MOTOR] = 1.0, S[S_V_LAST]
-            if math.isnan(_read(S, noise, N, reads, C)):
-                return D_NOISE
+        if not known:
+            why = _settle(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans,
+                          tints, tlast, mp, ms, C, out)
+            if why:
+                return why
         x = _read(S, noise, N, avg, C)
         if math.isnan(x):
             return D_NOISE
@@ -244,17 +257,11 @@ def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in,
             x_new, must = rest, code == PULSE
         else:                                   # the window rule's rest, then a read
             fallbacks += 1
-            if math.isnan(_read(S, noise, N, reads, C)):
-                return D_NOISE
-            status = _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans,
-                            tints, tlast, mp, ms, 0.0, C[X_SET_TIMEOUT], 0.2, True)
-            if status < 0 or status == DEADLINE or status == TRAVEL:
-                return D_TRAVEL if status == TRAVEL else D_SPACE
-            if tints[I_REC] > 0:
-                out[O_MOTOR], out[O_V_MOTOR] = 1.0, S[S_V_LAST]
+            why = _settle(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans,
+                          tints, tlast, mp, ms, C, out)
+            if why:
+                return why
             peak = _peak(peak, trec[2], tints[I_REC], up)
-            if math.isnan(_read(S, noise, N, reads, C)):
-                return D_NOISE
             x_new, must = _read(S, noise, N, avg, C), False
             if math.isnan(x_new):
                 return D_NOISE

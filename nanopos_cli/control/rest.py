@@ -204,7 +204,8 @@ def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,
     the rest is known to PLAN_PRECISION.  A rest just inside the guarded tolerance (within
     K_SIGMA standard errors of its edge) is otherwise undecidable: the standard error stops
     shrinking at the fit's floor (0.07 nm on the paper stage), and such rests are common,
-    since short pulses there only strain the contact."""
+    since short pulses there only strain the contact.  The rule is rest_fit.decide_code,
+    which the watch's compiled look calls too."""
     if est is None:
         return None
     code = decide_code(True, est.position_m, est.now_m, est.se_m, est.consistent, target_m,

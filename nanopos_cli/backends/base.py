@@ -147,6 +147,13 @@ class Stage(ABC):
         """P control towards target on the device until the stage rests (or timeout):
         F = clip(K (target - x) - D v, +-F_max), v the measured velocity (D = 0: the paper's
         P law); with ``brake``, limited by its braking curve (``braked``)."""
+        self.check_p_move(target_m, gain_N_per_m, max_force_N, damping_Ns_per_m, brake)
+        return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz,
+                                 damping_Ns_per_m, brake)
+
+    def check_p_move(self, target_m: float, gain_N_per_m: float, max_force_N: float,
+                     damping_Ns_per_m: float = 0.0, brake: Brake | None = None) -> None:
+        """``p_move``'s checks: LimitError where the move would not be made."""
         self.limits.check_position(target_m)
         self.limits.check_force(max_force_N, "P-control force limit")
         if gain_N_per_m <= 0:
@@ -157,8 +164,6 @@ class Stage(ABC):
                                       and brake.standoff_m >= 0):
             raise LimitError("a braking curve needs a positive deceleration and gain and a "
                              "standoff of at least 0")
-        return self._p_move_impl(target_m, gain_N_per_m, max_force_N, settle, timeout_s, rate_Hz,
-                                 damping_Ns_per_m, brake)
 
     def hold_force(self, force_N: float, duration_s: float, record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant force for a duration (force mode)."""

@@ -28,7 +28,31 @@ from numba.extending import intrinsic
 from nanopos_cli.physics.jit import njit
 
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m") or None)
-llvm.add_symbol("nanopos_libm_pow", ctypes.cast(_LIBM.pow, ctypes.c_void_p).value)
+
+
+def libm(name: str, arity: int):
+    """An intrinsic calling the C library's function ``name`` of ``arity`` (1 or 2) float64
+    arguments, through a symbol of its own (``nanopos_libm_NAME``): LLVM neither recognises
+    nor rewrites the call, so compiled code gets the C library's numbers, as Python does."""
+    symbol = f"nanopos_libm_{name}"
+    llvm.add_symbol(symbol, ctypes.cast(getattr(_LIBM, name), ctypes.c_void_p).value)
+
+    def typed(sig):
+        def codegen(context, builder, signature, values):
+            d = ir.DoubleType()
+            f = cgutils.get_or_insert_function(builder.module,
+                                               ir.FunctionType(d, [d] * arity), symbol)
+            return builder.call(f, values)
+        return sig, codegen
+    f64 = types.float64
+    if arity == 1:
+        def call(typingctx, x):
+            return typed(f64(f64))
+    else:
+        def call(typingctx, x, y):
+            return typed(f64(f64, f64))
+    call.__name__ = call.__qualname__ = f"libm_{name}"
+    return intrinsic(call)
 
 
 @intrinsic
@@ -44,17 +68,9 @@ def fma(typingctx, a, b, c):
     return sig, codegen
 
 
-@intrinsic
-def pow_(typingctx, x, y):
-    """The C library's pow(x, y) for float64 x, y: Python's ``x ** y``."""
-    sig = types.float64(types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        d = ir.DoubleType()
-        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d]),
-                                           "nanopos_libm_pow")
-        return builder.call(f, args)
-    return sig, codegen
+pow_ = libm("pow", 2)          # Python's x ** y
+log1p_ = libm("log1p", 1)      # numpy's npy_log1p, math.log1p
+exp_ = libm("exp", 1)
 
 
 @njit(cache=True, refcounts=False)

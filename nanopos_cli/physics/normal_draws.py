@@ -19,14 +19,13 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
-import llvmlite.binding as llvm
 import numpy as np
 from llvmlite import ir
 from numba import types
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 from nanopos_cli.physics import ziggurat_tables as tables
+from nanopos_cli.physics.exact import exp_, log1p_
 from nanopos_cli.physics.jit import njit
 
 KI = np.array(tables.KI, dtype=np.uint64)
@@ -37,27 +36,6 @@ NOR_INV_R = 0.27366123732975827203338247596     # and ziggurat_nor_inv_r
 MULT_HI, MULT_LO = 2549297995355413924, 4865540595714422341   # PCG's 128-bit multiplier
 _MASK = (1 << 64) - 1
 
-_LIBM = ctypes.CDLL(ctypes.util.find_library("m") or None)
-for _name in ("log1p", "exp"):
-    llvm.add_symbol(f"nanopos_libm_{_name}", ctypes.cast(getattr(_LIBM, _name),
-                                                         ctypes.c_void_p).value)
-
-
-def _libm(name):
-    @intrinsic
-    def call(typingctx, x):
-        sig = types.float64(types.float64)
-
-        def codegen(context, builder, signature, args):
-            d = ir.DoubleType()
-            f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d]),
-                                               f"nanopos_libm_{name}")
-            return builder.call(f, args)
-        return sig, codegen
-    return call
-
-
-log1p_, exp_ = _libm("log1p"), _libm("exp")
 
 
 @intrinsic

@@ -236,14 +236,14 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
                           plan.p_settle, plan.p.timeout_s, plan.p.rate_Hz,
                           plan.p.damping_Ns_per_m, brake_of(plan.p))
         record(sink, op, phase="p", pulse_index=-1, width_s=float("nan"),
-                      b_estimate=float("nan"))
+               b_estimate=float("nan"))
         overshoot_track(op)
         p_phase = {"used": True, "rested": op.rested,
                    "time_s": float(stage.now() - t_start)}
         if plan.controller != "p" and not rest_known_after_p(plan, stage):
             op = stage.settle(plan.settle)
             record(sink, op, phase="settle", pulse_index=-1, width_s=float("nan"),
-                          b_estimate=float("nan"))
+                   b_estimate=float("nan"))
         x = stage.read_position(plan.average_samples)
         p_phase["error_after_m"] = target - x
     if plan.controller == "p":

@@ -61,17 +61,16 @@ def run_compiled(plan, stage, brake, escalate_factor: float, sink=noop,
     return _results(plan, out)
 
 
-def _p_move_allowed(plan, stage, b) -> bool:
-    """The P move's checks (Stage.p_move) pass: where they would not, the Python run raises
-    them (if it gets there)."""
+def _p_move_allowed(plan, stage, brake) -> bool:
+    """The P move's checks (Stage.check_p_move) pass: where they would not, the Python run
+    raises them (if it gets there)."""
     p = plan.p
     try:
-        stage.limits.check_position(plan.target_m)
-        stage.limits.check_force(p.max_force_N, "P-control force limit")
+        stage.check_p_move(plan.target_m, p.gain_N_per_m, p.max_force_N, p.damping_Ns_per_m,
+                           brake)
     except LimitError:
         return False
-    return p.gain_N_per_m > 0 and p.damping_Ns_per_m >= 0 and \
-        (b is None or (b.decel_m_per_s2 > 0 and b.gain_Ns_per_m > 0 and b.standoff_m >= 0))
+    return True
 
 
 def _work(hist_n: int, prec_n: int, ticks_n: int, watch_n: int, chunk_n: int, tau_n: int,

@@ -35,8 +35,7 @@ from nanopos_cli.physics.exact import round_sig
 from nanopos_cli.physics.jit import njit
 from nanopos_cli.physics.kernel import S_T, S_V, S_V_LAST, S_XS
 from nanopos_cli.physics.kernel_response import pulse_response
-from nanopos_cli.physics.sensor import BUFFER
-from nanopos_cli.procedures.rest_watch_kernel import block_mean, room, watch
+from nanopos_cli.procedures.rest_watch_kernel import block_mean, next_buffer, room, watch
 
 # the run's configuration (position_fast.py fills it)
 (X_TARGET, X_START, X_TOL, X_P_THR, X_MAX_PULSES, X_MAX_TIME, X_AVG, X_GUARD, X_SET_TIMEOUT,
@@ -108,9 +107,8 @@ def _ticks(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, tcfg, trec, tmeans, tin
         N[2] = tints[I_BUF]
         if status != NEED_NOISE:
             return status if status <= TRAVEL else -1
-        if N[3] == 0:
+        if not next_buffer(N):
             return -1
-        N[0], N[1], N[2], N[3] = N[0] + N[1], BUFFER, 0, N[3] - 1
         tints[I_BUF] = 0
 
 
@@ -162,9 +160,8 @@ def run(S, z, P, k, d, d_in, W, FR, PH, KN, noise, N, mS, mz, mP, mk, md, md_in,
             N[2] = pints[I_BUF]
             if status != NEED_NOISE:
                 break
-            if N[3] == 0:
+            if not next_buffer(N):
                 return D_NOISE
-            N[0], N[1], N[2], N[3] = N[0] + N[1], BUFFER, 0, N[3] - 1
             pints[I_BUF] = 0
         if status == DEADLINE or status > TRAVEL:
             return D_SPACE

@@ -33,16 +33,23 @@ def block_mean(true_m, buf, bi, n, noisy, q):
 
 
 @njit(cache=True, refcounts=False, inline="always")
-def room(N, n, noisy):
-    """Make the noise state N (physics/sensor.py ``ahead``: the current buffer's start, size,
-    next index, the buffers drawn after it) hold n more values, as the sensor's refill does
-    (the next buffer, from its start); False where none is drawn."""
-    if not noisy or N[2] + n <= N[1]:
-        return True
+def next_buffer(N):
+    """Move the noise state N (physics/sensor.py ``ahead``: the current buffer's start, size,
+    next index, the buffers drawn after it) to the next buffer drawn, from its start, as the
+    sensor's refill does; False where none is drawn."""
     if N[3] == 0:
         return False
     N[0], N[1], N[2], N[3] = N[0] + N[1], BUFFER, 0, N[3] - 1
     return True
+
+
+@njit(cache=True, refcounts=False, inline="always")
+def room(N, n, noisy):
+    """Make the noise state N hold n more values (``next_buffer`` where the current one
+    cannot); False where none is drawn."""
+    if not noisy or N[2] + n <= N[1]:
+        return True
+    return next_buffer(N)
 
 
 @njit(cache=True, refcounts=False)

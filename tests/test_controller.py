@@ -1,5 +1,7 @@
 """The controllers on the simulator: adaptive beats fixed b and P control."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -146,9 +148,9 @@ def test_undeclared_friction_above_the_amplitude_is_escalated_through():
 
 
 def test_a_confirmation_window_keeps_the_result_after_the_hold():
-    """The window rule (rest: window), paper stage, 10 um, seed 1211: at the stop 6.1 nm, after
-    60 s with no drive 13.2 nm (the contact went on springing back; 10 of seeds 1000-1299 are
-    such, found by search; the P phase as it was then, the paper's law at 600 N).  With one
+    """The window rule (rest: window), paper stage, 10 um, seed 1175: at the stop 6.6 nm, after
+    60 s with no drive 13.7 nm (the contact went on springing back; 9 of seeds 1000-1299 are
+    such, found by search; the P phase the paper's law at 600 N).  With one
     more rest window and reading before the stop is final (confirm_windows: 1) the run goes on
     and stays within 10 nm."""
     from nanopos_cli.config.experiments import PControlSpec
@@ -156,9 +158,9 @@ def test_a_confirmation_window_keeps_the_result_after_the_hold():
     prof = load_profile("paper").model
     spec = load_spec(None, "position").model.model_copy(update={
         "rest": "window", "p_control": PControlSpec(max_force="0.6 limit", brake=0)})
-    plain = position_once(spec, prof, 1211)
+    plain = position_once(spec, prof, 1175)
     assert abs(plain["final_error_true_m"]) <= 10e-9 < abs(plain["held_error_true_m"])
-    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1211)
+    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1175)
     assert sure["stop_reason"] == "within_tolerance"
     assert abs(sure["held_error_true_m"]) <= 10e-9
     assert sure["settle_time_s"] > plain["settle_time_s"]
@@ -183,37 +185,25 @@ def test_a_declared_force_map_is_simulated_and_fed_forward():
     assert local_model(paper, 1.5e-3).bias_N == 0.0
 
 
-def test_the_adaptation_step_is_its_arithmetic_exactly():
-    """control/adaptive_rls.rls_step on 2 000 random steps: each operation as written, the two
-    dot products fused (one rounding, computed here with exact rationals), bit for bit."""
-    from fractions import Fraction
-
-    from nanopos_cli.control.adaptive_rls import rls_step
-
-    def fma(a, b, c):
-        return float(Fraction(a) * Fraction(b) + Fraction(c))
-
+def test_the_adaptation_is_weighted_least_squares():
+    """The recursive step, fed measurements one at a time, is the batch least-squares fit of
+    ln d = ln b' + p ln(t / t_ref) with exponential forgetting and the prior as a weighted
+    pseudo-measurement (where no bound or cap acts)."""
     rng = np.random.default_rng(11)
-    fused_mattered = 0
-    for _ in range(2000):
-        th0, th1 = rng.normal(-12, 4), rng.normal(2.5, 1)
-        a = rng.normal(size=(2, 2))
-        p = a @ a.T * 10.0 ** rng.uniform(-3, 2)
-        p00, p01, p10, p11 = map(float, p.ravel())
-        phi1, y, lam = rng.normal(0, 1.5), rng.normal(-14, 3), rng.uniform(0.4, 1.0)
-        floor = rng.normal(-20, 3)
-        eps = y - fma(phi1, th1, th0)
-        q0, q1 = p00 + p01 * phi1, p10 + p11 * phi1
-        den = lam + fma(phi1, q1, q0)
-        g0, g1 = q0 / den, q1 / den
-        t0, t1 = th0 + g0 * eps, th1 + g1 * eps
-        n = [(p00 - g0 * q0) / lam, (p01 - g0 * q1) / lam, (p10 - g1 * q0) / lam,
-             (p11 - g1 * q1) / lam]
-        if n[0] > 36.0 and n[3] > 1.96:
-            n = [min(n[0], 36.0), min(n[1], 0.0), min(n[2], 0.0), min(n[3], 1.96)]
-        free, t1 = t1, min(max(t1, 1.5), 4.5)
-        t0 = max(t0 + (free - t1) * phi1, floor)
-        got = rls_step(th0, th1, p00, p01, p10, p11, phi1, y, lam, 36.0, 1.96, 1.5, 4.5, floor)
-        assert got == (t0, t1, *n)
-        fused_mattered += eps != y - (th0 + phi1 * th1)
-    assert fused_mattered > 100          # the fused products are not the plain ones
+    for lam in (1.0, 0.8):
+        ctrl = AdaptivePulseWidth(b0=2.3e-4, amplitude_N=300.0, forgetting=lam,
+                                  exponent_bounds=(-50.0, 50.0))
+        m = ctrl._models[1.0]
+        theta0, P0 = np.array([m.lnb, m.p]), np.array(m.P).reshape(2, 2)
+        phis = rng.normal(0, 1.0, 8)
+        ys = -14 + 2.6 * phis + rng.normal(0, 0.2, 8)
+        for phi1, y in zip(phis, ys):
+            ctrl._rls(m, float(phi1), float(y), -math.inf)
+        n = len(phis)
+        w = lam ** (n - 1 - np.arange(n))
+        X = np.column_stack([np.ones(n), phis])
+        info = lam ** n * np.linalg.inv(P0) + X.T @ (w[:, None] * X)
+        rhs = lam ** n * np.linalg.inv(P0) @ theta0 + X.T @ (w * ys)
+        np.testing.assert_allclose([m.lnb, m.p], np.linalg.solve(info, rhs), rtol=1e-9)
+        np.testing.assert_allclose(np.array(m.P).reshape(2, 2), np.linalg.inv(info),
+                                   rtol=1e-9)

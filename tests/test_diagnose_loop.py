@@ -87,7 +87,7 @@ def test_track_beyond_travel_refused(tmp_path):
 def test_periodogram_matches_scipy():
     from scipy.signal import lombscargle as reference
 
-    from nanopos_cli.diagnose.periodogram import lombscargle, lombscargle_numpy
+    from nanopos_cli.diagnose.periodogram import lombscargle
     rng = np.random.default_rng(1)
     x = np.sort(rng.uniform(0, 0.24, 800))
     y = np.sin(2 * np.pi * x / 5e-3) + rng.normal(0, 1, x.size)
@@ -95,7 +95,6 @@ def test_periodogram_matches_scipy():
     w = 2 * np.pi / np.geomspace(1e-3, 0.08, 500)
     expect = reference(x, y, w, normalize=True)
     assert np.allclose(lombscargle(x, y, w), expect, atol=1e-12)         # compiled
-    assert np.allclose(lombscargle_numpy(x, y, w), expect, atol=1e-12)   # the numpy form
     assert np.argmax(lombscargle(x, y, w)) == np.argmax(expect)
 
 

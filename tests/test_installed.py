@@ -71,6 +71,27 @@ def test_built_wheel_holds_every_module_and_yaml(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     missing = sorted(_expected_in_wheel() - names)
     assert not missing, f"the wheel lacks {missing}"
+    # the build compiled the kernels into the wheel (setup.py): the simulator's, with the
+    # marker that says all of them are there, and the analyses'
+    kernels = {n.split("/")[2] for n in names if n.startswith("nanopos_cli/_kernels/")}
+    assert any(k.startswith("compiled-sim_loops-") for k in kernels), kernels
+    assert {"nanopos_cli.physics.kernel", "nanopos_cli.backends.sim_loops",
+            "nanopos_cli.estimators.zero_phase", "nanopos_cli.diagnose.periodogram"} <= kernels
+
+
+def test_the_installed_simulator_starts_compiled(tmp_path):
+    """An installed (not editable) nanopos runs its first simulation without compiling: an
+    empty user cache, and no compile notice on stderr."""
+    import os
+    dist = metadata.distribution("nanopos")
+    if json.loads(dist.read_text("direct_url.json") or "{}").get("dir_info", {}).get("editable"):
+        pytest.skip("editable install: kernels compile into the user's cache")
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    r = console("position", "--target", "10um", "--json", env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "compiling" not in r.stderr
+    assert json.loads(r.stdout)["stop_reason"] == "within_tolerance"
 
 
 def test_installed_distribution_holds_every_module_and_yaml():

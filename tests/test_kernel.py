@@ -1,29 +1,26 @@
-"""The compiled plant and P loop (physics/kernel.py, backends/p_loop_kernel.py) against the
-reference Python plant and loop (physics/plant.py, backends/p_loop.run_python): the same
-trajectories, samples and outcomes, operation by operation, on every shipped profile they
-serve; and the profiles they do not serve run the reference."""
+"""The compiled plant (physics/kernel.py) against the plain Python model of it
+(tests/reference_plant.py): the same trajectories, step for step, on every shipped profile and
+with every effect at once; and the simulator's compiled loops (backends/sim_loops.py) on
+their own terms: determinism, their ends, the travel, the deadline."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nanopos_cli.backends import p_loop_kernel
 from nanopos_cli.backends.base import Brake, Settle
 from nanopos_cli.backends.factory import open_stage
-from nanopos_cli.backends.p_loop import PLoop
 from nanopos_cli.config.loading import load_profile
 from nanopos_cli.config.params import plant_params
 from nanopos_cli.errors import LimitError
-from nanopos_cli.physics.fast_plant import CompiledPlant, compiled
 from nanopos_cli.physics.plant import Plant
+from reference_plant import ReferencePlant
 
-COMPILED = ("paper", "paper-macro", "paper-slide", "nano-slide", "emps-like", "paper-map",
-            "paper-ripple")
-# every undeclared effect the kernel carries, at once, on the paper stage (backlash is left to
-# the reference plant); knots and values of the maps and the drift drawn irregular
+SHIPPED = ("paper", "paper-macro", "paper-slide", "nano-slide", "emps-like", "paper-map",
+           "paper-ripple")
+# every undeclared effect the kernel carries, at once, on the paper stage; knots and values of
+# the maps and the drift drawn irregular
 EVERYTHING = {
     "position_periodic": {"amplitude": 0.08, "period": 0.7e-3, "phase": 0.4},
     "friction_map": {"positions": [-2e-3, -0.3e-3, 0.1e-3, 1.7e-3, 4e-3],
@@ -36,7 +33,6 @@ EVERYTHING = {
     "dwell_stiction": {"extra": 30.0, "time_constant": 0.8, "reversal": 12.0},
 }
 # the compiled code may round a sum or a complex product differently from CPython and numpy
-# (on this machine it does not: the trajectories agree to the bit); what the tests allow
 REL = 1e-12
 
 
@@ -44,51 +40,32 @@ def close(a, b, scale):
     return abs(a - b) <= REL * max(abs(scale), 1e-30)
 
 
-def plant_choice(monkeypatch, reference: bool) -> None:
-    """Stages opened from here on get the reference plant (True) or the compiled one."""
-    if reference:
-        monkeypatch.setenv("NANOPOS_REFERENCE_PLANT", "1")
-    else:
-        monkeypatch.delenv("NANOPOS_REFERENCE_PLANT", raising=False)
-
-
 def profile_of(name):
+    from nanopos_cli.config.profile import UndeclaredSpec
+    base = load_profile("paper").model
     if name == "everything":
-        from nanopos_cli.config.profile import UndeclaredSpec
-        base = load_profile("paper").model
         return base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(EVERYTHING)})
+    if name == "backlash":
+        return base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
+            {"backlash": {"gap": 2e-6}})})
     return load_profile(name).model
 
 
 def both(name, seed=5):
     pp = plant_params(profile_of(name))
-    return Plant(pp, seed), CompiledPlant(pp, seed), pp
+    return ReferencePlant(pp, seed), Plant(pp, seed), pp
 
 
 def assert_same_plant(a, b):
     assert a.mode == b.mode and a.breakaways == b.breakaways
     assert close(a.t, b.t, a.t)
     assert close(a.xs, b.xs, max(abs(a.xs), 1e-6))
+    assert close(a.x, b.x, max(abs(a.x), 1e-6))
     assert close(a.v, b.v, max(abs(a.v), 1e-3))
     assert close(a.v_last_step_start, b.v_last_step_start, max(abs(a.v), 1e-3))
 
 
-@pytest.mark.parametrize("name", COMPILED)
-def test_shipped_profiles_without_effects_are_compiled(name):
-    stage = open_stage(load_profile(name).model, "sim", 0)
-    assert isinstance(stage.plant, CompiledPlant)
-
-
-def test_a_profile_with_backlash_runs_the_reference():
-    from nanopos_cli.config.profile import UndeclaredSpec
-    base = load_profile("paper").model
-    prof = base.model_copy(update={"undeclared": UndeclaredSpec.model_validate(
-        {"backlash": {"gap": 20e-6}})})
-    stage = open_stage(prof, "sim", 0)
-    assert isinstance(stage.plant, Plant) and not compiled(stage.plant.p)
-
-
-@pytest.mark.parametrize("name", COMPILED + ("everything",))
+@pytest.mark.parametrize("name", SHIPPED + ("everything", "backlash"))
 def test_compiled_plant_follows_the_reference_through_pulses_and_holds(name):
     a, b, pp = both(name)
     f = 1.6 * pp.friction.static_N      # above the highest static friction of every world
@@ -104,6 +81,20 @@ def test_compiled_plant_follows_the_reference_through_pulses_and_holds(name):
         assert close(b.static_friction(direction), a.static_friction(direction), 1.0)
     assert b.micro_factor(b.xs, b.t) == a.micro_factor(a.xs, a.t)
     assert close(b.contact_force(), a.contact_force(), max(abs(a.contact_force()), 1e-6))
+
+
+def test_backlash_lets_the_drive_cross_the_gap_before_the_slide():
+    """With a gap, a reversal moves the drive by about the gap before the slide follows."""
+    _, b, pp = both("backlash")
+    f = 1.6 * pp.friction.static_N
+    b.advance(f, 0.1)
+    b.advance(0.0, 3.0)
+    x_drive, x_slide = b.x, b.xs
+    assert 0.9e-6 < x_drive - x_slide <= 1e-6 * (1 + 1e-9)   # pushed, then sprung back a little
+    b.advance(-f, 0.2)
+    b.advance(0.0, 3.0)
+    assert 0.9e-6 < b.xs - b.x <= 1e-6 * (1 + 1e-9)          # pushed the other way
+    assert (x_drive - b.x) > 2e-6 * 0.999                        # the drive crossed the gap
 
 
 @settings(max_examples=25, deadline=None)
@@ -191,114 +182,91 @@ def _session(stage):
 
 
 @pytest.mark.parametrize("name", ["paper", "nano-slide", "emps-like", "paper-ripple",
-                                  "everything"])
-def test_simulator_sessions_agree_sample_for_sample(name, monkeypatch):
+                                  "everything", "backlash"])
+def test_a_simulator_session_is_the_same_for_a_seed(name):
+    """Every kind of operation, twice from the same seed: the same samples to the bit (the
+    noise from the stage's Generator, whether Python or a compiled loop reads it); another
+    seed gives other readings.  (The session's gains suit the paper's stages, not the
+    heavier emps-like drive, whose P move is not judged.)"""
     profile = profile_of(name)
-    ref_ops, ref = _session_with(profile, monkeypatch, reference=True)
-    new_ops, new = _session_with(profile, monkeypatch, reference=False)
-    assert isinstance(new.plant, CompiledPlant) and isinstance(ref.plant, Plant)
-    for o_ref, o_new in zip(ref_ops, new_ops):
-        assert o_ref.reason == o_new.reason and o_ref.rested == o_new.rested
-        assert set(o_ref.samples) == set(o_new.samples)
-        for col, v in o_ref.samples.items():
-            assert v.shape == o_new.samples[col].shape, col
-            assert np.allclose(v, o_new.samples[col], rtol=REL, atol=1e-300), col
-    assert ref.now() == pytest.approx(new.now(), rel=REL)
-    assert ref.true_position() == pytest.approx(new.true_position(), rel=REL)
+    runs = [_session(open_stage(profile, "sim", seed)) for seed in (11, 11, 12)]
+    (ops_a, a), (ops_b, b), (ops_c, _) = runs
+    for o_a, o_b in zip(ops_a, ops_b):
+        assert o_a.reason == o_b.reason and o_a.rested == o_b.rested
+        for col, v in o_a.samples.items():
+            np.testing.assert_array_equal(v, o_b.samples[col], err_msg=col)
+    assert a.now() == b.now() and a.true_position() == b.true_position()
+    if profile.sensor.noise_rms > 0:
+        assert any(not np.array_equal(o_a.samples["position_m"], o_c.samples["position_m"])
+                   for o_a, o_c in zip(ops_a, ops_c))
+    pmove = ops_a[1]          # 20 um: the P move ends far nearer the target than it started
+    assert name == "emps-like" or abs(pmove.end_position_m - pmove.info["target_m"]) < \
+        0.2 * abs(pmove.start_position_m - pmove.info["target_m"])
 
 
-def _session_with(profile, monkeypatch, reference):
-    plant_choice(monkeypatch, reference)
-    return _session(open_stage(profile, "sim", 11))
+def test_a_long_p_move_records_every_10_ms_until_its_timeout(paper):
+    """A P move of 21.5 s that never rests (a force above the static friction, the target
+    4.9 mm away: it slides all along): a record every 10 ms, the whole timeout."""
+    stage = open_stage(paper, "sim", 2)
+    op = stage.p_move(stage.read_position(1) + 4.9e-3, 1e7, 330.0, Settle(0.5, 1e-9), 21.5)
+    assert op.reason == "timeout" and len(op.samples["time_s"]) == 2150
+    assert np.all(np.diff(op.samples["position_true_m"]) >= 0)
 
 
-def test_compiled_p_loop_resumes_across_noise_buffers_and_space(paper, monkeypatch):
-    """A P move of 21.5 s (4 300 readings, the noise buffer holds 4 096) that never rests (a
-    force above the static friction, the target 4.9 mm away: it slides all along): the
-    same samples as the Python loop; and the driver resumes a history first too short."""
-    def run(reference):
-        plant_choice(monkeypatch, reference)
-        stage = open_stage(paper, "sim", 2)
-        return stage.p_move(stage.read_position(1) + 4.9e-3, 1e7, 330.0,
-                            Settle(0.5, 1e-9), 21.5), stage
-    (ref, _), (new, stage) = run(True), run(False)
-    assert ref.reason == new.reason == "timeout"
-    assert np.allclose(ref.samples["position_m"], new.samples["position_m"], rtol=REL)
-    assert len(new.samples["time_s"]) == 2150
-    # the driver's own resumption: too little history space to begin with
-    loop = PLoop(stage.true_position(), 1e7, 500.0, stage.now() + 1.0, math.inf, 200.0, 0.0,
-                 None, 0.5, 1e-15, 1e-6, -1.0, 1.0)
-    d = stage.motor.p
-    cfg = loop.kernel_cfg(stage.resolution_m, True, d.force_per_amp_N_per_A, d.resistance_ohm,
-                          d.emf_constant_Vs_per_rad * d.G_rad_per_m)
-    status, rows = p_loop_kernel.drive(stage.plant, stage.sensor, cfg, n_hint=16)
-    assert status == p_loop_kernel.TIMEOUT and rows.shape == (6, 100)
+def test_deadline_and_travel_end_the_loops(paper):
+    stage = open_stage(paper, "sim", 4)
+    stage.deadline_s = stage.now() + 0.37
+    op = stage.p_move(stage.read_position(1) + 50e-6, 1e7, 600.0, Settle(0.5, 1e-9), 5.0)
+    stage.deadline_s = math.inf
+    assert op.reason == "aborted" and op.samples["time_s"][-1] <= 0.37 + 1e-9 + 0.01
+    with pytest.raises(LimitError, match="travel limit"):
+        stage.hold_force(900.0, 60.0, record_dt_s=0.1)
+    assert stage.truth()["position_m"] > stage.limits.travel_max_m
 
 
-def test_deadline_and_travel_end_both_loops_alike(paper, monkeypatch):
-    outcomes = []
-    for reference in (True, False):
-        plant_choice(monkeypatch, reference)
-        stage = open_stage(paper, "sim", 4)
-        stage.deadline_s = stage.now() + 0.37
-        op = stage.p_move(stage.read_position(1) + 50e-6, 1e7, 600.0, Settle(0.5, 1e-9), 5.0)
-        stage.deadline_s = math.inf
-        with pytest.raises(LimitError) as err:
-            stage.hold_force(900.0, 60.0, record_dt_s=0.1)
-        outcomes.append((op.reason, len(op.samples["time_s"]), op.samples["position_m"][-1],
-                         str(err.value), stage.true_position()))
-    (r1, n1, x1, e1, p1), (r2, n2, x2, e2, p2) = outcomes
-    assert r1 == r2 == "aborted" and n1 == n2
-    assert x1 == pytest.approx(x2, rel=REL) and p1 == pytest.approx(p2, rel=REL)
-    assert e1 == e2 and "travel limit" in e1
+def test_a_hold_settles_within_its_window(paper):
+    """A pulse whose rest window ends it: rested, the readings' block means within the
+    tolerance over the window's length at the end."""
+    stage = open_stage(paper, "sim", 9)
+    hold = stage.hold_force(0.4 * paper.friction.static, 60.0, record_dt_s=0.02)
+    assert len(hold.samples["time_s"]) == 3000
+    pulse = stage.pulse(1.3 * paper.friction.static, 0.03,
+                        Settle(window_s=0.6, tol_m=4e-9, timeout_s=20.0))
+    assert pulse.reason == "rested" and pulse.end_position_m != pulse.start_position_m
 
 
-def test_the_kernel_cache_follows_every_kernel_source(tmp_path, monkeypatch):
-    """numba keys a cache on the function's own file only; nanopos' cache folder is named for
-    a hash of all kernel sources, so a change to any of them compiles afresh."""
+def test_the_kernel_cache_is_stamped_by_every_source_a_kernel_imports(tmp_path,
+                                                                      monkeypatch):
+    """numba keys a cache on the function's own file only; nanopos stamps each kernel's cache
+    with a digest of its module and every nanopos module it imports, transitively: a change to
+    any of them compiles afresh, a change elsewhere does not."""
     import shutil
 
     import nanopos_cli
-    from nanopos_cli.physics import jit
-    root = Path(nanopos_cli.__file__).resolve().parent
-    for rel in jit.SOURCES:
-        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(root / rel, tmp_path / rel)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    first = jit.cache_dir(tmp_path)
-    assert first == jit.cache_dir(tmp_path) and first.parent == tmp_path / "cache" / "nanopos"
-    assert first.name == jit.cache_dir(root).name        # the same sources: the same folder
-    for rel in jit.SOURCES:          # any one source changed: another folder
-        text = (tmp_path / rel).read_text()
-        (tmp_path / rel).write_text(text + "\n# changed\n")
-        assert jit.cache_dir(tmp_path) != first, rel
-        (tmp_path / rel).write_text(text)
-    assert jit.cache_dir(tmp_path) == first
+    from nanopos_cli.physics import kernel_cache as jit
+    root = tmp_path / "nanopos_cli"
+    shutil.copytree(__import__("pathlib").Path(nanopos_cli.__file__).parent, root,
+                    ignore=shutil.ignore_patterns("__pycache__", "_experiments"))
+    monkeypatch.setattr(jit, "PACKAGE_ROOT", root)
 
-
-def test_compiled_ticks_resume_across_noise_buffers(paper, monkeypatch):
-    """A 60 s hold ticked every 20 ms (3 000 blocks of 20 readings: the sensor draws about 15
-    buffers) and a pulse whose rest window ends it: the same samples, the same rest and the
-    same random stream afterwards as the Python tick loop."""
-    out = []
-    for reference in (True, False):
-        plant_choice(monkeypatch, reference)
-        stage = open_stage(paper, "sim", 9)
-        hold = stage.hold_force(0.4 * paper.friction.static, 60.0, record_dt_s=0.02)
-        pulse = stage.pulse(1.3 * paper.friction.static, 0.03,
-                            Settle(window_s=0.6, tol_m=4e-9, timeout_s=20.0))
-        out.append((hold, pulse, stage.read_position(7), stage.now()))
-    (h1, p1, x1, t1), (h2, p2, x2, t2) = out
-    assert len(h1.samples["time_s"]) == len(h2.samples["time_s"]) == 3000
-    for a, b in ((h1, h2), (p1, p2)):
-        for col in a.samples:
-            assert np.allclose(a.samples[col], b.samples[col], rtol=REL, atol=1e-300), col
-    assert p1.reason == p2.reason == "rested"
-    assert x1 == x2 and t1 == pytest.approx(t2, rel=REL)
+    def stamp(module="nanopos_cli.backends.sim_loops"):
+        jit.source_digest.cache_clear()
+        return jit.source_digest(module)
+    first = stamp()
+    assert first == stamp()
+    for rel in ("backends/sim_loops.py", "physics/kernel.py", "physics/jit.py"):
+        text = (root / rel).read_text()
+        (root / rel).write_text(text + "\n# changed\n")
+        assert stamp() != first, rel
+        (root / rel).write_text(text)
+    assert stamp() == first
+    (root / "cli" / "app.py").write_text("# changed\n")        # not a kernel's source
+    assert stamp() == first
+    jit.source_digest.cache_clear()
 
 
 def test_a_kernel_numba_cannot_cache_is_compiled_uncached():
-    """numba refuses cache=True where it finds no cache for a function (here: its source is
+    """numba refuses a cache where it finds no place for a function's (here: its source is
     not a file, as when a source is being replaced under a running process); jit.njit then
     compiles it uncached instead of failing."""
     import numba

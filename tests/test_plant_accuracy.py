@@ -46,7 +46,7 @@ def _reference(effects: Effects) -> np.ndarray:
 
 def _simulated(effects: Effects) -> np.ndarray:
     plant = Plant(PlantParams(mass_kg=M, friction=MacroFriction(FC, FC, C), effects=effects))
-    plant.v, plant.mode, plant.direction = V0, "slip", 1.0
+    plant.start_sliding(V0)
     out = []
     for t in TIMES:
         plant.advance(DRIVE, t - plant.t)

@@ -170,11 +170,6 @@ class Stage(ABC):
         self.limits.check_force(force_N)
         return self._hold_impl(force_N, None, duration_s, record_dt_s)
 
-    def hold_loop(self, record_dt_s: float, loop, *args):
-        """A compiled loop of no-drive holds on a simulated stage's own state (see
-        SimStage.hold_loop); None here: a device holds one ``hold_force`` at a time."""
-        return None
-
     def hold_voltage(self, voltage_V: float, duration_s: float,
                      record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant motor voltage for a duration (voltage mode)."""

@@ -44,10 +44,32 @@ class Interrupted(Exception):
     """Ctrl-C inside a command, taken before typer turns it into an exit code of its own."""
 
 
-def _interruptible(fn):
+# the commands that run the simulator (on the host, or behind the emulator)
+SIMULATING = {"position", "pulse", "sweep", "identify", "presliding", "track", "breakaway",
+              "paper", "bench",
+              "campaign", "commission", "emulate", "check"}
+
+
+def _compile_notice(name: str) -> None:
+    """Once after an install: say that the simulator compiles, and compile it all now (not
+    in the middle of the command's work)."""
+    from nanopos_cli.backends.sim_compile import COMPILE_S, KERNELS
+    from nanopos_cli.physics import kernel_cache
+    if kernel_cache.is_compiled(KERNELS):
+        return
+    sys.stderr.write(f"nanopos: compiling the simulator, once after an install: about "
+                     f"{COMPILE_S} s\n")
+    sys.stderr.flush()
+    from nanopos_cli.backends.sim_compile import compile_all
+    compile_all()
+
+
+def _interruptible(fn, name: str):
     @functools.wraps(fn)
     def command(*args, **kwargs):
         try:
+            if name in SIMULATING:
+                _compile_notice(name)
             return fn(*args, **kwargs)
         except KeyboardInterrupt:
             raise Interrupted() from None
@@ -56,7 +78,8 @@ def _interruptible(fn):
 
 for group in (experiments.app, campaign.app, commission.app, analysis.app, emulate.app):
     for command in group.registered_commands:
-        command.callback = _interruptible(command.callback)
+        command.callback = _interruptible(command.callback,
+                                          command.name or command.callback.__name__)
         app.registered_commands.append(command)
 
 

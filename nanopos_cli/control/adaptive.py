@@ -37,14 +37,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from nanopos_cli.control import adaptive_kernel as K
-
 # the models' keys, as reports name them: per direction (or one shared), and per direction
 # after a reversal
 KEY_LABELS = {1.0: "+", -1.0: "-", 0.0: "shared", 2.0: "+ after reversal",
               -2.0: "- after reversal"}
+PRIOR_LNB_VAR = 9.0        # the prior variance of ln b' (a factor e^3 either way)
+P_CAP = 4.0                # P is bounded at this many times its prior variances
 
 
 @dataclass(frozen=True)
@@ -52,6 +50,18 @@ class PulseCommand:
     direction: float      # +1 or -1
     width_s: float
     force_N: float        # signed amplitude
+
+
+@dataclass
+class _Model:
+    """One key's model: theta = [ln b', p] and its covariance P (2 x 2, row-major)."""
+    lnb: float
+    p: float
+    P: list
+    used: bool = False
+
+    def copy_from(self, other: "_Model") -> None:
+        self.lnb, self.p, self.P = other.lnb, other.p, list(other.P)
 
 
 @dataclass
@@ -76,29 +86,21 @@ class AdaptivePulseWidth:
         if self.per_direction and self.after_reversal:
             keys = (1.0, -1.0, 2.0, -2.0)
         self.keys = keys
-        A = self.state = np.zeros(K.STATE_SIZE)      # the law's state (adaptive_kernel.py)
-        A[[K.G_AMP, K.G_AMP0, K.G_B0, K.G_MIN_W, K.G_MAX_W, K.G_B_FLOOR, K.G_LAM, K.G_DEAD,
-           K.G_PER_DIR, K.G_AFTER_REV, K.G_ADAPT, K.G_PRIOR_VAR, K.G_T_REF, K.G_P_LO,
-           K.G_P_HI]] = (
-            self.amplitude_N, self.amplitude_N, self.b0, self.min_width_s, self.max_width_s,
-            self.b_floor, self.forgetting, self.dead_zone_m, self.per_direction,
-            self.after_reversal, self.adapt, self.exponent_prior_sd ** 2, self.t_ref_s,
-            *self.exponent_bounds)
+        self._amplitude0 = self.amplitude_N
+        self._last_direction = 0.0
         lnb = math.log(self.b0 * self.t_ref_s ** 2)
-        for k in keys:
-            A[K.slot(k) + K.EXISTS] = 1.0
-            K.reset_key(A, k, lnb)
+        self._models = {k: self._prior(lnb) for k in keys}
 
-    @property
-    def theta_(self) -> dict:
-        """Each key's theta = [ln b', p] (views of the state)."""
-        return {k: self.state[K.slot(k) + K.TH:K.slot(k) + K.TH + 2] for k in self.keys}
+    def _prior(self, lnb: float) -> _Model:
+        return _Model(lnb, 2.0, [PRIOR_LNB_VAR, 0.0, 0.0, self.exponent_prior_sd ** 2])
 
-    @property
-    def P_(self) -> dict:
-        """Each key's P (2 x 2 copies)."""
-        return {k: self.state[K.slot(k) + K.PP:K.slot(k) + K.PP + 4].reshape(2, 2).copy()
-                for k in self.keys}
+    def _key(self, direction: float) -> float:
+        """The key the next pulse in ``direction`` uses."""
+        if not self.per_direction:
+            return 0.0
+        if self.after_reversal and self._last_direction * direction < 0:
+            return 2.0 * direction
+        return direction
 
     @property
     def b_(self) -> dict:
@@ -111,45 +113,97 @@ class AdaptivePulseWidth:
         return {KEY_LABELS[k]: v for k, v in self.b_.items()}
 
     def _b_of(self, k: float, t: float) -> float:
-        return K.b_of(self.state, k, t)
+        m = self._models[k]
+        return math.exp(m.lnb + m.p * math.log(t / self.t_ref_s)) / (t * t)
 
     def b_estimate(self, direction: float, width_s: float | None = None) -> float:
         """b of X = b t^2 that the model implies at ``width_s`` (default t_ref) for the next
         pulse in ``direction``, m/s^2."""
-        return self._b_of(K.key_of(self.state, direction), width_s or self.t_ref_s)
-
-    def exponent(self, direction: float) -> float:
-        return float(self.state[K.slot(K.key_of(self.state, direction)) + K.TH + 1])
-
-    def predict(self, direction: float, width_s: float) -> float:
-        return self._b_of(K.key_of(self.state, direction), width_s) * width_s ** 2
+        return self._b_of(self._key(direction), width_s or self.t_ref_s)
 
     def escalate(self, factor: float, coulomb_N: float, max_amplitude_N: float) -> bool:
         """Raise the amplitude by ``factor`` (at most ``max_amplitude_N``): where the local
         static friction is above the planned amplitude, a pulse of any width only deforms the
         contact, and b was driven to its floor by pulses that never broke away.  The model
         starts again from the preset b scaled as eq. (2), F (F - F_c); False at the maximum."""
-        raised = K.escalate(self.state, factor, coulomb_N, max_amplitude_N)
-        self.amplitude_N = float(self.state[K.G_AMP])
-        return raised
+        amp = self.amplitude_N
+        new = min(amp * factor, max_amplitude_N)
+        if new <= amp * (1 + 1e-9):
+            return False
+        a0 = self._amplitude0
+        b_new = self.b0 * new * max(new - coulomb_N, 1e-12) / (a0 * max(a0 - coulomb_N, 1e-12))
+        lnb = math.log(b_new * self.t_ref_s ** 2)
+        for m in self._models.values():
+            m.copy_from(self._prior(lnb))        # a key keeps whether a pulse has used it
+        self.amplitude_N = new
+        return True
 
     def at_floor(self, direction: float, width_s: float) -> bool:
         """b is held at its floor: the pulses have stopped moving the stage."""
-        return K.at_floor(self.state, direction, width_s)
+        t = width_s or self.t_ref_s
+        return self._b_of(self._key(direction), t) <= 1.05 * max(self.b_floor, 1e-300)
 
     def command(self, error_m: float) -> PulseCommand:
-        return PulseCommand(*K.command(self.state, error_m))
+        """The next pulse; a key's first pulse starts from its nearest used relative (the
+        same direction's other key, then the other direction's of the same kind, then its
+        other one)."""
+        d = 1.0 if error_m >= 0 else -1.0
+        k = self._key(d)
+        m = self._models[k]
+        if self.per_direction and not m.used and any(o.used for o in self._models.values()):
+            if not self.after_reversal:
+                m.copy_from(self._models[-k])
+            else:
+                twin = math.copysign(3.0 - abs(k), k)
+                for other in (twin, -k, -twin):
+                    if self._models[other].used:
+                        m.copy_from(self._models[other])
+                        break
+        m.used = True
+        w = self.t_ref_s * math.exp((math.log(abs(error_m)) - m.lnb) / m.p)
+        w = min(max(w, self.min_width_s), self.max_width_s)
+        return PulseCommand(d, w, d * self.amplitude_N)
 
     def update(self, cmd: PulseCommand, displacement_m: float) -> bool:
         """Feed the measured displacement of the pulse; True when the model was adapted."""
-        rec = np.empty(K.RECORD_SIZE)
-        adapted = K.update(self.state, cmd.direction, cmd.width_s, displacement_m, rec)
-        self.record(rec)
+        k = self._key(cmd.direction)
+        m = self._models[k]
+        width = cmd.width_s
+        moved = displacement_m * cmd.direction
+        b_before, p_before = self._b_of(k, width), m.p
+        expected = b_before * width * width
+        adapted = False
+        sprang_back = moved < 0.25 * expected
+        if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
+            floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
+            self._rls(m, math.log(width / self.t_ref_s), math.log(max(moved, 0.25 * expected)),
+                      floor)
+            adapted = True
+        self.history_.append({"width_s": width, "moved_m": moved, "expected_m": expected,
+                              "b_before": b_before, "p_before": p_before,
+                              "b_after": self._b_of(k, width), "p_after": m.p})
+        self._last_direction = cmd.direction
         return adapted
 
-    def record(self, rec) -> None:
-        """A pulse's record (adaptive_kernel.update's) into history_."""
-        self.history_.append({"width_s": float(rec[0]), "moved_m": float(rec[1]),
-                              "expected_m": float(rec[2]), "b_before": float(rec[3]),
-                              "p_before": float(rec[4]), "b_after": float(rec[5]),
-                              "p_after": float(rec[6])})
+    def _rls(self, m: _Model, phi1: float, y: float, floor: float) -> None:
+        """One step of recursive least squares with forgetting on theta = [ln b', p],
+        regressor phi = [1, phi1], measurement y; then P bounded (where both its variances
+        exceed P_CAP times the prior's), p clipped to its bounds with what the clip took put
+        into ln b' (the model still passes through the measurement), ln b' above ``floor``."""
+        lam = self.forgetting
+        p00, p01, p10, p11 = m.P
+        eps = y - (m.lnb + phi1 * m.p)
+        q0, q1 = p00 + p01 * phi1, p10 + p11 * phi1           # P phi
+        den = lam + q0 + phi1 * q1                            # lam + phi' P phi
+        g0, g1 = q0 / den, q1 / den
+        t0, t1 = m.lnb + g0 * eps, m.p + g1 * eps
+        n00, n01 = (p00 - g0 * q0) / lam, (p01 - g0 * q1) / lam
+        n10, n11 = (p10 - g1 * q0) / lam, (p11 - g1 * q1) / lam
+        cap0, cap1 = P_CAP * PRIOR_LNB_VAR, P_CAP * self.exponent_prior_sd ** 2
+        if n00 > cap0 and n11 > cap1:
+            n00, n01, n10, n11 = min(n00, cap0), min(n01, 0.0), min(n10, 0.0), min(n11, cap1)
+        lo, hi = self.exponent_bounds
+        p_free, t1 = t1, min(max(t1, lo), hi)
+        t0 += (p_free - t1) * phi1
+        m.lnb, m.p, m.P = max(t0, floor), t1, [n00, n01, n10, n11]
+

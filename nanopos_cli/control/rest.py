@@ -43,7 +43,6 @@ from nanopos_cli.config.params import effects_of, plant_params
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.control.rest_fit import PULSE, READ_ON, STOP, decide_code
 from nanopos_cli.control.rest_fit import fit as _fit
-from nanopos_cli.physics.fast_plant import new_plant
 from nanopos_cli.physics.plant import Plant
 
 SHAPE_DT_S = 0.01        # the model's spring-back is tabulated at this step (interpolated)
@@ -105,7 +104,7 @@ class RestModel:
         self._cache: dict[tuple[float, float], SpringBack] = {}
         # the model's plant at rest at the target, never moved (each pulse runs on a clone),
         # and the shape's grid
-        self.virgin: Plant = new_plant(self.params, x0_m=self.at_m)
+        self.virgin = Plant(self.params, x0_m=self.at_m)
         self.tau_s = np.arange(int(math.ceil(self.observe_s / SHAPE_DT_S)) + 1) * SHAPE_DT_S
 
     def after_pulse(self, force_N: float, width_s: float) -> SpringBack:
@@ -185,11 +184,10 @@ def fit_rest(sb: SpringBack, tau_s: np.ndarray, position_m: np.ndarray,
     or all readings past it), the mean, with 1 / n.  The standard error is the residual's
     (never below the sensor's own spread).  Misfit check: the residual no larger than the
     sensor allows, and no trend left in the latest third (motion the model does not have:
-    creep, a stage still coasting).  Compiled in rest_fit.py."""
-    tau_s, x = np.asarray(tau_s, float), np.asarray(position_m, float)
-    work = np.empty((2, max(0, x.size - int(start))))
-    rest, now, se, n, consistent = _fit(sb.tau_s, sb.shape, tau_s, x, int(start),
-                                        float(reading_sd_m), K_SIGMA, work)
+    creep, a stage still coasting).  The arithmetic is rest_fit.fit's."""
+    tau_s, x = np.asarray(tau_s, float)[start:], np.asarray(position_m, float)[start:]
+    rest, now, se, n, consistent = _fit(sb.tau_s, sb.shape, tau_s, x, float(reading_sd_m),
+                                        K_SIGMA)
     if n == 0:
         return None
     return RestEstimate(float(rest), float(now), float(se), int(n), bool(consistent))
@@ -204,13 +202,11 @@ def decide(est: RestEstimate | None, target_m: float, tolerance_m: float,
     the rest is known to PLAN_PRECISION.  A rest just inside the guarded tolerance (within
     K_SIGMA standard errors of its edge) is otherwise undecidable: the standard error stops
     shrinking at the fit's floor (0.07 nm on the paper stage), and such rests are common,
-    since short pulses there only strain the contact.  The rule is rest_fit.decide_code,
-    which the watch's compiled look calls too."""
+    since short pulses there only strain the contact.  The rule is rest_fit.decide_code."""
     if est is None:
         return None
-    code = decide_code(True, est.position_m, est.now_m, est.se_m, est.consistent, target_m,
-                       tolerance_m, guard_m, K_SIGMA, PLAN_PRECISION, se_at_end_m is not None,
-                       0.0 if se_at_end_m is None else se_at_end_m)
+    code = decide_code(est.position_m, est.now_m, est.se_m, est.consistent, target_m,
+                       tolerance_m, guard_m, K_SIGMA, PLAN_PRECISION, se_at_end_m)
     return DECISIONS[code]
 
 

@@ -2,9 +2,9 @@
 as scipy.signal.lombscargle(normalize=True): the power at each angular frequency is
 2 P / sum(y^2), between 0 and 1 for a mean-free y.
 
-Compiled (numba) where numba is installed: one pass over the samples per frequency, with no
-n x b arrays (3 times faster than numpy on the diagnosis' 5 000 samples x 3 000 periods; the
-same powers to 1e-12); ``lombscargle_numpy`` is the vectorised form, the reference."""
+Compiled (numba): one pass over the samples per frequency, with no n x b arrays (3 times
+faster than a vectorised numpy form on the diagnosis' 5 000 samples x 3 000 periods; the tests
+hold it to scipy's to 1e-12)."""
 
 from __future__ import annotations
 
@@ -12,18 +12,13 @@ import math
 
 import numpy as np
 
-try:
-    from nanopos_cli.physics.jit import njit
-except ImportError:                     # pragma: no cover - numba is a dependency
-    njit = None
+from nanopos_cli.physics.jit import njit
 
 
 def lombscargle(x, y, w) -> np.ndarray:
     x = np.ascontiguousarray(x, dtype=float)
     y = np.ascontiguousarray(y, dtype=float)
     w = np.ascontiguousarray(w, dtype=float)
-    if _compiled is None:
-        return lombscargle_numpy(x, y, w)
     yy = float(y @ y)
     if yy <= 0:
         return np.zeros(len(w))
@@ -54,33 +49,4 @@ def _power(x, y, w):
     return out
 
 
-_compiled = njit(cache=True)(_power) if njit is not None else None
-
-
-def lombscargle_numpy(x, y, w, block: int = 256) -> np.ndarray:
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    w = np.asarray(w, float)
-    yy = float(y @ y)
-    out = np.empty(len(w))
-    if yy <= 0:
-        out[:] = 0.0
-        return out
-    n = len(x)
-    for i in range(0, len(w), block):
-        wb = w[i:i + block]
-        arg = np.outer(x, wb)                                   # n x b
-        c, s = np.cos(arg), np.sin(arg)
-        # tau: tan(2 w tau) = sum sin(2 w x) / sum cos(2 w x)
-        s2, c2 = 2 * (s * c).sum(0), (c * c - s * s).sum(0)
-        wt = 0.5 * np.arctan2(s2, c2)
-        ct, st = np.cos(wt), np.sin(wt)
-        # with u = w x - w tau: sum y cos u and sum y sin u from y.c and y.s (the rotation by
-        # w tau), and sum cos^2 u = (n + cos(2 w tau) c2 + sin(2 w tau) s2) / 2, so no n x b
-        # array beyond c and s is formed
-        yc0, ys0 = y @ c, y @ s
-        yc, ys = yc0 * ct + ys0 * st, ys0 * ct - yc0 * st
-        ccs = 0.5 * (n + (ct * ct - st * st) * c2 + 2 * st * ct * s2)
-        sss = n - ccs
-        out[i:i + block] = 0.5 * (yc * yc / ccs + ys * ys / sss)
-    return 2 * out / yy
+_compiled = njit(cache=True)(_power)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from scipy import signal
 
 from nanopos_cli.physics.jit import njit
 
@@ -27,6 +26,7 @@ def _coefficients(b: tuple, a: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarra
     n = max(len(bb), len(aa))
     bb = np.concatenate([bb, np.zeros(n - len(bb))])
     aa = np.concatenate([aa, np.zeros(n - len(aa))])
+    from scipy import signal
     zi = signal.lfilter_zi(bb, aa)
     return bb / aa[0], aa / aa[0], np.asarray(zi, float)
 
@@ -115,3 +115,11 @@ _lfilter = njit(cache=True)(_lfilter)
 _filtfilt = njit(cache=True)(_filtfilt)
 _column = njit(cache=True)(_column)
 _columns = njit(cache=True)(_columns_py)
+
+
+def compile_kernels() -> None:
+    """Compile (or load) the filter's kernels on small data with given coefficients (no scipy:
+    the package's build runs it, procedures/kernels.py)."""
+    b, a, zi = np.array([0.2, 0.2]), np.array([1.0, -0.6]), np.array([0.8])
+    X = np.asfortranarray(np.outer(np.sin(np.arange(64.0)), np.ones(3)))
+    _columns(b, a, zi, X, np.zeros(X.shape, order="F"), 5, 6)

@@ -164,13 +164,24 @@ class RunWriter:
             self._synced = time.monotonic()
 
     def table(self, name: str, rows: list[dict]) -> None:
-        """A further table written whole (CSV and Parquet per the formats)."""
-        import pandas as pd
-        df = pd.DataFrame([_flat(r) for r in rows])
+        """A further table written whole (CSV and Parquet per the formats): a column per key,
+        in the order the keys first appear, empty where a row lacks it (with pyarrow and the
+        csv module: pandas' import would cost a command 0.4 s)."""
+        flat = [_flat(r) for r in rows]
+        cols = list(dict.fromkeys(k for r in flat for k in r))
         if "csv" in self.formats:
-            df.to_csv(self.dir / f"{name}.csv", index=False)
+            with open(self.dir / f"{name}.csv", "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(cols)
+                w.writerows([_cell(r.get(c)) for c in cols] for r in flat)
         if "parquet" in self.formats:
-            df.to_parquet(self.dir / f"{name}.parquet", index=False)
+            import pyarrow as pa
+            from pyarrow import parquet as pq
+            table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in flat])
+            for i, field in enumerate(table.schema):
+                if pa.types.is_null(field.type):
+                    table = table.set_column(i, field.name, table.column(i).cast(pa.float64()))
+            pq.write_table(table, self.dir / f"{name}.parquet")
 
     def fragment(self, name: str, comment: str, data: dict) -> Path:
         """A YAML file in the run directory (a stage-profile fragment or a whole profile),
@@ -267,9 +278,16 @@ def _to_parquet(run_dir: Path, formats) -> None:
     journal = run_dir / "samples.csv"
     if "parquet" not in formats or not journal.exists() or journal.stat().st_size == 0:
         return
-    import pandas as pd
-    df = pd.read_csv(journal)
-    df.to_parquet(run_dir / "samples.parquet", index=False)
+    # pyarrow alone (pandas' import costs a command's start 0.4 s): the journal's columns as
+    # CSV has them, every value a float64 but the labels
+    import pyarrow as pa
+    from pyarrow import csv as pa_csv
+    from pyarrow import parquet as pq
+    table = pa_csv.read_csv(journal)
+    for i, f in enumerate(table.schema):
+        if pa.types.is_null(f.type):             # a column left empty: NaN floats, as pandas
+            table = table.set_column(i, f.name, table.column(i).cast(pa.float64()))
+    pq.write_table(table, run_dir / "samples.parquet")
     if "csv" not in formats:
         journal.unlink()
 

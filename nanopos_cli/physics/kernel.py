@@ -1,17 +1,13 @@
-"""The plant's step compiled (numba): the same arithmetic as physics/plant.py, every effect but
-backlash.
+"""The plant's step compiled (numba): the integrated model of eq. (4), every effect.
 
-``Plant`` in plant.py is the reference: readable, every effect.  This module repeats its
-``step`` with the state in flat arrays, without reference counts (jit.njit), small helpers
-inlined (numba cannot inline across its compiled functions): a paper-stage slip step costs
-0.35 us (1.4 us with the counts, not inlined), a stick step 0.05 us (0.4), instead of 30.
-tests/test_kernel.py requires the reference's trajectory (to rounding, 1e-15 of a value: the
-compiled code may order a sum differently from numpy's BLAS).  fast_plant.py wraps the state.
-
-State ``S`` (float64): see the S_* indices.  Parameters ``P``: the P_* indices.  The friction
-scatter's four smooth functions (physics/variability.py) are the rows of W, FR, PH (weights,
-angular frequencies, phases); their caches live in S, as Variability keeps them.  The
-undeclared effects' numbers are in P (P_PP .. P_FORCE_N), their knot tables in KN.
+physics/plant.py describes the model and wraps this state; tests/reference_plant.py is the
+same model written plainly in Python, the oracle tests/test_kernel.py holds this step to.
+The state is one record (STATE), the parameters another (PARAMS); the pre-sliding bank's
+element stiffnesses k, slip distances d (and d_in, a hair inside them) and deformations z are
+arrays; the friction scatter's four smooth functions (physics/variability.py) are the rows of
+W, FR, PH (weights, angular frequencies, phases); the maps' knot tables are KN.  Kernels
+without reference counts (jit.njit): a paper-stage slip step costs about 0.35 us, a stick
+step 0.05 us.
 """
 
 from __future__ import annotations
@@ -23,27 +19,30 @@ import numpy as np
 
 from nanopos_cli.physics.jit import njit
 
-# state
-S_T, S_X, S_XS, S_V, S_MODE, S_DIR, S_LAST_DIR, S_LAST_STOP, S_BREAKAWAYS = range(9)
-S_XE_LAST, S_PLASTIC, S_EXCURSION, S_EXC_SIGN, S_XREF = range(9, 14)
-S_MACRO_OK, S_MACRO_X, S_MACRO_T, S_MACRO_V = range(14, 18)
-S_MICRO_OK, S_MICRO_X, S_MICRO_T, S_MICRO_V = range(18, 22)
-S_V_LAST = 22          # the velocity at the start of the last step (the motor reads it)
-S_SIZE = 23
-# parameters
-P_M, P_C, P_STATIC, P_COULOMB, P_VS, P_VS_EXP, P_HAS_PS, P_CS = range(8)
-P_LAMBDA, P_N, P_ALPHA, P_MACRO_A, P_MICRO_A, P_SLIP_TRAVEL = range(8, 14)
-P_STICK_DT, P_SLIP_DT, P_QUIET, P_SMOOTH, P_STATIC_MIN, P_KSUM = range(14, 20)
-# the undeclared effects (physics/effects.py): a flag, then the effect's numbers
-P_PP, P_PP_A, P_PP_PERIOD, P_PP_PHASE = range(20, 24)
-P_COG, P_COG_A, P_COG_PERIOD, P_COG_PHASE = range(24, 28)
-P_SPRING, P_SPRING_K, P_SPRING_X0 = range(28, 31)
-P_RISE, P_RISE_EXTRA, P_RISE_V = range(31, 34)
-P_DWELL, P_DWELL_EXTRA, P_DWELL_TAU, P_DWELL_LOG, P_DWELL_REV = range(34, 39)
-P_FMAP, P_FMAP_N, P_FDRIFT, P_FDRIFT_N, P_FORCE, P_FORCE_N = range(39, 45)
-P_SIZE = 45
+# the plant's state, one record (``Plant.state``): time, the drive's and the slide's positions,
+# the speed, slipping (1) or stuck (0) and the direction of slip, the last slide's direction and
+# the time it stopped, the breakaways counted; the pre-sliding bank's bookkeeping (the elastic
+# input last set, the plastic and creep offsets, the creep's sign, the reference position); the
+# friction scatter's two caches (valid, x, t, value); the speed at the start of the last step
+STATE = np.dtype([(name, np.float64) for name in (
+    "t", "x", "xs", "v", "mode", "dir", "last_dir", "last_stop", "breakaways",
+    "xe_last", "plastic", "excursion", "exc_sign", "xref",
+    "macro_ok", "macro_x", "macro_t", "macro_v", "micro_ok", "micro_x", "micro_t", "micro_v",
+    "v_last")])
+# the plant's parameters, one record: mass, viscous, static and Coulomb friction, Stribeck
+# speed and exponent; pre-sliding (has it, damping, creep lambda, n, alpha); the scatter's
+# amplitudes; the step limits; the undeclared effects (a flag, then the effect's numbers); the
+# knot tables' lengths (friction map, friction drift, force map: their rows in KN)
+PARAMS = np.dtype([(name, np.float64) for name in (
+    "mass", "viscous", "static", "coulomb", "vs", "vs_exp",
+    "has_ps", "damping_ps", "lam", "n", "alpha", "macro_a", "micro_a",
+    "slip_travel", "stick_dt", "slip_dt", "quiet", "smooth", "static_min", "ksum",
+    "pp", "pp_a", "pp_period", "pp_phase", "cog", "cog_a", "cog_period", "cog_phase",
+    "spring", "spring_k", "spring_x0", "rise", "rise_extra", "rise_v",
+    "dwell", "dwell_extra", "dwell_tau", "dwell_log", "dwell_rev",
+    "fmap", "fmap_n", "fdrift", "fdrift_n", "force", "force_n", "backlash", "gap")])
 # the knot table KN, three rows per map (knots, values, the spline's second derivatives):
-# friction map, friction drift, force map; row lengths in P_*_N
+# friction map, friction drift, force map; row lengths in PARAMS' *_n
 
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
@@ -56,30 +55,35 @@ def _smooth(W, FR, PH, row, u):
     return s
 
 
-@njit(cache=True, inline="always", refcounts=False)
-def _scatter(S, a, slot, W, FR, PH, row, x, t):
-    """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``, cached in S
-    from ``slot`` on (valid, x, t, value) as Variability caches it: reused while x moved
-    less than VAR_DX and t less than VAR_DT since it was computed."""
-    if a == 0:
+@njit(cache=True, refcounts=False)
+def _scatter_value(a, W, FR, PH, row, x, t):
+    """1 + a (0.7 p(x) + 0.3 q(t)) with p, q the rows ``row`` and ``row + 1``."""
+    return 1.0 + a * (0.7 * _smooth(W, FR, PH, row, x) + 0.3 * _smooth(W, FR, PH, row + 1, t))
+
+
+@njit(cache=True, refcounts=False)
+def macro_factor(S, P, W, FR, PH, KN, x, t):
+    """Variability.macro, cached in S as Variability caches it: reused while x moved less
+    than VAR_DX and t less than VAR_DT since it was computed."""
+    if P.macro_a == 0:
         return 1.0
-    if S[slot] != 0 and abs(x - S[slot + 1]) < VAR_DX and abs(t - S[slot + 2]) < VAR_DT:
-        return S[slot + 3]
-    v = 1.0 + a * (0.7 * _smooth(W, FR, PH, row, x) + 0.3 * _smooth(W, FR, PH, row + 1, t))
-    S[slot], S[slot + 1], S[slot + 2], S[slot + 3] = 1.0, x, t, v
+    if S.macro_ok != 0 and abs(x - S.macro_x) < VAR_DX and abs(t - S.macro_t) < VAR_DT:
+        return S.macro_v
+    v = _scatter_value(P.macro_a, W, FR, PH, 0, x, t)
+    S.macro_ok, S.macro_x, S.macro_t, S.macro_v = 1.0, x, t, v
     return v
 
 
-@njit(cache=True, inline="always", refcounts=False)
-def macro_factor(S, P, W, FR, PH, KN, x, t):
-    """Variability.macro (with its cache); no undeclared effects here."""
-    return _scatter(S, P[P_MACRO_A], S_MACRO_OK, W, FR, PH, 0, x, t)
-
-
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def micro_factor(S, P, W, FR, PH, KN, x, t):
     """Variability.micro, with its cache."""
-    return _scatter(S, P[P_MICRO_A], S_MICRO_OK, W, FR, PH, 2, x, t)
+    if P.micro_a == 0:
+        return 1.0
+    if S.micro_ok != 0 and abs(x - S.micro_x) < VAR_DX and abs(t - S.micro_t) < VAR_DT:
+        return S.micro_v
+    v = _scatter_value(P.micro_a, W, FR, PH, 2, x, t)
+    S.micro_ok, S.micro_x, S.micro_t, S.micro_v = 1.0, x, t, v
+    return v
 
 
 @njit(cache=True, refcounts=False)
@@ -100,47 +104,53 @@ def _spline(KN, row, count, x):
             + h * h / 6 * ((r * r * r - r) * m0 + (t * t * t - t) * m1))
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def friction_factor(S, P, W, FR, PH, KN, x, t):
     """Plant.friction_factor: the scatter times the position-periodic friction, the friction
     map along the travel and the friction drift in time."""
     f = macro_factor(S, P, W, FR, PH, KN, x, t)
-    if P[P_PP] != 0:
-        f *= 1.0 + P[P_PP_A] * math.cos(2 * math.pi * x / P[P_PP_PERIOD] + P[P_PP_PHASE])
-    if P[P_FMAP] != 0:
-        f *= _spline(KN, 0, P[P_FMAP_N], x)
-    if P[P_FDRIFT] != 0:
-        f *= _spline(KN, 3, P[P_FDRIFT_N], t)
+    if P.pp != 0:
+        f *= 1.0 + P.pp_a * math.cos(2 * math.pi * x / P.pp_period + P.pp_phase)
+    if P.fmap != 0:
+        f *= _spline(KN, 0, P.fmap_n, x)
+    if P.fdrift != 0:
+        f *= _spline(KN, 3, P.fdrift_n, t)
     return f
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def _external_force(P, KN, x):
     """Plant.external_force: cogging, the preload spring and the force map."""
     f = 0.0
-    if P[P_COG] != 0:
-        f += -P[P_COG_A] * math.sin(2 * math.pi * x / P[P_COG_PERIOD] + P[P_COG_PHASE])
-    if P[P_SPRING] != 0:
-        f += -P[P_SPRING_K] * (x - P[P_SPRING_X0])
-    if P[P_FORCE] != 0:
-        f += _spline(KN, 6, P[P_FORCE_N], x)
+    if P.cog != 0:
+        f += -P.cog_a * math.sin(2 * math.pi * x / P.cog_period + P.cog_phase)
+    if P.spring != 0:
+        f += -P.spring_k * (x - P.spring_x0)
+    if P.force != 0:
+        f += _spline(KN, 6, P.force_n, x)
     return f
 
 
 @njit(cache=True, refcounts=False)
 def _static_friction(S, P, W, FR, PH, KN, direction):
     """Plant.static_friction: what holds the stage against a drive in ``direction``."""
-    f = P[P_STATIC] * friction_factor(S, P, W, FR, PH, KN, S[S_X], S[S_T])
-    if P[P_RISE] != 0:
-        f += P[P_RISE_EXTRA]
-    if P[P_DWELL] != 0 and S[S_MODE] == 0:
-        dwell = max(S[S_T] - S[S_LAST_STOP], 0.0)
-        if P[P_DWELL_LOG] != 0:
-            rise = P[P_DWELL_EXTRA] * math.log10(1.0 + dwell / P[P_DWELL_TAU])
+    f = P.static * friction_factor(S, P, W, FR, PH, KN, S.x, S.t)
+    if P.rise != 0:
+        f += P.rise_extra
+    if P.dwell != 0 and S.mode == 0:
+        dwell = max(S.t - S.last_stop, 0.0)
+        if P.dwell_log != 0:
+            rise = P.dwell_extra * math.log10(1.0 + dwell / P.dwell_tau)
         else:
-            rise = P[P_DWELL_EXTRA] * dwell / (dwell + P[P_DWELL_TAU])
-        f += rise + (P[P_DWELL_REV] if direction * S[S_LAST_DIR] < 0 else 0.0)
+            rise = P.dwell_extra * dwell / (dwell + P.dwell_tau)
+        f += rise + (P.dwell_rev if direction * S.last_dir < 0 else 0.0)
     return f
+
+
+@njit(cache=True, refcounts=False)
+def external_force(P, KN, x):
+    """The conservative and mapped forces at x (``_external_force``), for Python."""
+    return _external_force(P, KN, x)
 
 
 @njit(cache=True, refcounts=False)
@@ -173,24 +183,27 @@ def _propagate(x0, v0, A, K, c, M, t):
     return x0 + A / K + y, v
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def _elastic(k, z):
-    return np.dot(k, z)
+    s = 0.0
+    for j in range(z.size):
+        s += k[j] * z[j]
+    return s
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def _tangent_for(P, k, d_in, z, direction):
     held = 0.0
     for j in range(z.size):
         if (z[j] >= d_in[j]) if direction > 0 else (z[j] <= -d_in[j]):
             held += k[j]
-    return P[P_KSUM] - held
+    return P.ksum - held
 
 
 @njit(cache=True, refcounts=False)
 def _set_position(S, z, d, x):
-    xe = x - (S[S_PLASTIC] + S[S_EXCURSION])
-    dx = xe - S[S_XE_LAST]
+    xe = x - (S.plastic + S.excursion)
+    dx = xe - S.xe_last
     if dx != 0.0:
         for j in range(z.size):
             zj = z[j] + dx
@@ -199,79 +212,92 @@ def _set_position(S, z, d, x):
             if zj < -d[j]:
                 zj = -d[j]
             z[j] = zj
-        S[S_XE_LAST] = xe
+        S.xe_last = xe
 
 
 @njit(cache=True, refcounts=False)
 def _creep(S, P, k, z, dt):
-    lam, alpha = P[P_LAMBDA], P[P_ALPHA]
+    lam, alpha = P.lam, P.alpha
     if lam <= 0 or alpha <= 0:
         return False
     sigma = _elastic(k, z)
     if sigma == 0.0:
         return False
     s = 1.0 if sigma > 0 else -1.0
-    if s != S[S_EXC_SIGN]:
-        S[S_PLASTIC] += S[S_EXCURSION]
-        S[S_EXCURSION] = 0.0
-        S[S_EXC_SIGN] = s
-    target = lam * abs(sigma) ** P[P_N]
-    done = abs(S[S_EXCURSION])
+    if s != S.exc_sign:
+        S.plastic += S.excursion
+        S.excursion = 0.0
+        S.exc_sign = s
+    target = lam * abs(sigma) ** P.n
+    done = abs(S.excursion)
     if target <= done * (1 + 1e-9):
         return False
     step = (target - done) * -math.expm1(-alpha * dt)
-    S[S_EXCURSION] += s * step
+    S.excursion += s * step
     return step > 1e-15
 
 
 @njit(cache=True, refcounts=False)
 def _commit(S, P, k, d, z, x1, v1, dt):
-    S[S_X], S[S_V] = x1, v1
-    S[S_T] += dt
-    S[S_XS] = x1
-    if P[P_HAS_PS] != 0:
-        _set_position(S, z, d, S[S_XS] - S[S_XREF])
+    S.x, S.v = x1, v1
+    S.t += dt
+    if P.backlash == 0:
+        S.xs = x1
+    else:                               # the slide follows once the drive crosses the gap
+        half = 0.5 * P.gap
+        if S.x - S.xs > half:
+            S.xs = S.x - half
+        elif S.xs - S.x > half:
+            S.xs = S.x + half
+    if P.has_ps != 0:
+        _set_position(S, z, d, S.xs - S.xref)
         if _creep(S, P, k, z, dt):
-            _set_position(S, z, d, S[S_XS] - S[S_XREF])
+            _set_position(S, z, d, S.xs - S.xref)
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
+def _in_contact(S, P):
+    """The drive pushes the slide (always, without backlash)."""
+    return P.backlash == 0 or abs(S.x - S.xs) >= 0.5 * P.gap * (1 - 1e-9)
+
+
+@njit(cache=True, refcounts=False)
 def _contact_force(S, P, W, FR, PH, KN, k, z):
-    if P[P_HAS_PS] == 0:
+    if P.has_ps == 0 or not _in_contact(S, P):
         return 0.0
-    return micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) * _elastic(k, z)
+    return micro_factor(S, P, W, FR, PH, KN, S.xs, S.t) * _elastic(k, z)
 
 
-@njit(cache=True, inline="always", refcounts=False)
+@njit(cache=True, refcounts=False)
 def _sliding_level(P, v):
-    vs = P[P_VS]
+    vs = P.vs
     if vs != 0:
         r = abs(v) / vs
-        return P[P_COULOMB] + (P[P_STATIC] - P[P_COULOMB]) * math.exp(-r ** P[P_VS_EXP])
-    return P[P_COULOMB]
+        return P.coulomb + (P.static - P.coulomb) * math.exp(-r ** P.vs_exp)
+    return P.coulomb
 
 
 @njit(cache=True, refcounts=False)
 def _slip_force(S, P, W, FR, PH, KN, force, x, v, t):
     """The drive, the external forces and the sliding friction against the slip, at (x, v, t)."""
     level = _sliding_level(P, v) * friction_factor(S, P, W, FR, PH, KN, x, t)
-    if P[P_RISE] != 0:
-        level += P[P_RISE_EXTRA] * math.exp(-(abs(v) / P[P_RISE_V]) ** 2)
-    return force + _external_force(P, KN, x) - S[S_DIR] * level
+    if P.rise != 0:
+        level += P.rise_extra * math.exp(-(abs(v) / P.rise_v) ** 2)
+    return force + _external_force(P, KN, x) - S.dir * level
 
 
 @njit(cache=True, refcounts=False)
 def _stop_time(S, A, K, c, M, dt):
     if K <= 1e-9 * (c * c / M + 1.0) and c > 0:
         v_inf = A / c
-        if v_inf * S[S_DIR] < 0:
-            t0 = (M / c) * math.log((S[S_V] - v_inf) / (-v_inf))
+        if v_inf * S.dir < 0:
+            t0 = (M / c) * math.log((S.v - v_inf) / (-v_inf))
             return min(max(t0, 0.0), dt)
     lo, hi = 0.0, dt
-    s = S[S_DIR]
+    s = S.dir
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        _, vm = _propagate(S[S_X], S[S_V], A, K, c, M, mid)
+        _, vm = _propagate(S.x, S.v, A, K, c, M, mid)
         if vm * s > 0:
             lo = mid
         else:
@@ -282,42 +308,43 @@ def _stop_time(S, A, K, c, M, dt):
 @njit(cache=True, refcounts=False)
 def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
     """Plant.step (every effect but backlash); returns the time advanced."""
-    S[S_V_LAST] = S[S_V]
-    M, c = P[P_M], P[P_C] + extra_damping
-    drive = force + _external_force(P, KN, S[S_X])
-    has_ps = P[P_HAS_PS] != 0
-    if S[S_MODE] == 0:
-        if abs(drive) > P[P_STATIC_MIN] and abs(drive) > _static_friction(
+    S.v_last = S.v
+    M, c = P.mass, P.viscous + extra_damping
+    drive = force + _external_force(P, KN, S.x)
+    has_ps = P.has_ps != 0
+    if S.mode == 0:
+        if abs(drive) > P.static_min and abs(drive) > _static_friction(
                 S, P, W, FR, PH, KN, drive):
-            S[S_MODE], S[S_DIR] = 1.0, math.copysign(1.0, drive)
-            S[S_BREAKAWAYS] += 1
-        elif (not has_ps) or (abs(S[S_V]) < 1e-10 and abs(
-                _contact_force(S, P, W, FR, PH, KN, k, z)) < P[P_QUIET]):
-            S[S_V] = 0.0
-            S[S_T] += dt_max
+            S.mode, S.dir = 1.0, math.copysign(1.0, drive)
+            S.breakaways += 1
+        elif (not has_ps) or (abs(S.v) < 1e-10 and abs(
+                _contact_force(S, P, W, FR, PH, KN, k, z)) < P.quiet):
+            S.v = 0.0
+            S.t += dt_max
             return dt_max
-    cs = P[P_CS] if has_ps else 0.0
+    touching = has_ps and _in_contact(S, P)
+    cs = P.damping_ps if touching else 0.0
     Q = _contact_force(S, P, W, FR, PH, KN, k, z)
-    micro = micro_factor(S, P, W, FR, PH, KN, S[S_XS], S[S_T]) if has_ps else 0.0
-    if S[S_MODE] == 0:
+    micro = micro_factor(S, P, W, FR, PH, KN, S.xs, S.t) if touching else 0.0
+    if S.mode == 0:
         if Q != 0:
             direction = -math.copysign(1.0, Q)
         else:
-            direction = math.copysign(1.0, S[S_V]) if S[S_V] != 0 else 1.0
-        K = micro * _tangent_for(P, k, d_in, z, direction) if has_ps else 0.0
-        dt = min(dt_max, P[P_STICK_DT])
-        x1, v1 = _propagate(S[S_X], S[S_V], -Q, K, c + cs, M, dt)
+            direction = math.copysign(1.0, S.v) if S.v != 0 else 1.0
+        K = micro * _tangent_for(P, k, d_in, z, direction) if touching else 0.0
+        dt = min(dt_max, P.stick_dt)
+        x1, v1 = _propagate(S.x, S.v, -Q, K, c + cs, M, dt)
         _commit(S, P, k, d, z, x1, v1, dt)
         return dt
-    s = S[S_DIR]
-    x, v, t = S[S_X], S[S_V], S[S_T]
+    s = S.dir
+    x, v, t = S.x, S.v, S.t
     A = _slip_force(S, P, W, FR, PH, KN, force, x, v, t) - Q
-    K = micro * _tangent_for(P, k, d_in, z, s) if has_ps else 0.0
+    K = micro * _tangent_for(P, k, d_in, z, s) if touching else 0.0
     dt = dt_max
-    if P[P_SMOOTH] == 0:
-        dt = min(dt, P[P_SLIP_DT])
+    if P.smooth == 0:
+        dt = min(dt, P.slip_dt)
         if abs(v) > 0:
-            dt = min(dt, max(P[P_SLIP_TRAVEL] / abs(v), 2e-4))
+            dt = min(dt, max(P.slip_travel / abs(v), 2e-4))
         a0 = (A - (c + cs) * v) / M
         A = _slip_force(S, P, W, FR, PH, KN, force, x + 0.5 * dt * v + 0.125 * a0 * dt * dt,
                         v + 0.5 * a0 * dt, t + 0.5 * dt) - Q
@@ -326,14 +353,14 @@ def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
         t0 = _stop_time(S, A, K, c + cs, M, dt)
         x1, _ = _propagate(x, v, A, K, c + cs, M, t0)
         _commit(S, P, k, d, z, x1, 0.0, t0)
-        S[S_V] = 0.0
-        drive = force + _external_force(P, KN, S[S_X])
+        S.v = 0.0
+        drive = force + _external_force(P, KN, S.x)
         if abs(drive) <= _static_friction(S, P, W, FR, PH, KN, 0.0):
-            S[S_LAST_DIR] = S[S_DIR]
-            S[S_MODE], S[S_DIR] = 0.0, 0.0
-            S[S_LAST_STOP] = S[S_T]
+            S.last_dir = S.dir
+            S.mode, S.dir = 0.0, 0.0
+            S.last_stop = S.t
         else:
-            S[S_DIR] = math.copysign(1.0, drive)
+            S.dir = math.copysign(1.0, drive)
         return t0
     _commit(S, P, k, d, z, x1, v1, dt)
     return dt
@@ -348,53 +375,15 @@ def advance(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration):
 @njit(cache=True, refcounts=False)
 def advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, force, duration, lo, hi):
     """Plant.advance_within: stops after the first step that leaves [lo, hi]; True if so."""
-    end = S[S_T] + duration
-    while end - S[S_T] > 1e-12:
-        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, end - S[S_T], 0.0)
-        if S[S_XS] < lo or S[S_XS] > hi:
+    end = S.t + duration
+    while end - S.t > 1e-12:
+        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, end - S.t, 0.0)
+        if S.xs < lo or S.xs > hi:
             return True
     return False
 
 
 @njit(cache=True, refcounts=False)
-def capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, done, deadline, lo, hi):
-    """The simulator's fine capture (backends/sim.py ``_capture``): plant steps at constant
-    force until the last capture time, each capture read from its step's cubic Hermite (as
-    physics/interpolation.hermite).  Returns (captures done, status): status 0 done, 1 the
-    deadline came first, 2 a step left the travel [lo, hi] (its captures are not filled)."""
-    n = times.size
-    while done < n:
-        if S[S_T] >= deadline:
-            return done, 1
-        t0, x0, v0 = S[S_T], S[S_XS], S[S_V]
-        step(S, z, P, k, d, d_in, W, FR, PH, KN, force, times[n - 1] - S[S_T], 0.0)
-        t1, x1, v1 = S[S_T], S[S_XS], S[S_V]
-        if x1 < lo or x1 > hi:
-            return done, 2
-        j = done
-        while j < n and times[j] <= t1 + 1e-12:
-            j += 1
-        h = t1 - t0
-        for m in range(done, j):
-            s = (times[m] - t0) / h if h > 0 else 1.0
-            s = min(max(s, 0.0), 1.0)
-            s2, s3 = s * s, s * s * s
-            true[m] = ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0
-                       + (3 * s2 - 2 * s3) * x1 + (s3 - s2) * h * v1)
-        done = j
-        if times[n - 1] - S[S_T] <= 1e-12:
-            break
-    return done, 0
-
-
-@njit(cache=True, refcounts=False)
-def quantised_stats(noise, offset, q):
-    """(mean, last) of the readings rint((noise + offset) / q) q: the sensor's block
-    (physics/sensor.py); the readings are integers times q, so their sum is exact in any
-    order and the mean equals numpy's."""
-    inv = 1.0 / q
-    total, r = 0.0, 0.0
-    for j in range(noise.size):
-        r = np.rint((noise[j] + offset) * inv)
-        total += r
-    return total / noise.size * q, r * q
+def contact_force(S, z, P, k, d, d_in, W, FR, PH, KN):
+    """Q, the slide's pre-sliding reaction (its elastic part), for Python."""
+    return _contact_force(S, P, W, FR, PH, KN, k, z)

@@ -20,21 +20,24 @@ Each step freezes the non-linear forces at the step start and integrates the rem
 linear system  M x'' + c x' + K (x - x0) = A  exactly (K = tangent stiffness of the contact),
 so a pure macro pulse is integrated in closed form and agrees with eq. (3) to rounding.
 The plant knows nothing of clocks or sensors: ``step(F, dt)`` advances model time it owns.
+The step is compiled (physics/kernel.py); ``Plant`` holds its state.
 """
 
 from __future__ import annotations
 
-import cmath
-import copy
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from nanopos_cli.physics import kernel as _k
 from nanopos_cli.physics.effects import Effects
 from nanopos_cli.physics.friction import MacroFriction
-from nanopos_cli.physics.interpolation import hermite
-from nanopos_cli.physics.presliding import PreSliding, PreslidingParams
+from nanopos_cli.physics.interpolation import second_derivatives
+from nanopos_cli.physics.kernel_response import capture as _capture
+from nanopos_cli.physics.kernel_response import pulse_response as _pulse_response
+from nanopos_cli.physics.presliding import PreslidingParams, element_bank
 from nanopos_cli.physics.variability import Variability
 
 STICK, SLIP = "stick", "slip"
@@ -89,296 +92,183 @@ class PlantParams:
                 and self.friction.stribeck_velocity_m_per_s is None)
 
 
-def _propagate(x0: float, v0: float, A: float, K: float, c: float, M: float, t: float):
-    """Exact solution of M x'' + c x' + K (x - x0) = A after time t from (x0, v0)."""
-    if K <= 1e-9 * (c * c / M + 1.0):
-        if c <= 0:
-            return x0 + v0 * t + 0.5 * A / M * t * t, v0 + A / M * t
-        tau = M / c
-        v_inf = A / c
-        e = math.exp(-t / tau)
-        return x0 + v_inf * t + (v0 - v_inf) * tau * (1 - e), v_inf + (v0 - v_inf) * e
-    y0 = -A / K                      # displacement from the equilibrium x0 + A/K
-    disc = c * c - 4 * M * K
-    if abs(disc) < 1e-12 * c * c:
-        disc = -1e-12 * c * c        # critically damped: nudge to the oscillatory branch
-    root = cmath.sqrt(disc)
-    l1, l2 = (-c + root) / (2 * M), (-c - root) / (2 * M)
-    a = (v0 - l2 * y0) / (l1 - l2)
-    b = y0 - a
-    e1, e2 = cmath.exp(l1 * t), cmath.exp(l2 * t)
-    y = (a * e1 + b * e2).real
-    v = (a * l1 * e1 + b * l2 * e2).real
-    return x0 + A / K + y, v
+@functools.lru_cache(maxsize=256)
+def _terms(seed: int, travel_m: float):
+    """The friction scatter's functions for a seed (the amplitudes scale them in the kernel)."""
+    return Variability(seed, 1.0, 1.0, travel_m).term_table()
+
+
+def _parameters(params: PlantParams, k_sum: float) -> tuple[np.void, np.ndarray]:
+    """The kernel's parameter record (kernel.PARAMS) and knot table KN (three rows per map)."""
+    f, ps, e = params.friction, params.presliding, params.effects
+    P = np.zeros(1, _k.PARAMS).view(np.recarray)[0]
+    P.mass, P.viscous = params.mass_kg, f.viscous_Ns_per_m
+    P.static, P.coulomb = f.static_N, f.coulomb_N
+    P.vs, P.vs_exp = f.stribeck_velocity_m_per_s or 0.0, f.stribeck_exponent
+    if ps is not None:
+        P.has_ps, P.damping_ps = 1.0, ps.damping_Ns_per_m
+        P.lam, P.n, P.alpha = ps.lambda_m, ps.n, ps.alpha_per_s
+    P.macro_a, P.micro_a = params.macro_scatter, params.micro_scatter
+    P.slip_travel = params.max_slip_travel_m
+    P.stick_dt, P.slip_dt = params.stick_step_s, params.slip_step_s
+    P.quiet, P.smooth = params.quiet_force_N, float(params.smooth)
+    pp, fm, fd = e.position_periodic, e.friction_map, e.friction_drift
+    # no friction state can hold less than this: a smaller force never breaks away
+    P.static_min = f.static_N * (1 - params.macro_scatter) * (
+        1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0) * (
+        fd.min_factor if fd else 1.0)
+    P.ksum = k_sum
+    if pp is not None:
+        P.pp, P.pp_a, P.pp_period, P.pp_phase = 1.0, pp.amplitude, pp.period_m, pp.phase_rad
+    if e.cogging is not None:
+        c = e.cogging
+        P.cog, P.cog_a, P.cog_period, P.cog_phase = 1.0, c.amplitude_N, c.period_m, c.phase_rad
+    if e.preload_spring is not None:
+        sp = e.preload_spring
+        P.spring, P.spring_k, P.spring_x0 = 1.0, sp.stiffness_N_per_m, sp.rest_position_m
+    if e.stribeck_rise is not None:
+        sr = e.stribeck_rise
+        P.rise, P.rise_extra, P.rise_v = 1.0, sr.extra_N, sr.velocity_m_per_s
+    if e.dwell_stiction is not None:
+        ds = e.dwell_stiction
+        P.dwell, P.dwell_extra, P.dwell_tau = 1.0, ds.extra_N, ds.time_constant_s
+        P.dwell_log, P.dwell_rev = float(ds.law == "log"), ds.reversal_N
+    if e.backlash is not None:
+        P.backlash, P.gap = 1.0, e.backlash.gap_m
+    tables = [(fm.knots, fm.factors) if fm else None, (fd.knots, fd.factors) if fd else None,
+              (e.force_map.positions_m, e.force_map.forces_N) if e.force_map else None]
+    width = max([len(t[0]) for t in tables if t] + [1])
+    KN = np.zeros((9, width))       # per map: knots, values, the spline's second derivatives
+    for i, (flag, count) in enumerate((("fmap", "fmap_n"), ("fdrift", "fdrift_n"),
+                                        ("force", "force_n"))):
+        if tables[i] is not None:
+            xs, ys = tables[i]
+            P[flag], P[count] = 1.0, len(xs)
+            KN[3 * i, :len(xs)], KN[3 * i + 1, :len(ys)] = xs, ys
+            KN[3 * i + 2, :len(xs)] = second_derivatives(xs, ys)
+    return P, KN
+
+
+_MODE = _k.STATE.names.index("mode")
+
+
+def _state(name: str, kind=float) -> property:
+    """A read-only attribute that is field ``name`` of the kernel's state record (read through
+    a float view of the record: a record's own field access costs a microsecond in Python)."""
+    i = _k.STATE.names.index(name)
+    return property(lambda self: kind(self._f[i]))
 
 
 class Plant:
+    """The plant's state (kernel.STATE) and the compiled step's constant tables, with the
+    operations the simulator and the rest model use (step, advance, capture, pulse_response,
+    clone, friction_factor, micro_factor)."""
+
     def __init__(self, params: PlantParams, seed: int = 0, x0_m: float = 0.0):
         self.p = params
-        self.var = Variability(seed, params.macro_scatter, params.micro_scatter, params.travel_m)
-        self.ps = PreSliding(params.presliding) if params.presliding else None
-        self.t = 0.0
-        self.x = x0_m          # drive position (equals the slide's without backlash)
-        self.xs = x0_m         # slide position: what the interferometer sees
-        self.v = 0.0
-        self.mode = STICK
-        self.direction = 0.0   # sign of motion while slipping
-        self.last_direction = 0.0   # of the last slide (0: none yet)
-        self.last_stop_t = 0.0
-        self.breakaways = 0
-        self.v_last_step_start = 0.0   # the velocity at the start of the last step
-        self._stick_dt, self._slip_dt = params.stick_step_s, params.slip_step_s
-        self._quiet_N = params.quiet_force_N
-        if self.ps is not None:
-            self.ps.set_position(0.0)
-        self._x_ref = x0_m     # the pre-sliding bank is fed x - x_ref
-        self._micro_key: tuple[float, float] | None = None
-        self._micro_val = 1.0
-        self._ff_key: tuple[float, float] | None = None
-        self._ff_val = 1.0
-        # no friction state can hold less than this: a smaller force never breaks away
-        pp = params.effects.position_periodic
-        fm, fd = params.effects.friction_map, params.effects.friction_drift
-        self._static_min = params.friction.static_N * (1 - params.macro_scatter) * (
-            1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0) * (
-            fd.min_factor if fd else 1.0)
+        self._W, self._FR, self._PH = _terms(seed, params.travel_m)
+        ps = params.presliding
+        if ps is not None:
+            self._kk, self._d = element_bank(ps)
+        else:
+            self._kk, self._d = np.zeros(1), np.ones(1)
+        self._d_in = self._d * (1 - 1e-9)
+        self._z = np.zeros_like(self._kk)
+        self._P, self._KN = _parameters(params, float(self._kk.sum()))
+        self._store = np.zeros(1, _k.STATE).view(np.recarray)
+        self._f = self._store.view(np.float64)     # every field is a float64
+        S = self._S = self._store[0]
+        S.x = S.xs = S.xref = x0_m
 
-    # ---- forces ------------------------------------------------------------------
+    # ---- state: the kernel's state record, read as attributes ---------------------------
+    def _set_t(self, value: float) -> None:   # a jammed axis (the emulator): time passes alone
+        self._S.t = value
+
+    t = property(_state("t").fget, _set_t)
+    x, xs, v = _state("x"), _state("xs"), _state("v")
+    v_last_step_start = _state("v_last")
+    breakaways = _state("breakaways", int)
+    last_direction, last_stop_t = _state("last_dir"), _state("last_stop")
+    direction = _state("dir")
+
+    @property
+    def mode(self) -> str:
+        return SLIP if self._f[_MODE] else STICK
+
+    def start_sliding(self, velocity_m_per_s: float) -> None:
+        """Put the stage in slip at this speed (a test's or a scenario's initial state)."""
+        S = self._S
+        S.v, S.mode, S.dir = velocity_m_per_s, 1.0, 1.0 if velocity_m_per_s >= 0 else -1.0
+
+    # ---- what the simulator asks ---------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:
-        key = (x, t)
-        if key == self._ff_key:
-            return self._ff_val
-        f = self.var.macro(x, t)
-        pp = self.p.effects.position_periodic
-        if pp is not None:
-            f *= pp.friction_factor(x)
-        fm = self.p.effects.friction_map
-        if fm is not None:
-            f *= fm.friction_factor(x)
-        fd = self.p.effects.friction_drift
-        if fd is not None:
-            f *= fd.friction_factor(t)
-        self._ff_key, self._ff_val = key, f
-        return f
+        return _k.friction_factor(self._S, self._P, self._W, self._FR, self._PH, self._KN,
+                                  float(x), float(t))
 
-    def external_force(self, x: float) -> float:
-        e = self.p.effects
-        f = 0.0
-        if e.cogging is not None:
-            f += e.cogging.force(x)
-        if e.preload_spring is not None:
-            f += e.preload_spring.force(x)
-        if e.force_map is not None:
-            f += e.force_map.force(x)
-        return f
+    def micro_factor(self, x: float, t: float) -> float:
+        return _k.micro_factor(self._S, self._P, self._W, self._FR, self._PH, self._KN,
+                               float(x), float(t))
 
     def static_friction(self, direction: float = 0.0) -> float:
-        """What holds the stage stuck against a drive in ``direction`` (0: either way)."""
-        f = self.p.friction.static_N * self.friction_factor(self.x, self.t)
-        if self.p.effects.stribeck_rise is not None:
-            f += self.p.effects.stribeck_rise.extra_N
-        ds = self.p.effects.dwell_stiction
-        if ds is not None and self.mode == STICK:
-            f += ds.extra(self.t - self.last_stop_t,
-                          direction * self.last_direction < 0)
-        return f
+        return _k.static_friction(*self.kernel_state(), float(direction))
+
+    def external_force(self, x: float) -> float:
+        return _k.external_force(self._P, self._KN, float(x))
 
     def contact_force(self) -> float:
-        """Q: the slide's pre-sliding reaction (elastic part; damping is added in the step)."""
-        if self.ps is None or not self._in_contact():
-            return 0.0
-        return self._micro() * self.ps.elastic_force()
+        return _k.contact_force(*self.kernel_state())
 
-    def _micro(self) -> float:
-        key = (self.xs, self.t)
-        if key != self._micro_key:
-            self._micro_key, self._micro_val = key, self.var.micro(self.xs, self.t)
-        return self._micro_val
-
-    def _in_contact(self) -> bool:
-        bl = self.p.effects.backlash
-        return bl is None or abs(self.x - self.xs) >= 0.5 * bl.gap_m * (1 - 1e-9)
-
-    def _tangent(self, direction: float) -> float:
-        ps = self.ps
-        if ps is None or not self._in_contact():
-            return 0.0
-        return self._micro() * ps.tangent_for(direction)
-
-    def is_quiet(self) -> bool:
-        """Stuck, not moving, no force in the contact: nothing changes until the force does."""
-        if self.mode != STICK:
-            return False
-        if self.ps is None:
-            return True
-        return abs(self.v) < 1e-10 and abs(self.contact_force()) < self._quiet_N
-
-    # ---- integration ---------------------------------------------------------------
     def step(self, force_N: float, dt_max: float, extra_damping: float = 0.0) -> float:
         """Advance at most dt_max with applied force F (minus ``extra_damping`` v: a voltage
         drive's back-EMF, integrated exactly with the viscous friction); returns the time
         actually advanced (shorter when the stage stops or breaks away within the step)."""
-        p = self.p
-        self.v_last_step_start = self.v
-        M, c = p.mass_kg, p.friction.viscous_Ns_per_m + extra_damping
-        drive = force_N + self.external_force(self.x)
-        if self.mode == STICK:
-            if abs(drive) > self._static_min and abs(drive) > self.static_friction(drive):
-                self.mode, self.direction = SLIP, math.copysign(1.0, drive)
-                self.breakaways += 1
-            elif self.is_quiet():
-                self.v = 0.0
-                self.t += dt_max
-                return dt_max
-        cs = p.presliding.damping_Ns_per_m if (self.ps is not None and self._in_contact()) else 0.0
-        Q = self.contact_force()
-        if self.mode == STICK:
-            direction = -math.copysign(1.0, Q) if Q != 0 else (math.copysign(1.0, self.v)
-                                                                if self.v else 1.0)
-            K = self._tangent(direction)
-            A = -Q
-            dt = min(dt_max, self._stick_dt)
-            x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
-            self._commit(x1, v1, dt)
-            return dt
-        # SLIP
-        s = self.direction
-        A = self._slip_force(force_N, self.x, self.v, self.t) - Q
-        K = self._tangent(s)
-        dt = dt_max
-        if not p.smooth:
-            dt = min(dt, self._slip_dt)
-            if abs(self.v) > 0:
-                dt = min(dt, max(p.max_slip_travel_m / abs(self.v), 2e-4))
-            # forces that change along the step are taken at its midpoint (predicted from the
-            # start): held at the start, a position function lags half a step, which shows as
-            # a ripple in quadrature, proportional to the speed
-            a0 = (A - (c + cs) * self.v) / M
-            A = self._slip_force(force_N, self.x + 0.5 * dt * self.v + 0.125 * a0 * dt * dt,
-                                 self.v + 0.5 * a0 * dt, self.t + 0.5 * dt) - Q
-        x1, v1 = _propagate(self.x, self.v, A, K, c + cs, M, dt)
-        if v1 * s <= 0.0:
-            # the stage stops inside this step: find the instant v = 0
-            t0 = self._stop_time(A, K, c + cs, M, dt)
-            x1, _ = _propagate(self.x, self.v, A, K, c + cs, M, t0)
-            self._commit(x1, 0.0, t0)
-            self.v = 0.0
-            drive = force_N + self.external_force(self.x)
-            if abs(drive) <= self.static_friction():
-                self.last_direction = self.direction
-                self.mode, self.direction = STICK, 0.0
-                self.last_stop_t = self.t
-            else:
-                self.direction = math.copysign(1.0, drive)
-            return t0
-        self._commit(x1, v1, dt)
-        return dt
-
-    def _slip_force(self, force_N: float, x: float, v: float, t: float) -> float:
-        """The drive, the external forces and the sliding friction against the direction of
-        slip, at (x, v, t)."""
-        e = self.p.effects
-        level = self.p.friction.sliding_level(v) * self.friction_factor(x, t)
-        if e.stribeck_rise is not None:
-            level += e.stribeck_rise.level(v)
-        return force_N + self.external_force(x) - self.direction * level
-
-    def _stop_time(self, A, K, c, M, dt) -> float:
-        if K <= 1e-9 * (c * c / M + 1.0) and c > 0:
-            v_inf = A / c
-            if v_inf * self.direction < 0:
-                t0 = (M / c) * math.log((self.v - v_inf) / (-v_inf))
-                return min(max(t0, 0.0), dt)
-        lo, hi = 0.0, dt
-        s = self.direction
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            _, vm = _propagate(self.x, self.v, A, K, c, M, mid)
-            if vm * s > 0:
-                lo = mid
-            else:
-                hi = mid
-        return hi
-
-    def _commit(self, x1: float, v1: float, dt: float) -> None:
-        self.x, self.v = x1, v1
-        self.t += dt
-        bl = self.p.effects.backlash
-        if bl is None:
-            self.xs = x1
-        else:
-            half = 0.5 * bl.gap_m
-            if self.x - self.xs > half:
-                self.xs = self.x - half
-            elif self.xs - self.x > half:
-                self.xs = self.x + half
-        if self.ps is not None:
-            self.ps.set_position(self.xs - self._x_ref)
-            if self.ps.creep(dt):
-                self.ps.set_position(self.xs - self._x_ref)
+        return _k.step(*self.kernel_state(), float(force_N), float(dt_max),
+                       float(extra_damping))
 
     def advance(self, force_N: float, duration_s: float) -> None:
         """Advance exactly ``duration_s`` at constant applied force."""
-        self.advance_within(force_N, duration_s, -math.inf, math.inf)
+        _k.advance(*self.kernel_state(), float(force_N), float(duration_s))
 
     def advance_within(self, force_N: float, duration_s: float, lo_m: float,
                        hi_m: float) -> bool:
         """``advance``, stopping after the first step that leaves [lo_m, hi_m] (the slide's
         position); True if it left."""
-        end = self.t + duration_s
-        while end - self.t > 1e-12:
-            self.step(force_N, end - self.t)
-            if self.xs < lo_m or self.xs > hi_m:
-                return True
-        return False
+        return _k.advance_within(*self.kernel_state(), float(force_N), float(duration_s),
+                                 float(lo_m), float(hi_m))
 
     def capture(self, force_N: float, times: np.ndarray, true: np.ndarray, done: int,
                 deadline_s: float, lo_m: float, hi_m: float) -> tuple[int, int]:
-        """Steps at constant force up to the last of ``times`` (increasing), filling ``true``
-        from ``done`` on with the slide's position at each time, read from its step's cubic
-        Hermite.  Returns (captures done, status): 0 done, 1 the deadline came before a step,
-        2 a step left [lo_m, hi_m] (its captures not filled)."""
-        n = times.size
-        while done < n:
-            if self.t >= deadline_s:
-                return done, 1
-            t0, x0, v0 = self.t, self.xs, self.v
-            self.step(force_N, times[-1] - self.t)
-            t1, x1, v1 = self.t, self.xs, self.v
-            if x1 < lo_m or x1 > hi_m:
-                return done, 2
-            j = int(np.searchsorted(times, t1 + 1e-12, side="right"))
-            if j > done:
-                true[done:j] = hermite((t0, t1), (x0, x1), (v0, v1), times[done:j])
-                done = j
-            if times[-1] - self.t <= 1e-12:
-                break
-        return done, 0
+        """Steps at constant force until times[-1], filling ``true`` from ``done`` on with the
+        slide's position at each time, read from its step's cubic Hermite.  Returns (captures
+        done, status): 0 done, 1 the deadline came before a step, 2 a step left [lo_m, hi_m]
+        (its captures not filled)."""
+        return _capture(*self.kernel_state(), float(force_N), times, true, int(done),
+                          float(deadline_s), float(lo_m), float(hi_m))
 
     def pulse_response(self, force_N: float, width_s: float, tau_s: np.ndarray,
                        rest_after_s: float) -> tuple[float, float, np.ndarray, float]:
         """A pulse of ``force_N`` for ``width_s``, then no drive: the coast to the macro stop
         (at most 100 widths + 10 s), the slide at ``tau_s`` after the stop (from 0, on a
-        grid; captured as ``capture`` does where there is more than the stop itself) and at
-        rest, ``rest_after_s`` after the stop.  Returns (the pulse's end, the stop, the
-        positions at tau_s, the rest position); the rest model's question (control/rest.py).
-        kernel_response.py compiles it."""
-        self.advance(force_N, width_s)
-        t_end = self.t
-        limit = t_end + 100 * max(width_s, 1e-3) + 10.0
-        while self.mode != STICK and self.t < limit:
-            self.step(0.0, limit - self.t)       # the plant finds the stop inside a step
-        t_stop = self.t
-        xs = np.full(tau_s.size, self.xs)
-        if tau_s.size > 1:
-            self.capture(0.0, t_stop + tau_s, xs, 0, math.inf, -math.inf, math.inf)
-        self.advance(0.0, rest_after_s - (self.t - t_stop))
-        return t_end, t_stop, xs, self.xs
+        grid) and at rest, ``rest_after_s`` after the stop.  Returns (the pulse's end, the
+        stop, the positions at tau_s, the rest position); the rest model's question
+        (control/rest.py)."""
+        times, xs = np.empty(tau_s.size), np.empty(tau_s.size)
+        t_end, t_stop, x_rest = _pulse_response(*self.kernel_state(), float(force_N),
+                                                float(width_s), tau_s, times, xs,
+                                                float(rest_after_s))
+        return t_end, t_stop, xs, x_rest
 
     def clone(self) -> "Plant":
-        """An independent copy of this plant, its state included."""
-        return copy.deepcopy(self)
+        """An independent copy: the state (its record, z) copied, the constant tables
+        shared."""
+        twin = object.__new__(Plant)
+        twin.__dict__.update(self.__dict__)
+        twin._store, twin._z = self._store.copy(), self._z.copy()
+        twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
+        return twin
 
-    def micro_factor(self, x: float, t: float) -> float:
-        """The pre-sliding scatter's multiplier at (x, t)."""
-        return self.var.micro(x, t)
+    def kernel_state(self) -> tuple:
+        """The compiled functions' first arguments (S, z, P, k, d, d_in, W, FR, PH, KN): for
+        the simulator's compiled loops (backends/sim_loops.py), which advance this plant."""
+        return (self._S, self._z, self._P, self._kk, self._d, self._d_in, self._W, self._FR,
+                self._PH, self._KN)

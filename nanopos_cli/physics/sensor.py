@@ -1,4 +1,9 @@
-"""Laser interferometer: resolution (quantisation step), white noise, optional drift."""
+"""Laser interferometer: resolution (quantisation step), white noise, optional drift.
+
+The noise comes from the simulator's numpy Generator, drawn per reading, per block of readings,
+or (``noise``) for a whole operation that the simulator's compiled loops read
+(backends/sim_loops.py): a seed gives one stream.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-try:                                    # compiled where numba is installed (the same numbers)
-    from nanopos_cli.physics import normal_draws
-    from nanopos_cli.physics.kernel import quantised_stats
-except ImportError:                     # pragma: no cover - numba is a dependency
-    normal_draws = quantised_stats = None
+# the sensor as the compiled loops read it: noise rms, resolution (0: none), and the drift of
+# physics/effects.ThermalDrift (its rate, and its time constant, 0 for a linear drift)
+RECORD = np.dtype([("noise_m", np.float64), ("resolution_m", np.float64),
+                   ("drift_m_per_s", np.float64), ("drift_tau_s", np.float64)])
 
 
 @dataclass(frozen=True)
@@ -20,132 +24,52 @@ class SensorParams:
     sample_rate_Hz: float = 1000.0
 
 
-BUFFER = 4096          # noise values drawn at a time (more where one read needs more)
-
-
 class Interferometer:
-    """Readings of a true position: its noise drawn by ``rng`` a buffer at a time.  The
-    buffers are views of one stream; a compiled loop may draw some ahead (``ahead``), which
-    the next refills then take: numpy's normal draws are the same values whether drawn at
-    once or in pieces, so the readings do not change."""
+    """Readings of a true position at time t (the drift depends on t)."""
 
-    def __init__(self, params: SensorParams, rng: np.random.Generator, drift_fn=None):
+    def __init__(self, params: SensorParams, rng: np.random.Generator, drift=None):
         self.p = params
         self.rng = rng
-        self.drift_fn = drift_fn
-        self._store = np.empty(0)       # the noise drawn: the current buffer, then ahead
-        self._end = 0                   # drawn up to here
-        self._pos = self._size = 0      # the current buffer: store[pos:pos + size]
-        self._buf = self._store
-        self._i = 0
-        self._normals = None            # the compiled draws (physics/normal_draws.py)
+        self.drift = drift              # a physics/effects.ThermalDrift, or None
+        rec = np.zeros(1, RECORD).view(np.recarray)[0]
+        rec.noise_m, rec.resolution_m = params.noise_rms_m, params.resolution_m
+        if drift is not None:
+            rec.drift_m_per_s, rec.drift_tau_s = drift.rate_m_per_s, drift.time_constant_s or 0
+        self.record = rec
 
-    def _noise(self, n: int) -> np.ndarray:
-        out = self._take(n)
-        return np.zeros(n) if out is None else out
-
-    def _take(self, n: int) -> np.ndarray | None:
+    def noise(self, n: int) -> np.ndarray:
+        """The noise of n readings (none where the sensor has no noise)."""
         if self.p.noise_rms_m <= 0:
-            return None
-        if self._i + n > self._buf.size:
-            self.refill(n)
-        out = self._buf[self._i:self._i + n]
-        self._i += n
-        return out
+            return np.zeros(0)
+        return self.rng.standard_normal(n) * self.p.noise_rms_m
 
-    def noise_buffer(self) -> tuple[np.ndarray, int]:
-        """The drawn noise and the index of the next unused value (for a compiled loop that
-        reads as ``scalar`` does; ``refill`` and ``used`` keep the stream the same)."""
-        return self._buf, self._i
+    def _quantised(self, x):
+        q = self.p.resolution_m
+        return np.rint(x / q) * q if q > 0 else x
 
-    def refill(self, n: int = 1) -> np.ndarray:
-        """The next noise buffer (at least BUFFER values), drawn whenever the present one
-        cannot hold the n readings asked for; what it had left is not used."""
-        size = max(BUFFER, n)
-        self._ensure(self._pos + self._size + size)
-        self._pos += self._size
-        self._size, self._i = size, 0
-        self._buf = self._store[self._pos:self._pos + size]
-        return self._buf
-
-    def _ensure(self, end: int) -> None:
-        """The stream drawn up to ``end`` (a position in the store), into the store's room
-        after what is drawn; where the room runs out, the values from the current buffer on
-        move to the store's start (the store grows where they need more).  Drawn as numpy's
-        ``normal`` draws them: the scale times a standard normal, value by value (compiled:
-        physics/normal_draws.py)."""
-        if end <= self._end:
-            return
-        if end > self._store.size:
-            need = end - self._pos
-            store = self._store if 2 * need <= self._store.size else \
-                np.empty(max(4 * need, 8 * BUFFER))
-            store[:self._end - self._pos] = self._store[self._pos:self._end].copy()
-            self._end, end, self._pos, self._store = self._end - self._pos, need, 0, store
-        room = self._store[self._end:end]
-        if normal_draws is not None:
-            if self._normals is None:
-                self._normals = normal_draws.Stream(self.rng)
-            self._normals.draw(room, self.p.noise_rms_m)
-        else:                           # pragma: no cover - numba is a dependency
-            self.rng.standard_normal(out=room)
-            room *= self.p.noise_rms_m
-        self._end = end
-        self._buf = self._store[self._pos:self._pos + self._size]
-
-    def ahead(self, buffers: int) -> tuple[np.ndarray, np.ndarray]:
-        """For a compiled loop: the stream with ``buffers`` more BUFFER-sized buffers drawn
-        after the current one, and its state [start of the current buffer, its size, the
-        next index in it, the buffers drawn after it] (positions in the stream)."""
-        if self.p.noise_rms_m > 0:
-            self._ensure(self._pos + self._size + buffers * BUFFER)
-        after = (self._end - self._pos - self._size) // BUFFER
-        return self._store, np.array([self._pos, self._size, self._i, after], dtype=np.int64)
-
-    def used_ahead(self, state: np.ndarray) -> None:
-        """A compiled loop's stream state handed back (``ahead``'s): the buffer it reads now
-        and the index in it."""
-        self._pos, self._size, self._i = int(state[0]), int(state[1]), int(state[2])
-        self._buf = self._store[self._pos:self._pos + self._size]
-
-    def used(self, i: int) -> None:
-        self._i = i
+    def _offset(self, t):
+        return 0.0 if self.drift is None else self.drift.offset(t)
 
     def scalar(self, true_m: float, t_s: float) -> float:
         """One reading of a true position at time t."""
-        x = true_m
+        x = true_m + float(self._offset(t_s))
         if self.p.noise_rms_m > 0:
-            if self._i >= self._buf.size:
-                self.refill()
-            x += float(self._buf[self._i])
-            self._i += 1
-        if self.drift_fn is not None:
-            x += float(self.drift_fn(t_s))
-        q = self.p.resolution_m
-        return round(x / q) * q if q > 0 else x
+            x += self.p.noise_rms_m * self.rng.standard_normal()
+        return float(self._quantised(x))
 
     def block(self, true_m: float, t_s: float, n: int) -> tuple[float, float]:
         """(mean, last) of n consecutive readings of a position that is still over the block."""
-        noise = self._take(n)
-        off = true_m + (float(self.drift_fn(t_s)) if self.drift_fn is not None else 0.0)
-        q = self.p.resolution_m
-        if noise is None:
-            v = round(off / q) * q if q > 0 else off
-            return v, v
-        if q > 0:
-            if quantised_stats is not None:
-                return quantised_stats(noise, off, q)
-            r = np.rint((noise + off) * (1.0 / q))
-            return float(r.mean()) * q, float(r[-1]) * q
-        x = noise + off
-        return float(x.mean()), float(x[-1])
+        x = true_m + float(self._offset(t_s))
+        if self.p.noise_rms_m > 0:
+            x = x + self.noise(n)
+        else:
+            x = np.full(n, x)
+        x = self._quantised(x)
+        return float(x.sum()) / n, float(x[-1])
 
     def measure(self, true_m: np.ndarray, t_s: np.ndarray) -> np.ndarray:
         """Measured positions for true positions at times t (arrays of equal length)."""
-        x = np.asarray(true_m, dtype=float) + self._noise(np.size(true_m))
-        if self.drift_fn is not None:
-            x = x + self.drift_fn(np.asarray(t_s, dtype=float))
-        q = self.p.resolution_m
-        if q > 0:
-            x = np.round(x / q) * q
-        return x
+        x = np.asarray(true_m, dtype=float) + self._offset(np.asarray(t_s, dtype=float))
+        if self.p.noise_rms_m > 0:
+            x = x + self.p.noise_rms_m * self.rng.standard_normal(np.size(x))
+        return self._quantised(x)

@@ -7,8 +7,7 @@ the result check's 60 s hold), and a 10-minute hold below F_s.  The positioning 
 three ways: with the check hold (``realtime_factor_position``), without it (``_active``: the P
 loop, pulses and watch, where the controller's own computing between operations counts too),
 and inside the stage's operations (``_simulator``: the stage time over the wall time spent in
-them; on the simulator a whole positioning run is one such operation where it runs compiled,
-procedures/position_fast.py, so this then counts the controller's computing too).
+them).
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from nanopos_cli.config.loading import load_profile
 from nanopos_cli.procedures.position import plan_position, run_position
 
 WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
-POSITION_RUNS = 20      # five until session 13: 0.4 ms of wall time in all, too short to time
+POSITION_RUNS = 20      # fewer are too short to time (a run takes about a millisecond)
 CHECK_HOLD_S = 60.0     # position's result check (PositionSpec.hold's default)
 
 
@@ -114,24 +113,16 @@ def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
 
 
 def warm_up() -> float:
-    """Compile the simulator's kernels, or load them from numba's cache (once per process and
-    type signature; a fresh install compiles, later processes load): a pulse, a P move, a
-    fine-captured hold and a ramp on the paper stage.  Returns the seconds it took.  The bench
-    times the workload after it: the kernels' speed, with their start-up reported apart."""
-    from nanopos_cli.backends.base import Brake
+    """Compile the simulator's kernels, or load them from numba's cache (backends/sim_compile.py),
+    and run one positioning (its modules and the rest model).  Returns the seconds it took.
+    The bench times the workload after it: the kernels' speed, with their start-up reported
+    apart."""
+    from nanopos_cli.backends.sim_compile import compile_all
     t0 = time.perf_counter()
+    compile_all()
     profile = load_profile("paper").model
     stage = open_stage(profile, "sim", 0)
-    f = 1.25 * profile.friction.static
-    stage.pulse(f, 0.01, Settle(window_s=0.2, tol_m=4e-9, timeout_s=1.0))
-    stage.p_move(stage.read_position(1) + 1e-6, 1e8, f, Settle(0.05, 1e-8), 0.2,
-                 brake=Brake(1e-3, 1e4, 1e-7))
-    stage.p_move(stage.read_position(1) - 1e-6, 1e8, f, Settle(0.05, 1e-8), 0.2,
-                 damping_Ns_per_m=1e4)
-    stage.hold_force(0.0, 0.05, record_dt_s=1e-3)
-    stage.ramp_force(1e5, 1.2 * f, record_dt_s=0.01)
-    # the positioning's modules and kernels; a target the workload's runs do not use, so no
-    # planning cache is warmed for them
+    # a target the workload's runs do not use, so no planning cache is warmed for them
     spec = PositionSpec(target=stage.read_position(20) + 3e-6, start=0.0, hold=0.0)
     run_position(plan_position(spec, profile), stage)
     return time.perf_counter() - t0

@@ -24,7 +24,6 @@ from nanopos_cli.control.rest import (
 from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.frames import Progress, Sink, noop, record
-from nanopos_cli.procedures.position_fast import run_compiled
 from nanopos_cli.procedures.pulse_rest import pulse_to_rest, rest_known_after_p
 
 
@@ -188,11 +187,10 @@ def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: 
 
 def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
                  progress: Progress = noop) -> dict:
-    """The run: compiled on the simulator where it applies (procedures/position_fast.py: the
-    same steps and numbers), else step by step; then, simulated, the truth and the hold."""
+    """The run (P control, then pulses until within tolerance); then, simulated, the truth
+    and the hold."""
     target = plan.target_m
-    out = run_compiled(plan, stage, brake_of(plan.p), ESCALATE_FACTOR, sink, progress) or \
-        _run_steps(plan, stage, sink, progress)
+    out = _run_steps(plan, stage, sink, progress)
     if stage.is_simulated:
         out["final_error_true_m"] = target - stage.true_position()
         if plan.hold_s > 0:

@@ -102,7 +102,8 @@ class SimStage(RampAndTrack, Stage):
         status, n = loops.ticks(*self._loop_args(size * block), self._mot, el, c, rows, means,
                                last)
         if volts:
-            motor.current_A, motor.voltage_V, self._force = el.current, el.voltage, el.force
+            motor.current_A, motor.voltage_V, self._force = (float(el[k]) for k in
+                                                             ("current", "voltage", "force"))
         elif n or status == loops.TRAVEL:
             # the amplifier as set before the last step of the last tick
             motor.force_mode(force_N, plant.v_last_step_start)
@@ -110,18 +111,21 @@ class SimStage(RampAndTrack, Stage):
         self._ended(status, rows[:, :n], rec)
         return status == loops.RESTED, float(last[0])
 
-    def _capture(self, duration_s: float, force_N: float, rec: Recorder, dt_s: float) -> None:
-        """A force held with captures finer than FINE_CAPTURE_S (the predict rule's 1 kHz
-        watch): the plant takes its own steps (exact within each, see physics/plant.py) and
-        the captures inside a step read the step's trajectory, a cubic Hermite through its
-        end points and velocities (on the paper stage's spring-back, 3.8 s period, a 0.2 s
-        step's interpolation error is 1e-3 nm)."""
+    def _capture(self, duration_s: float, force_N: float, rec: Recorder,
+                 dt_s: float) -> tuple[float, float]:
+        """A hold captured finer than FINE_CAPTURE_S (the predict rule's 1 kHz watch), with its
+        reads before and after: the plant takes its own steps (exact within each, see
+        physics/plant.py) and the captures inside a step read the step's trajectory, a cubic
+        Hermite through its end points and velocities (on the paper stage's spring-back, 3.8 s
+        period, a 0.2 s step's interpolation error is 1e-3 nm).  Returns the mean readings
+        before and after."""
         plant, motor, lim = self.plant, self.motor, self.limits
         n = max(1, int(round(duration_s / dt_s)))
-        rows = np.empty((6, n))
-        done, status = loops.capture_rows(*self._loop_args(n), float(force_N), plant.t,
-                                          float(dt_s), float(duration_s), self.deadline_s,
-                                          lim.travel_min_m, lim.travel_max_m, rows)
+        rows, ends = np.empty((6, n)), np.empty(2)
+        done, status = loops.capture_rows(*self._loop_args(n + 2 * HOLD_READS), float(force_N),
+                                          plant.t, float(dt_s), float(duration_s),
+                                          self.deadline_s, lim.travel_min_m, lim.travel_max_m,
+                                          HOLD_READS, rows, ends)
         rows = rows[:, :done]
         # the amplifier's current and voltage as set before the last step
         motor.force_mode(force_N, plant.v_last_step_start)
@@ -132,6 +136,7 @@ class SimStage(RampAndTrack, Stage):
             self._abort()
         elif status == 2:
             self._check_travel()
+        return float(ends[0]), float(ends[1])
 
     def _check_travel(self) -> None:
         x = self.plant.xs
@@ -189,7 +194,7 @@ class SimStage(RampAndTrack, Stage):
             lo=lim.travel_min_m, hi=lim.travel_max_m)
         steps = int(timeout_s * rate_Hz) + 2
         hist = np.empty(steps)
-        rows = np.empty((6, steps // int(c.record_every) + 2))
+        rows = np.empty((6, steps // int(c["record_every"]) + 2))
         status, n = loops.p_loop(*self._loop_args(steps), self._mot, c, hist, rows)
         rec.extend(rows[:, :n])
         if status == loops.DEADLINE:
@@ -204,12 +209,12 @@ class SimStage(RampAndTrack, Stage):
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         rec = self._start_op()
-        x0 = self._read_position_impl(HOLD_READS)
         if voltage_V is None and record_dt_s < FINE_CAPTURE_S:
-            self._capture(duration_s, force_N, rec, record_dt_s)
+            x0, x1 = self._capture(duration_s, force_N, rec, record_dt_s)
         else:
+            x0 = self._read_position_impl(HOLD_READS)
             self._advance(duration_s, force_N, voltage_V, rec, tick_s=record_dt_s)
-        x1 = self._read_position_impl(HOLD_READS)
+            x1 = self._read_position_impl(HOLD_READS)
         return OpResult(rec.arrays(), True, x0, x1, reason=self._reason(None))
 
     def _settle_impl(self, settle) -> OpResult:

@@ -25,10 +25,11 @@ F8 = np.float64
 
 
 def settings(dtype: np.dtype, **values) -> np.void:
-    """A loop's settings record, every field given."""
+    """A loop's settings record (a structured scalar, read by field name), every field
+    given."""
     if set(dtype.names) != set(values):
         raise TypeError(f"settings for {sorted(dtype.names)}, given {sorted(values)}")
-    return np.array([tuple(values[n] for n in dtype.names)], dtype).view(np.recarray)[0]
+    return np.array([tuple(values[n] for n in dtype.names)], dtype)[0]
 
 
 @njit(cache=True)
@@ -277,18 +278,21 @@ def follow(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, c, ref, rec):
 
 @njit(cache=True)
 def capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, force, t_start, dt, duration,
-                 deadline, lo, hi, rows):
-    """A force held with captures every dt (the last at t_start + duration): the capture
-    times in rows[0], the true positions (the plant's fine capture, kernel.capture) in
-    rows[2], the readings in rows[1].  Returns (captures done, the capture's status)."""
+                 deadline, lo, hi, reads, rows, ends):
+    """A hold as the device does it: ``reads`` readings averaged before (ends[0]), a force
+    held with captures every dt (the last at t_start + duration: the capture times in
+    rows[0], the true positions, the plant's fine capture, in rows[2], the readings in
+    rows[1]), ``reads`` readings averaged after (ends[1]).  Returns (captures done, the
+    capture's status)."""
     n = rows.shape[1]
+    ends[0], _, ni = _block(sen, noise, 0, S.xs, S.t, reads)
     times, true = rows[0], rows[2]
     for j in range(n):
         times[j] = t_start + dt * (j + 1)
     times[n - 1] = t_start + duration
     done, status = capture(S, z, P, k, d, d_in, W, FR, PH, KN, force, times, true, 0,
                            deadline, lo, hi)
-    ni = 0
     for j in range(done):
         rows[1, j], ni = _reading(sen, noise, ni, true[j], times[j])
+    ends[1], _, ni = _block(sen, noise, ni, S.xs, S.t, reads)
     return done, status

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from nanopos_cli.physics.jit import njit
+
 # decide's answers as codes (rest.decide names them)
 READ_ON, STOP, PULSE = 0, 1, 2
 
@@ -16,7 +18,17 @@ def fit(shape_tau: np.ndarray, shape: np.ndarray, tau: np.ndarray, x: np.ndarray
     """The fit over readings x at tau (s after the model's stop, increasing): (the rest
     position, the fit's position at the last reading, the standard error, the readings,
     consistent); readings 0 (and the rest NaN) with fewer than 4.  Without a shape (or where
-    y does not vary over the readings) the mean.
+    y does not vary over the readings) the mean.  See ``fit_y``."""
+    y = np.interp(tau, shape_tau, shape, left=1.0, right=0.0) if shape.size else tau[:0]
+    return fit_y(shape.size > 0, y, np.ascontiguousarray(x, dtype=float), reading_sd,
+                 k_sigma)
+
+
+@njit(cache=True)
+def fit_y(shaped, y, x, reading_sd, k_sigma):
+    """``fit`` with the shape's y at the readings given (``shaped`` False: no shape, the mean;
+    compiled: the watch fits after every 0.1 s of readings, a third of a simulated run's time
+    in numpy).
 
     By the centred normal equations: D = S_xy / S_yy, x_rest = mean(x) - D mean(y), and the
     variance factor of x_rest 1 / n + mean(y)^2 / S_yy.  The standard error is the residual's,
@@ -26,25 +38,42 @@ def fit(shape_tau: np.ndarray, shape: np.ndarray, tau: np.ndarray, x: np.ndarray
     n = x.size
     if n < 4:
         return math.nan, math.nan, math.nan, 0, False
-    xm = float(x.mean())
-    y = np.interp(tau, shape_tau, shape, left=1.0, right=0.0) if shape.size else None
-    if y is None or float(y.max() - y.min()) < 1e-9:
-        r = x - xm
-        rest = now = xm
-        var00, params = 1.0 / n, 1
-    else:
-        ym = float(y.mean())
-        dy = y - ym
-        syy = float(dy @ dy)
-        slope = float(dy @ (x - xm)) / syy
+    xm = 0.0
+    for i in range(n):
+        xm += x[i]
+    xm /= n
+    flat = True
+    ym = 0.0
+    if shaped:
+        lo, hi = y[0], y[0]
+        for i in range(n):
+            ym += y[i]
+            lo, hi = min(lo, y[i]), max(hi, y[i])
+        ym /= n
+        flat = hi - lo < 1e-9
+    slope, rest = 0.0, xm
+    var00, params = 1.0 / n, 1
+    if not flat:
+        syy, sxy = 0.0, 0.0
+        for i in range(n):
+            dy = y[i] - ym
+            syy += dy * dy
+            sxy += dy * (x[i] - xm)
+        slope = sxy / syy
         rest = xm - slope * ym
-        r = x - (rest + slope * y)
-        now, var00, params = rest + slope * float(y[-1]), 1.0 / n + ym * ym / syy, 2
+        var00, params = 1.0 / n + ym * ym / syy, 2
     m = max(4, n // 3)
-    rms = math.sqrt(float(r @ r) / max(1, n - params))
+    ss, tail = 0.0, 0.0
+    for i in range(n):
+        r = x[i] - rest - (slope * y[i] if not flat else 0.0)
+        ss += r * r
+        if i >= n - m:
+            tail += r
+    now = rest + slope * y[n - 1] if not flat else rest
+    rms = math.sqrt(ss / max(1, n - params))
     floor = max(reading_sd, 1e-15)
     sd = max(rms, floor)
-    trend_ok = abs(float(r[n - m:].sum()) / m) <= k_sigma * sd / math.sqrt(m)
+    trend_ok = abs(tail / m) <= k_sigma * sd / math.sqrt(m)
     return rest, now, sd * math.sqrt(var00), n, rms <= 1.5 * floor and trend_ok
 
 

@@ -101,40 +101,42 @@ def _terms(seed: int, travel_m: float):
 def _parameters(params: PlantParams, k_sum: float) -> tuple[np.void, np.ndarray]:
     """The kernel's parameter record (kernel.PARAMS) and knot table KN (three rows per map)."""
     f, ps, e = params.friction, params.presliding, params.effects
-    P = np.zeros(1, _k.PARAMS).view(np.recarray)[0]
-    P.mass, P.viscous = params.mass_kg, f.viscous_Ns_per_m
-    P.static, P.coulomb = f.static_N, f.coulomb_N
-    P.vs, P.vs_exp = f.stribeck_velocity_m_per_s or 0.0, f.stribeck_exponent
+    P = np.zeros(1, _k.PARAMS)[0]   # a structured scalar: numba takes it as a record
+    P["mass"], P["viscous"] = params.mass_kg, f.viscous_Ns_per_m
+    P["static"], P["coulomb"] = f.static_N, f.coulomb_N
+    P["vs"], P["vs_exp"] = f.stribeck_velocity_m_per_s or 0.0, f.stribeck_exponent
     if ps is not None:
-        P.has_ps, P.damping_ps = 1.0, ps.damping_Ns_per_m
-        P.lam, P.n, P.alpha = ps.lambda_m, ps.n, ps.alpha_per_s
-    P.macro_a, P.micro_a = params.macro_scatter, params.micro_scatter
-    P.slip_travel = params.max_slip_travel_m
-    P.stick_dt, P.slip_dt = params.stick_step_s, params.slip_step_s
-    P.quiet, P.smooth = params.quiet_force_N, float(params.smooth)
+        P["has_ps"], P["damping_ps"] = 1.0, ps.damping_Ns_per_m
+        P["lam"], P["n"], P["alpha"] = ps.lambda_m, ps.n, ps.alpha_per_s
+    P["macro_a"], P["micro_a"] = params.macro_scatter, params.micro_scatter
+    P["slip_travel"] = params.max_slip_travel_m
+    P["stick_dt"], P["slip_dt"] = params.stick_step_s, params.slip_step_s
+    P["quiet"], P["smooth"] = params.quiet_force_N, float(params.smooth)
     pp, fm, fd = e.position_periodic, e.friction_map, e.friction_drift
     # no friction state can hold less than this: a smaller force never breaks away
-    P.static_min = f.static_N * (1 - params.macro_scatter) * (
+    P["static_min"] = f.static_N * (1 - params.macro_scatter) * (
         1 - (pp.amplitude if pp else 0.0)) * (fm.min_factor if fm else 1.0) * (
         fd.min_factor if fd else 1.0)
-    P.ksum = k_sum
+    P["ksum"] = k_sum
     if pp is not None:
-        P.pp, P.pp_a, P.pp_period, P.pp_phase = 1.0, pp.amplitude, pp.period_m, pp.phase_rad
+        P["pp"], P["pp_a"] = 1.0, pp.amplitude
+        P["pp_period"], P["pp_phase"] = pp.period_m, pp.phase_rad
     if e.cogging is not None:
         c = e.cogging
-        P.cog, P.cog_a, P.cog_period, P.cog_phase = 1.0, c.amplitude_N, c.period_m, c.phase_rad
+        P["cog"], P["cog_a"] = 1.0, c.amplitude_N
+        P["cog_period"], P["cog_phase"] = c.period_m, c.phase_rad
     if e.preload_spring is not None:
         sp = e.preload_spring
-        P.spring, P.spring_k, P.spring_x0 = 1.0, sp.stiffness_N_per_m, sp.rest_position_m
+        P["spring"], P["spring_k"], P["spring_x0"] = 1.0, sp.stiffness_N_per_m, sp.rest_position_m
     if e.stribeck_rise is not None:
         sr = e.stribeck_rise
-        P.rise, P.rise_extra, P.rise_v = 1.0, sr.extra_N, sr.velocity_m_per_s
+        P["rise"], P["rise_extra"], P["rise_v"] = 1.0, sr.extra_N, sr.velocity_m_per_s
     if e.dwell_stiction is not None:
         ds = e.dwell_stiction
-        P.dwell, P.dwell_extra, P.dwell_tau = 1.0, ds.extra_N, ds.time_constant_s
-        P.dwell_log, P.dwell_rev = float(ds.law == "log"), ds.reversal_N
+        P["dwell"], P["dwell_extra"], P["dwell_tau"] = 1.0, ds.extra_N, ds.time_constant_s
+        P["dwell_log"], P["dwell_rev"] = float(ds.law == "log"), ds.reversal_N
     if e.backlash is not None:
-        P.backlash, P.gap = 1.0, e.backlash.gap_m
+        P["backlash"], P["gap"] = 1.0, e.backlash.gap_m
     tables = [(fm.knots, fm.factors) if fm else None, (fd.knots, fd.factors) if fd else None,
               (e.force_map.positions_m, e.force_map.forces_N) if e.force_map else None]
     width = max([len(t[0]) for t in tables if t] + [1])
@@ -175,14 +177,15 @@ class Plant:
         self._d_in = self._d * (1 - 1e-9)
         self._z = np.zeros_like(self._kk)
         self._P, self._KN = _parameters(params, float(self._kk.sum()))
-        self._store = np.zeros(1, _k.STATE).view(np.recarray)
+        self._store = np.zeros(1, _k.STATE)
         self._f = self._store.view(np.float64)     # every field is a float64
-        S = self._S = self._store[0]
-        S.x = S.xs = S.xref = x0_m
+        self._S = self._store[0]                   # a view: what the kernels change
+        for name in ("x", "xs", "xref"):
+            self._S[name] = x0_m
 
     # ---- state: the kernel's state record, read as attributes ---------------------------
     def _set_t(self, value: float) -> None:   # a jammed axis (the emulator): time passes alone
-        self._S.t = value
+        self._S["t"] = value
 
     t = property(_state("t").fget, _set_t)
     x, xs, v = _state("x"), _state("xs"), _state("v")
@@ -198,7 +201,7 @@ class Plant:
     def start_sliding(self, velocity_m_per_s: float) -> None:
         """Put the stage in slip at this speed (a test's or a scenario's initial state)."""
         S = self._S
-        S.v, S.mode, S.dir = velocity_m_per_s, 1.0, 1.0 if velocity_m_per_s >= 0 else -1.0
+        S["v"], S["mode"], S["dir"] = velocity_m_per_s, 1.0, 1.0 if velocity_m_per_s >= 0 else -1.0
 
     # ---- what the simulator asks ---------------------------------------------------
     def friction_factor(self, x: float, t: float) -> float:

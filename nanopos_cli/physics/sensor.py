@@ -31,11 +31,9 @@ class Interferometer:
         self.p = params
         self.rng = rng
         self.drift = drift              # a physics/effects.ThermalDrift, or None
-        rec = np.zeros(1, RECORD).view(np.recarray)[0]
-        rec.noise_m, rec.resolution_m = params.noise_rms_m, params.resolution_m
-        if drift is not None:
-            rec.drift_m_per_s, rec.drift_tau_s = drift.rate_m_per_s, drift.time_constant_s or 0
-        self.record = rec
+        rate, tau = (drift.rate_m_per_s, drift.time_constant_s or 0.0) if drift else (0.0, 0.0)
+        self.record = np.array([(params.noise_rms_m, params.resolution_m, rate, tau)],
+                               RECORD)[0]
 
     def noise(self, n: int) -> np.ndarray:
         """The noise of n readings (none where the sensor has no noise)."""

@@ -17,7 +17,7 @@ from nanopos_cli.control.rest import (
     RestModel,
     SpringBack,
 )
-from nanopos_cli.control.rest_fit import READ_ON, decide_code, fit
+from nanopos_cli.control.rest_fit import READ_ON, decide_code, fit_y
 from nanopos_cli.procedures.frames import Sink, noop, record
 
 CHUNK_S = 0.1            # one no-drive hold between two looks at the readings
@@ -44,21 +44,23 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
     report them."""
     t_stop = pulse_end_s + sb.stop_after_s
     skip = 0.3 * sb.stop_after_s + 5e-3
-    taus: list[np.ndarray] = []
-    xs: list[np.ndarray] = []
+    w = _Readings(int(CHUNK_S / record_dt_s) * 8 + 16)
+    shaped = sb.shape.size > 0
     ops = []
     while True:
         op = stage.hold_force(0.0, CHUNK_S, record_dt_s=record_dt_s)
         ops.append(op)
         record(sink, op, phase="rest", pulse_index=pulse_index, width_s=float("nan"),
                b_estimate=float("nan"))
-        taus.append(op.samples["time_s"] - t_stop)
-        xs.append(op.samples["position_m"])
+        tau_new = op.samples["time_s"] - t_stop
+        w.append(tau_new, op.samples["position_m"],
+                 np.interp(tau_new, sb.tau_s, sb.shape, left=1.0, right=0.0) if shaped
+                 else tau_new)
         elapsed = stage.now() - pulse_end_s
-        tau, x = np.concatenate(taus), np.concatenate(xs)
+        tau = w.t[:w.n]
         lo = int(np.searchsorted(tau, skip, side="left"))
-        rest, now, se, n, consistent = fit(sb.tau_s, sb.shape, tau[lo:], x[lo:],
-                                           model.reading_sd_m, K_SIGMA)
+        rest, now, se, n, consistent = fit_y(shaped, w.y[lo:w.n], w.x[lo:w.n],
+                                             model.reading_sd_m, K_SIGMA)
         if n and not consistent and tau.size and tau[-1] > 2 * skip:
             skip *= 2
         code = READ_ON
@@ -71,3 +73,20 @@ def watch_rest(stage: Stage, model: RestModel, sb: SpringBack, pulse_end_s: floa
             est = RestEstimate(float(rest), float(now), float(se), int(n), bool(consistent)) \
                 if n else None
             return Watch(DECISIONS[code], est, elapsed, ops)
+
+
+class _Readings:
+    """The watch's readings so far (t from the model's stop), their positions and the shape's
+    y at them, in buffers grown by doubling."""
+
+    def __init__(self, size: int):
+        self.t, self.x, self.y = np.empty(size), np.empty(size), np.empty(size)
+        self.n = 0
+
+    def append(self, t_new: np.ndarray, x_new: np.ndarray, y_new: np.ndarray) -> None:
+        m = self.n + t_new.size
+        if m > self.t.size:
+            size = max(m, 2 * self.t.size)
+            self.t, self.x, self.y = (np.resize(a, size) for a in (self.t, self.x, self.y))
+        self.t[self.n:m], self.x[self.n:m], self.y[self.n:m] = t_new, x_new, y_new
+        self.n = m

@@ -1,0 +1,104 @@
+"""What a user waits for: the wall time of whole commands of the installed ``nanopos``, each run
+from an empty folder, the median of several runs (the README's speed section).
+
+    python docs/timings.py [--repeats 5]
+
+Measured: the first simulation with an empty user kernel cache (an installed nanopos ships
+its kernels compiled, so this is what a fresh install does), then warm: ``position --target
+10um``, ``position --runs 200`` at 10 um and 1 mm, ``sweep``, ``diagnose`` of the shipped EMPS
+record, ``campaign`` of the shipped example (its runs per second in one process), ``--help``.
+The machine and the date are printed with the table; a Python loop's time is printed too, as a
+gauge of how busy this (shared) machine was.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def nanopos_exe() -> str:
+    exe = Path(sys.executable).parent / "nanopos"
+    return str(exe) if exe.exists() else shutil.which("nanopos")
+
+
+def run(args: list[str], env=None) -> tuple[float, str]:
+    """Wall seconds and stdout of ``nanopos ARGS`` from a new empty folder."""
+    cwd = tempfile.mkdtemp(prefix="nanopos-timing-")
+    t0 = time.perf_counter()
+    done = subprocess.run([nanopos_exe(), *args], cwd=cwd, env=env, capture_output=True,
+                          text=True)
+    wall = time.perf_counter() - t0
+    shutil.rmtree(cwd, ignore_errors=True)
+    if done.returncode != 0:
+        raise SystemExit(f"nanopos {' '.join(args)} failed: {done.stderr[-500:]}")
+    return wall, done.stdout
+
+
+def gauge() -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(10 ** 7):
+        s += i
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    n = ap.parse_args().repeats
+    cache = tempfile.mkdtemp(prefix="nanopos-empty-cache-")
+    env = {**os.environ, "XDG_CACHE_HOME": cache}
+    env.pop("NUMBA_CACHE_DIR", None)
+    first, _ = run(["position", "--target", "10um", "--json"], env=env)
+    emps = ROOT / "data" / "emps" / "emps_estimation.csv"
+    cases = {
+        "position --target 10um": ["position", "--target", "10um", "--json"],
+        "position --target 10um --runs 200": ["position", "--target", "10um", "--runs", "200",
+                                              "--json"],
+        "position --target 1mm --runs 200": ["position", "--target", "1mm", "--runs", "200",
+                                             "--json"],
+        "sweep": ["sweep", "--json"],
+        "diagnose (EMPS record)": ["diagnose", "--data", str(emps), "--json"],
+        "campaign (shipped example)": ["campaign",
+                                       str(ROOT / "experiments" / "campaign-scatter-noise.yaml"),
+                                       "--workers", "1", "--json"],
+        "--help": ["--help"],
+    }
+    rows = [("first position --target 10um, empty user cache", f"{first:.2f} s", "")]
+    for name, args in cases.items():
+        if "diagnose" in name and not emps.exists():
+            continue
+        walls, extra = [], ""
+        for _ in range(n):
+            wall, out = run(args)
+            walls.append(wall)
+        if name.startswith("campaign"):
+            s = json.loads(out)
+            runs = s.get("runs") or s.get("total_runs")
+            if runs:
+                extra = f"{runs / statistics.median(walls):.0f} runs/s of wall time"
+        rows.append((name, f"{statistics.median(walls):.2f} s",
+                     f"{min(walls):.2f} to {max(walls):.2f} s{'; ' + extra if extra else ''}"))
+    print(f"{platform.node()}: {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"{datetime.date.today()}; a 10^7-step Python loop took {gauge():.2f} s")
+    print(f"\n| command | median of {n} | range |\n|---|---|---|")
+    for r in rows:
+        print(f"| `nanopos {r[0]}` | {r[1]} | {r[2]} |" if not r[0].startswith("first")
+              else f"| {r[0]} | {r[1]} | one run |")
+
+
+if __name__ == "__main__":
+    main()

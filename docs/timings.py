@@ -3,8 +3,9 @@ from an empty folder, the median of several runs (the README's speed section).
 
     python docs/timings.py [--repeats 5]
 
-Measured: the first simulation with an empty user kernel cache (an installed nanopos ships
-its kernels compiled, so this is what a fresh install does), then warm: ``position --target
+Measured: the first ``position``, ``sweep`` and ``diagnose`` with an empty user kernel cache
+(an installed nanopos ships its kernels compiled, so this is what a fresh install does), then
+warm: ``position --target
 10um``, ``position --runs 200`` at 10 um and 1 mm, ``sweep``, ``diagnose`` of the shipped EMPS
 record, ``campaign`` of the shipped example (its runs per second in one process), ``--help``.
 The machine and the date are printed with the table; a Python loop's time is printed too, as a
@@ -59,11 +60,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     n = ap.parse_args().repeats
-    cache = tempfile.mkdtemp(prefix="nanopos-empty-cache-")
-    env = {**os.environ, "XDG_CACHE_HOME": cache}
+    env = dict(os.environ)
     env.pop("NUMBA_CACHE_DIR", None)
-    first, _ = run(["position", "--target", "10um", "--json"], env=env)
     emps = ROOT / "data" / "emps" / "emps_estimation.csv"
+    firsts = [("position --target 10um", ["position", "--target", "10um", "--json"]),
+              ("sweep", ["sweep", "--json"]),
+              ("diagnose (EMPS record)", ["diagnose", "--data", str(emps), "--json"])]
+    rows = []
+    for name, args in firsts:       # each with a user cache of its own, empty
+        env["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="nanopos-empty-cache-")
+        rows.append((f"first {name}, empty user cache", f"{run(args, env=env)[0]:.2f} s", ""))
     cases = {
         "position --target 10um": ["position", "--target", "10um", "--json"],
         "position --target 10um --runs 200": ["position", "--target", "10um", "--runs", "200",
@@ -77,7 +83,6 @@ def main() -> None:
                                        "--workers", "1", "--json"],
         "--help": ["--help"],
     }
-    rows = [("first position --target 10um, empty user cache", f"{first:.2f} s", "")]
     for name, args in cases.items():
         if "diagnose" in name and not emps.exists():
             continue
@@ -87,9 +92,7 @@ def main() -> None:
             walls.append(wall)
         if name.startswith("campaign"):
             s = json.loads(out)
-            runs = s.get("runs") or s.get("total_runs")
-            if runs:
-                extra = f"{runs / statistics.median(walls):.0f} runs/s of wall time"
+            extra = f"its {s['runs']} runs at {s['runs_per_second']:.0f} runs/s (the plot after)"
         rows.append((name, f"{statistics.median(walls):.2f} s",
                      f"{min(walls):.2f} to {max(walls):.2f} s{'; ' + extra if extra else ''}"))
     print(f"{platform.node()}: {os.cpu_count()} cores, Python {platform.python_version()}, "

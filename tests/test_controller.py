@@ -148,19 +148,24 @@ def test_undeclared_friction_above_the_amplitude_is_escalated_through():
 
 
 def test_a_confirmation_window_keeps_the_result_after_the_hold():
-    """The window rule (rest: window), paper stage, 10 um, seed 1175: at the stop 6.6 nm, after
-    60 s with no drive 13.7 nm (the contact went on springing back; 9 of seeds 1000-1299 are
-    such, found by search; the P phase the paper's law at 600 N).  With one
-    more rest window and reading before the stop is final (confirm_windows: 1) the run goes on
-    and stays within 10 nm."""
+    """The window rule (rest: window), paper stage, 10 um, the P phase the paper's law at
+    600 N: some runs stop within 10 nm and are outside 10 nm 60 s later with no drive (the
+    contact went on springing back; about 3 % of seeds, 9 of 1000-1299 on one noise stream).
+    The first such seed from 1000 on is found here; with one more rest window and reading
+    before the stop is final (confirm_windows: 1) the same run goes on and stays within
+    10 nm."""
     from nanopos_cli.config.experiments import PControlSpec
     from nanopos_cli.config.loading import load_profile, load_spec
     prof = load_profile("paper").model
     spec = load_spec(None, "position").model.model_copy(update={
         "rest": "window", "p_control": PControlSpec(max_force="0.6 limit", brake=0)})
-    plain = position_once(spec, prof, 1175)
-    assert abs(plain["final_error_true_m"]) <= 10e-9 < abs(plain["held_error_true_m"])
-    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, 1175)
+    for seed in range(1000, 1300):
+        plain = position_once(spec, prof, seed)
+        if abs(plain["final_error_true_m"]) <= 10e-9 < abs(plain["held_error_true_m"]):
+            break
+    else:
+        pytest.fail("no seed of 1000-1299 lost its result in the hold")
+    sure = position_once(spec.model_copy(update={"confirm_windows": 1}), prof, seed)
     assert sure["stop_reason"] == "within_tolerance"
     assert abs(sure["held_error_true_m"]) <= 10e-9
     assert sure["settle_time_s"] > plain["settle_time_s"]

@@ -99,8 +99,21 @@ class SimStage(RampAndTrack, Stage):
                             force=self._force)
         size = int(math.ceil(duration_s / tick_s)) + 4
         rows, means, last = np.empty((6, size)), np.empty(size), np.array([math.nan])
-        status, n = loops.ticks(*self._loop_args(size * block), self._mot, el, c, rows, means,
-                               last)
+        pos = np.zeros(2, dtype=np.int64)
+        # in parts of growing length where the stage may rest early, each with the noise of
+        # its own ticks (drawn for a 30 s timeout, most of it would not be read); the parts
+        # end on the ticks' grid
+        t0, t_final = plant.t, plant.t + duration_s
+        part = size if settle is None else max(4, int(math.ceil(2 * settle.window_s / tick_s)))
+        k = 0
+        while True:
+            k = min(k + part, size)
+            c["t_end"] = min(t_final, t0 + k * tick_s)
+            status, n = loops.ticks(*self._loop_args((k - int(pos[0]) + 2) * block), self._mot,
+                                   el, c, rows, means, last, pos)
+            if status != loops.TIMEOUT or t_final - plant.t <= 1e-12 or k >= size:
+                break
+            part *= 2
         if volts:
             motor.current_A, motor.voltage_V, self._force = (float(el[k]) for k in
                                                              ("current", "voltage", "force"))

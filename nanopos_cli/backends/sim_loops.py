@@ -180,16 +180,19 @@ def _voltage_until(S, z, P, k, d, d_in, W, FR, PH, KN, volts, t_tick, mot, el, l
 
 
 @njit(cache=True)
-def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, el, c, rec, means, last):
+def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, el, c, rec, means, last, pos):
     """A constant force (or voltage: c.voltage set) until c.t_end in ticks of c.tick, a block
     of readings at the end of each, recorded; with c.settle, ended once the block means over
     the last window lie within c.tol while the stage sticks.  last[0]: the last block's mean.
-    Returns (status, rows)."""
+    ``pos``: the rows filled and the window's first row, from an earlier part of the same
+    operation (zeros: none), updated.  Returns (status, rows)."""
     n = int(c.block)
-    r, head, ni = 0, 0, 0
+    r, head, ni = int(pos[0]), int(pos[1]), 0
+    status = TIMEOUT
     while c.t_end - S.t > 1e-12 and r < rec.shape[1]:
         if S.t >= c.deadline:
-            return DEADLINE, r
+            status = DEADLINE
+            break
         t_tick = min(c.t_end, S.t + c.tick)
         if c.voltage != 0:
             left = _voltage_until(S, z, P, k, d, d_in, W, FR, PH, KN, c.volts, t_tick, mot,
@@ -198,7 +201,8 @@ def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, el, c, rec, means
             left = advance_within(S, z, P, k, d, d_in, W, FR, PH, KN, c.force, t_tick - S.t,
                                   c.lo, c.hi)
         if left:
-            return TRAVEL, r
+            status = TRAVEL
+            break
         mean, reading, ni = _block(sen, noise, ni, S.xs, S.t, n)
         last[0] = mean
         if c.voltage != 0:
@@ -218,8 +222,10 @@ def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, el, c, rec, means
             for j in range(head, r):
                 lo, hi = min(lo, means[j]), max(hi, means[j])
             if hi - lo <= c.tol:
-                return RESTED, r
-    return TIMEOUT, r
+                status = RESTED
+                break
+    pos[0], pos[1] = r, head
+    return status, r
 
 
 RAMP = np.dtype([(n, F8) for n in (

@@ -37,6 +37,10 @@ def test_position_json_and_record(tmp_path):
             "summary.json", "position.png"} <= names
     meta = json.loads((run / "metadata.json").read_text())
     assert meta["status"] == "ok" and meta["seed"] == 0 and meta["backend"]["backend"] == "sim"
+    import numba
+    import numpy
+    # a seed's numbers depend on these too: they are in the run's provenance
+    assert meta["numpy"] == numpy.__version__ and meta["numba"] == numba.__version__
     import pandas as pd
     df = pd.read_parquet(run / "samples.parquet")
     assert {"time_s", "position_m", "position_true_m", "force_N", "phase", "pulse_index",

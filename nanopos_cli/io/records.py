@@ -93,6 +93,10 @@ class RunWriter:
         self.formats = formats
         self.meta = {
             "command": command, "nanopos_version": __version__, "python": platform.python_version(),
+            # what a seed's numbers depend on besides nanopos: the noise (numpy's Generator)
+            # and the compiled simulator (numba, LLVM)
+            "numpy": _version_of("numpy"), "numba": _version_of("numba"),
+            "llvmlite": _version_of("llvmlite"), "machine": platform.machine(),
             "started_utc": now.isoformat(), "finished_utc": None, "status": "running",
             "backend": identity, "seed": seed, "spec_sha256": digest,
         }
@@ -255,6 +259,15 @@ def sha256_of(path: str | Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def _version_of(dist: str) -> str | None:
+    """An installed distribution's version (None where it is not installed)."""
+    from importlib import metadata
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
 
 
 def _cell(v):

@@ -154,13 +154,3 @@ def structured(rows: list[dict], floor_N: float = 0.0) -> bool:
     return any(r["heldout_explained_fraction_raw"] >= MIN_FRACTION
                and r["folds_explaining"] >= MIN_FOLDS and r["explained_rms"] >= floor_N
                for r in rows)
-
-
-def sentence(row: dict) -> str:
-    names = {("position", "direction"): "position times the direction of motion",
-             ("speed", "direction"): "speed times the direction of motion",
-             ("time", "direction"): "time times the direction of motion",
-             ("dwell", "direction"): "the dwell time before a start times the direction"}
-    what = names.get(tuple(row["variables"]), " x ".join(row["variables"]))
-    return (f"{row['heldout_explained_fraction'] * 100:.0f} % of the residual variance, held "
-            f"out, is a function of {what}")

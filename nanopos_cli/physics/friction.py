@@ -33,13 +33,3 @@ class MacroFriction:
             return 0.0
         s = math.copysign(1.0, velocity_m_per_s)
         return s * self.sliding_level(velocity_m_per_s) + self.viscous_Ns_per_m * velocity_m_per_s
-
-
-def stribeck_curve(velocity_m_per_s, static_N, coulomb_N, viscous_Ns_per_m,
-                   stribeck_velocity_m_per_s, stribeck_exponent=2.0):
-    """Vectorised Stribeck curve (numpy arrays), the model fitted by ``identify``."""
-    import numpy as np
-    v = np.asarray(velocity_m_per_s, dtype=float)
-    level = coulomb_N + (static_N - coulomb_N) * np.exp(
-        -np.abs(v / stribeck_velocity_m_per_s) ** stribeck_exponent)
-    return np.sign(v) * level + viscous_Ns_per_m * v

@@ -50,15 +50,6 @@ class PreslidingParams:
     slide_mass_kg: float = 1.0
     elements: int = 24
 
-    def virgin_curve(self, x_m):
-        """Designed virgin loading curve sigma(x) before gross sliding, N (numpy-friendly)."""
-        x = np.asarray(x_m, dtype=float)
-        s = np.sign(x)
-        a = np.abs(x)
-        y = self.k1_N_per_m * a + self.k2_N_per_m / self.beta_per_m * (
-            1 - np.exp(-self.beta_per_m * a))
-        return s * np.minimum(y, self.slide_friction_N)
-
 
 def element_bank(p: PreslidingParams) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness k_j (N/m) and slip displacement d_j (m) of the Maxwell-slip elements (see

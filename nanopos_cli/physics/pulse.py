@@ -40,11 +40,6 @@ def eq3_displacement(force_N: float, width_s: float, mass_kg: float, coulomb_N: 
     return math.copysign(x, force_N)
 
 
-def width_for_displacement(displacement_m: float, b: float) -> float:
-    """Inverse of eq. (2): the width that moves |displacement| with coefficient b."""
-    return math.sqrt(abs(displacement_m) / b)
-
-
 def quadratic_departure_width(force_N: float, mass_kg: float, coulomb_N: float,
                               viscous_Ns_per_m: float, fraction: float,
                               t_hi: float = 10.0) -> float:

@@ -212,3 +212,20 @@ def test_the_adaptation_is_weighted_least_squares():
         np.testing.assert_allclose([m.lnb, m.p], np.linalg.solve(info, rhs), rtol=1e-9)
         np.testing.assert_allclose(np.array(m.P).reshape(2, 2), np.linalg.inv(info),
                                    rtol=1e-9)
+
+
+def test_runs_from_one_plan_are_the_runs_of_their_own_plans():
+    """``position --runs`` plans once: each run starts from ``plan.fresh()`` (the law as
+    planned, its amplitude too after an escalation), and gives what a run planned for itself
+    gives, field for field (paper-ripple escalates its amplitude)."""
+    from nanopos_cli.config.loading import load_profile, load_spec
+    for name in ("paper", "paper-ripple"):
+        prof = load_profile(name).model
+        spec = load_spec(None, "position").model.model_copy(update={"hold": 0.0})
+        shared = plan_position(spec, prof)
+        for seed in (0, 1, 2):
+            own = position_once(spec, prof, seed)
+            reused = position_once(spec, prof, seed, plan=shared)
+            own.pop("wall_s"), reused.pop("wall_s")
+            assert own == reused
+        assert shared.adaptive.history_ == []            # the shared plan never ran

@@ -34,6 +34,7 @@ on the same code path.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -90,6 +91,11 @@ class AdaptivePulseWidth:
         self._last_direction = 0.0
         lnb = math.log(self.b0 * self.t_ref_s ** 2)
         self._models = {k: self._prior(lnb) for k in keys}
+
+    def fresh(self) -> "AdaptivePulseWidth":
+        """The same law as planned, before any pulse: its preset, its amplitude, no history
+        (a plan's runs each start from it)."""
+        return dataclasses.replace(self, amplitude_N=self._amplitude0, history_=[])
 
     def _prior(self, lnb: float) -> _Model:
         return _Model(lnb, 2.0, [PRIOR_LNB_VAR, 0.0, 0.0, self.exponent_prior_sd ** 2])

@@ -169,23 +169,20 @@ class RunWriter:
 
     def table(self, name: str, rows: list[dict]) -> None:
         """A further table written whole (CSV and Parquet per the formats): a column per key,
-        in the order the keys first appear, empty where a row lacks it (with pyarrow and the
-        csv module: pandas' import would cost a command 0.4 s)."""
+        in the order the keys first appear, empty where a row lacks it.  Written by the csv
+        module, and the Parquet copy read from that CSV by pyarrow (pandas' import, which
+        pyarrow's table from Python lists brings in, would cost a command 0.4 s)."""
         flat = [_flat(r) for r in rows]
         cols = list(dict.fromkeys(k for r in flat for k in r))
-        if "csv" in self.formats:
-            with open(self.dir / f"{name}.csv", "w", newline="", encoding="utf-8") as f:
-                w = csv.writer(f)
-                w.writerow(cols)
-                w.writerows([_cell(r.get(c)) for c in cols] for r in flat)
+        path = self.dir / f"{name}.csv"
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            w.writerows([_cell(r.get(c)) for c in cols] for r in flat)
         if "parquet" in self.formats:
-            import pyarrow as pa
-            from pyarrow import parquet as pq
-            table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in flat])
-            for i, field in enumerate(table.schema):
-                if pa.types.is_null(field.type):
-                    table = table.set_column(i, field.name, table.column(i).cast(pa.float64()))
-            pq.write_table(table, self.dir / f"{name}.parquet")
+            _csv_to_parquet(path, self.dir / f"{name}.parquet")
+        if "csv" not in self.formats:
+            path.unlink()
 
     def fragment(self, name: str, comment: str, data: dict) -> Path:
         """A YAML file in the run directory (a stage-profile fragment or a whole profile),
@@ -261,6 +258,19 @@ def sha256_of(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _csv_to_parquet(source: Path, dest: Path) -> None:
+    """A CSV file's Parquet copy, by pyarrow alone: the types as its CSV reader infers them,
+    a column left empty as NaN floats (as pandas reads it)."""
+    import pyarrow as pa
+    from pyarrow import csv as pa_csv
+    from pyarrow import parquet as pq
+    table = pa_csv.read_csv(source)
+    for i, f in enumerate(table.schema):
+        if pa.types.is_null(f.type):
+            table = table.set_column(i, f.name, table.column(i).cast(pa.float64()))
+    pq.write_table(table, dest)
+
+
 def _version_of(dist: str) -> str | None:
     """An installed distribution's version (None where it is not installed)."""
     from importlib import metadata
@@ -293,14 +303,7 @@ def _to_parquet(run_dir: Path, formats) -> None:
         return
     # pyarrow alone (pandas' import costs a command's start 0.4 s): the journal's columns as
     # CSV has them, every value a float64 but the labels
-    import pyarrow as pa
-    from pyarrow import csv as pa_csv
-    from pyarrow import parquet as pq
-    table = pa_csv.read_csv(journal)
-    for i, f in enumerate(table.schema):
-        if pa.types.is_null(f.type):             # a column left empty: NaN floats, as pandas
-            table = table.set_column(i, f.name, table.column(i).cast(pa.float64()))
-    pq.write_table(table, run_dir / "samples.parquet")
+    _csv_to_parquet(journal, run_dir / "samples.parquet")
     if "csv" not in formats:
         journal.unlink()
 

@@ -16,8 +16,11 @@ from nanopos_cli.procedures.position import model_of, plan_position, run_positio
 
 def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
                   controller: str | None = None, sink: Sink = noop,
-                  progress: Progress = noop) -> dict:
-    plan = plan_position(spec, model_of(spec, profile), controller)
+                  progress: Progress = noop, plan=None) -> dict:
+    """One positioning run on a stage of ``profile`` for ``seed``: planned here, or from
+    ``plan`` (a fresh copy of it: many runs share one plan)."""
+    plan = plan_position(spec, model_of(spec, profile), controller) if plan is None \
+        else plan.fresh()
     wall = time.perf_counter()
     with open_stage(profile, spec.backend, seed, start_m=plan.start_m) as stage:
         out = run_position(plan, stage, sink, progress)
@@ -27,8 +30,8 @@ def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
 
 
 def _mc_worker(args, _tick=None):
-    spec, profile, seed, controller = args
-    return position_once(spec, profile, seed, controller)
+    spec, profile, seed, controller, plan = args
+    return position_once(spec, profile, seed, controller, plan=plan)
 
 
 # one journal row per run: what the statistics and the runs table need
@@ -57,16 +60,17 @@ def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str
                 runs: int, seed0: int, workers: int | None = None,
                 progress: Progress = noop, sink: Sink = noop,
                 done: list[dict] | None = None) -> list[dict]:
-    """Seeded runs of each controller on the same seeds, in parallel over the cores, each
-    journaled (one row) as it ends; ``done`` (resume): runs journaled already, not run again
+    """Seeded runs of each controller on the same seeds, in parallel over the cores, from one
+    plan per controller, each journaled (one row) as it ends; ``done`` (resume): runs journaled already, not run again
     (each run is a world of its own).  Rows ordered by controller, then seed."""
     model = model_of(spec, profile)
     if spec.model is not None:                        # read once, not in every run
         spec = spec.model_copy(update={"model": model})
-    for c in controllers:
-        plan_position(spec, model, c)                 # refuse bad plans before anything runs
+    # planned once per controller (refused here before anything runs); each run starts from
+    # a fresh copy
+    plans = {c: plan_position(spec, model, c) for c in controllers}
     have = {(r["controller"], r["seed"]): r for r in (done or [])}
-    jobs = [(spec, profile, seed0 + i, c) for c in controllers for i in range(runs)
+    jobs = [(spec, profile, seed0 + i, c, plans[c]) for c in controllers for i in range(runs)
             if (c, seed0 + i) not in have]
     count = len(have)
     total = runs * len(controllers)

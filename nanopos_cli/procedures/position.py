@@ -3,6 +3,7 @@ control until the stage rests and adaptive pulse width until the reading is with
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -53,6 +54,13 @@ class PositionPlan:
     # the controller's model of the rest (not part of the printed plan)
     rest_model: RestModel | None = field(default=None, metadata={"internal": True})
     record_dt_s: float = 1e-3         # the predict rule's captures: the sensor's rate, 1 ms at most
+
+    def fresh(self) -> "PositionPlan":
+        """This plan for one more run: the adaptive law as planned (a run adapts it); the
+        rest model is shared (its caches are the model's answers, the same for every run)."""
+        if self.adaptive is None:
+            return self
+        return dataclasses.replace(self, adaptive=self.adaptive.fresh())
 
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away

@@ -56,13 +56,14 @@ def _plan(base: str, spec, prof) -> dict:
     return plan_identify(spec, prof)
 
 
-def run_one(base: str, spec, prof: StageProfile, seed: int) -> dict:
-    """One run of the base experiment: its figures of merit (scalars)."""
+def run_one(base: str, spec, prof: StageProfile, seed: int, plan=None) -> dict:
+    """One run of the base experiment: its figures of merit (scalars).  ``plan``: a
+    positioning's plan for this point, shared by its seeds (a fresh copy per run)."""
     spec = spec.model_copy(update={"seed": seed})
     t0 = time.perf_counter()
     if base == "position":
         from nanopos_cli.procedures.montecarlo import position_once
-        r = position_once(spec, prof, seed)
+        r = position_once(spec, prof, seed, plan=plan)
         err = abs(r.get("final_error_true_m", r["final_error_m"]))
         held = abs(r.get("held_error_true_m", float("nan")))
         out = {"abs_error_m": err, "success_10nm": float(err <= 10e-9),
@@ -94,10 +95,16 @@ def chunk_task(job, _tick=None) -> list[dict]:
     A chunk carries each of its points' models once, however many seeds it runs of them."""
     base, points, runs = job
     rows = []
+    plans: dict = {}                # a positioning is planned once per point
     for point, seed in runs:
         spec, prof, varied = points[point]
+        plan = None
+        if base == "position":
+            if point not in plans:
+                plans[point] = _plan(base, spec, prof)
+            plan = plans[point]
         rows.append({"point": point, "seed": seed, **varied,
-                     **run_one(base, spec, prof, seed)})
+                     **run_one(base, spec, prof, seed, plan)})
     return rows
 
 

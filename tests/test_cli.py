@@ -124,3 +124,22 @@ def test_dry_run_json_is_the_plan_as_json(command, tmp_path):
     d = json.loads(r.stdout)
     assert d["dry_run"] is True and d["plan"]
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_compile_notice_is_said_once_where_the_kernels_are_not_compiled(monkeypatch, capsys):
+    """Where the package was not built with its kernels (an editable checkout, another
+    machine's wheel), a simulating command says so on stderr and compiles them all first;
+    where they are compiled, nothing is said."""
+    from nanopos_cli.backends import sim_compile
+    from nanopos_cli.cli import app
+    from nanopos_cli.physics import kernel_cache
+    calls = []
+    monkeypatch.setattr(sim_compile, "compile_all", lambda: calls.append(1) or 0.0)
+    monkeypatch.setattr(kernel_cache, "is_compiled", lambda module: False)
+    app._compile_notice("position")
+    err = capsys.readouterr().err
+    assert "compiling the simulator, once after an install" in err and calls == [1]
+    monkeypatch.setattr(kernel_cache, "is_compiled", lambda module: True)
+    app._compile_notice("position")
+    assert capsys.readouterr().err == "" and calls == [1]
+    assert "position" in app.SIMULATING and "validate" not in app.SIMULATING

@@ -37,11 +37,12 @@ class SimStage(RampAndTrack, Stage):
         self.motor = Motor(drive)
         d = drive
         # the motor as the compiled loops read it (voltage mode: see sim_loops._voltage_until)
-        self._mot = loops.settings(
+        self._mota = loops.settings_array(
             loops.MOTOR, f_per_a=d.force_per_amp_N_per_A, r_ohm=d.resistance_ohm,
             ke_g=d.emf_constant_Vs_per_rad * d.G_rad_per_m, l_h=d.inductance_H,
             v_max=d.max_voltage_V, stiff=float(self.motor.stiff(plant_params.mass_kg)),
             c_emf=d.emf_damping_Ns_per_m)
+        self._mot = self._mota[0]
         self.sensor = Interferometer(sensor, np.random.default_rng([seed, 0x5E45]),
                                      plant_params.effects.thermal_drift)
         self.limits = limits
@@ -82,6 +83,11 @@ class SimStage(RampAndTrack, Stage):
         record and the noise of as many readings as the operation can take (drawn now)."""
         return (*self.plant.kernel_state(), self.sensor.record, self.sensor.noise(readings))
 
+    def _hot_args(self, readings: int) -> tuple:
+        """``_loop_args`` as the hot loops take them (ticks, capture_rows): the state, the
+        parameters and the sensor as arrays of one record."""
+        return (*self.plant.kernel_arrays(), self.sensor.records, self.sensor.noise(readings))
+
     def _advance(self, duration_s: float, force_N: float | None, voltage_V: float | None,
                  rec: Recorder | None, tick_s: float, settle: Settle | None = None,
                  block: int = 20) -> tuple[bool, float]:
@@ -89,14 +95,14 @@ class SimStage(RampAndTrack, Stage):
         early once at rest.  Returns (rested, mean measured position of the last block)."""
         plant, motor, lim = self.plant, self.motor, self.limits
         volts = voltage_V is not None
-        c = loops.settings(
+        c = loops.settings_array(
             loops.TICKS, force=0.0 if volts else force_N, t_end=plant.t + duration_s,
             tick=tick_s, deadline=self.deadline_s, lo=lim.travel_min_m, hi=lim.travel_max_m,
             block=block, settle=settle is not None,
             window=settle.window_s if settle else 0.0, tol=settle.tol_m if settle else 0.0,
             voltage=volts, volts=voltage_V if volts else 0.0)
-        el = loops.settings(loops.ELECTRIC, current=motor.current_A, voltage=motor.voltage_V,
-                            force=self._force)
+        el = loops.settings_array(loops.ELECTRIC, current=motor.current_A,
+                                  voltage=motor.voltage_V, force=self._force)
         size = int(math.ceil(duration_s / tick_s)) + 4
         rows, means, last = np.empty((6, size)), np.empty(size), np.array([math.nan])
         pos = np.zeros(2, dtype=np.int64)
@@ -109,13 +115,13 @@ class SimStage(RampAndTrack, Stage):
         while True:
             k = min(k + part, size)
             c["t_end"] = min(t_final, t0 + k * tick_s)
-            status, n = loops.ticks(*self._loop_args((k - int(pos[0]) + 2) * block), self._mot,
+            status, n = loops.ticks(*self._hot_args((k - int(pos[0]) + 2) * block), self._mota,
                                    el, c, rows, means, last, pos)
             if status != loops.TIMEOUT or t_final - plant.t <= 1e-12 or k >= size:
                 break
             part *= 2
         if volts:
-            motor.current_A, motor.voltage_V, self._force = (float(el[k]) for k in
+            motor.current_A, motor.voltage_V, self._force = (float(el[0][k]) for k in
                                                              ("current", "voltage", "force"))
         elif n or status == loops.TRAVEL:
             # the amplifier as set before the last step of the last tick
@@ -135,7 +141,7 @@ class SimStage(RampAndTrack, Stage):
         plant, motor, lim = self.plant, self.motor, self.limits
         n = max(1, int(round(duration_s / dt_s)))
         rows, ends = np.empty((6, n)), np.empty(2)
-        done, status = loops.capture_rows(*self._loop_args(n + 2 * HOLD_READS), float(force_N),
+        done, status = loops.capture_rows(*self._hot_args(n + 2 * HOLD_READS), float(force_N),
                                           plant.t, float(dt_s), float(duration_s),
                                           self.deadline_s, lim.travel_min_m, lim.travel_max_m,
                                           HOLD_READS, rows, ends)

@@ -27,9 +27,14 @@ F8 = np.float64
 def settings(dtype: np.dtype, **values) -> np.void:
     """A loop's settings record (a structured scalar, read by field name), every field
     given."""
+    return settings_array(dtype, **values)[0]
+
+
+def settings_array(dtype: np.dtype, **values) -> np.ndarray:
+    """``settings`` as an array of one record (what the hot loops take: ticks, capture_rows)."""
     if set(dtype.names) != set(values):
         raise TypeError(f"settings for {sorted(dtype.names)}, given {sorted(values)}")
-    return np.array([tuple(values[n] for n in dtype.names)], dtype)[0]
+    return np.array([tuple(values[n] for n in dtype.names)], dtype)
 
 
 @njit(cache=True)
@@ -180,12 +185,15 @@ def _voltage_until(S, z, P, k, d, d_in, W, FR, PH, KN, volts, t_tick, mot, el, l
 
 
 @njit(cache=True)
-def ticks(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, el, c, rec, means, last, pos):
+def ticks(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, mota, ela, ca, rec, means, last,
+          pos):
     """A constant force (or voltage: c.voltage set) until c.t_end in ticks of c.tick, a block
     of readings at the end of each, recorded; with c.settle, ended once the block means over
     the last window lie within c.tol while the stage sticks.  last[0]: the last block's mean.
     ``pos``: the rows filled and the window's first row, from an earlier part of the same
-    operation (zeros: none), updated.  Returns (status, rows)."""
+    operation (zeros: none), updated.  The state, parameters, sensor, motor, electrical state
+    and settings come as arrays of one record.  Returns (status, rows)."""
+    S, P, sen, mot, el, c = Sa[0], Pa[0], sena[0], mota[0], ela[0], ca[0]
     n = int(c.block)
     r, head, ni = int(pos[0]), int(pos[1]), 0
     status = TIMEOUT
@@ -283,13 +291,14 @@ def follow(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, c, ref, rec):
 
 
 @njit(cache=True)
-def capture_rows(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, force, t_start, dt, duration,
-                 deadline, lo, hi, reads, rows, ends):
+def capture_rows(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, force, t_start, dt,
+                 duration, deadline, lo, hi, reads, rows, ends):
     """A hold as the device does it: ``reads`` readings averaged before (ends[0]), a force
     held with captures every dt (the last at t_start + duration: the capture times in
     rows[0], the true positions, the plant's fine capture, in rows[2], the readings in
-    rows[1]), ``reads`` readings averaged after (ends[1]).  Returns (captures done, the
-    capture's status)."""
+    rows[1]), ``reads`` readings averaged after (ends[1]).  The state, parameters and sensor
+    come as arrays of one record.  Returns (captures done, the capture's status)."""
+    S, P, sen = Sa[0], Pa[0], sena[0]
     n = rows.shape[1]
     ends[0], _, ni = _block(sen, noise, 0, S.xs, S.t, reads)
     times, true = rows[0], rows[2]

@@ -98,10 +98,12 @@ def _terms(seed: int, travel_m: float):
     return Variability(seed, 1.0, 1.0, travel_m).term_table()
 
 
-def _parameters(params: PlantParams, k_sum: float) -> tuple[np.void, np.ndarray]:
-    """The kernel's parameter record (kernel.PARAMS) and knot table KN (three rows per map)."""
+def _parameters(params: PlantParams, k_sum: float) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's parameters (kernel.PARAMS, an array of one record) and knot table KN
+    (three rows per map)."""
     f, ps, e = params.friction, params.presliding, params.effects
-    P = np.zeros(1, _k.PARAMS)[0]   # a structured scalar: numba takes it as a record
+    Pa = np.zeros(1, _k.PARAMS)     # one record: numba takes Pa[0] as a record
+    P = Pa[0]
     P["mass"], P["viscous"] = params.mass_kg, f.viscous_Ns_per_m
     P["static"], P["coulomb"] = f.static_N, f.coulomb_N
     P["vs"], P["vs_exp"] = f.stribeck_velocity_m_per_s or 0.0, f.stribeck_exponent
@@ -148,7 +150,7 @@ def _parameters(params: PlantParams, k_sum: float) -> tuple[np.void, np.ndarray]
             P[flag], P[count] = 1.0, len(xs)
             KN[3 * i, :len(xs)], KN[3 * i + 1, :len(ys)] = xs, ys
             KN[3 * i + 2, :len(xs)] = second_derivatives(xs, ys)
-    return P, KN
+    return Pa, KN
 
 
 _MODE = _k.STATE.names.index("mode")
@@ -176,7 +178,8 @@ class Plant:
             self._kk, self._d = np.zeros(1), np.ones(1)
         self._d_in = self._d * (1 - 1e-9)
         self._z = np.zeros_like(self._kk)
-        self._P, self._KN = _parameters(params, float(self._kk.sum()))
+        self._Pa, self._KN = _parameters(params, float(self._kk.sum()))
+        self._P = self._Pa[0]
         self._store = np.zeros(1, _k.STATE)
         self._f = self._store.view(np.float64)     # every field is a float64
         self._S = self._store[0]                   # a view: what the kernels change
@@ -269,6 +272,13 @@ class Plant:
         twin._store, twin._z = self._store.copy(), self._z.copy()
         twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
         return twin
+
+    def kernel_arrays(self) -> tuple:
+        """``kernel_state`` with the state and the parameters as arrays of one record: the
+        simulator's hot loops take them so (numba takes an array from Python in 0.4 us, a
+        record in 2.5)."""
+        return (self._store, self._z, self._Pa, self._kk, self._d, self._d_in, self._W,
+                self._FR, self._PH, self._KN)
 
     def kernel_state(self) -> tuple:
         """The compiled functions' first arguments (S, z, P, k, d, d_in, W, FR, PH, KN): for

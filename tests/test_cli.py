@@ -136,10 +136,10 @@ def test_the_compile_notice_is_said_once_where_the_kernels_are_not_compiled(monk
     calls = []
     monkeypatch.setattr(sim_compile, "compile_all", lambda: calls.append(1) or 0.0)
     monkeypatch.setattr(kernel_cache, "is_compiled", lambda module: False)
-    app._compile_notice("position")
+    app._compile_notice()
     err = capsys.readouterr().err
     assert "compiling the simulator, once after an install" in err and calls == [1]
     monkeypatch.setattr(kernel_cache, "is_compiled", lambda module: True)
-    app._compile_notice("position")
+    app._compile_notice()
     assert capsys.readouterr().err == "" and calls == [1]
     assert "position" in app.SIMULATING and "validate" not in app.SIMULATING

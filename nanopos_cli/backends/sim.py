@@ -42,7 +42,6 @@ class SimStage(RampAndTrack, Stage):
             ke_g=d.emf_constant_Vs_per_rad * d.G_rad_per_m, l_h=d.inductance_H,
             v_max=d.max_voltage_V, stiff=float(self.motor.stiff(plant_params.mass_kg)),
             c_emf=d.emf_damping_Ns_per_m)
-        self._mot = self._mota[0]
         self.sensor = Interferometer(sensor, np.random.default_rng([seed, 0x5E45]),
                                      plant_params.effects.thermal_drift)
         self.limits = limits
@@ -79,13 +78,9 @@ class SimStage(RampAndTrack, Stage):
 
     # ---- the inner loops ------------------------------------------------------------
     def _loop_args(self, readings: int) -> tuple:
-        """The compiled loops' first arguments: the plant's state and tables, the sensor's
-        record and the noise of as many readings as the operation can take (drawn now)."""
-        return (*self.plant.kernel_state(), self.sensor.record, self.sensor.noise(readings))
-
-    def _hot_args(self, readings: int) -> tuple:
-        """``_loop_args`` as the hot loops take them (ticks, capture_rows): the state, the
-        parameters and the sensor as arrays of one record."""
+        """The compiled loops' first arguments: the plant's state and tables (the state and
+        the parameters as arrays of one record), the sensor's, and the noise of as many
+        readings as the operation can take (drawn now)."""
         return (*self.plant.kernel_arrays(), self.sensor.records, self.sensor.noise(readings))
 
     def _advance(self, duration_s: float, force_N: float | None, voltage_V: float | None,
@@ -115,14 +110,16 @@ class SimStage(RampAndTrack, Stage):
         while True:
             k = min(k + part, size)
             c["t_end"] = min(t_final, t0 + k * tick_s)
-            status, n = loops.ticks(*self._hot_args((k - int(pos[0]) + 2) * block), self._mota,
+            status, n = loops.ticks(*self._loop_args((k - int(pos[0]) + 2) * block), self._mota,
                                    el, c, rows, means, last, pos)
             if status != loops.TIMEOUT or t_final - plant.t <= 1e-12 or k >= size:
                 break
             part *= 2
         if volts:
-            motor.current_A, motor.voltage_V, self._force = (float(el[0][k]) for k in
-                                                             ("current", "voltage", "force"))
+            e = el[0]
+            motor.current_A, motor.voltage_V, self._force = (float(e["current"]),
+                                                             float(e["voltage"]),
+                                                             float(e["force"]))
         elif n or status == loops.TRAVEL:
             # the amplifier as set before the last step of the last tick
             motor.force_mode(force_N, plant.v_last_step_start)
@@ -141,7 +138,7 @@ class SimStage(RampAndTrack, Stage):
         plant, motor, lim = self.plant, self.motor, self.limits
         n = max(1, int(round(duration_s / dt_s)))
         rows, ends = np.empty((6, n)), np.empty(2)
-        done, status = loops.capture_rows(*self._hot_args(n + 2 * HOLD_READS), float(force_N),
+        done, status = loops.capture_rows(*self._loop_args(n + 2 * HOLD_READS), float(force_N),
                                           plant.t, float(dt_s), float(duration_s),
                                           self.deadline_s, lim.travel_min_m, lim.travel_max_m,
                                           HOLD_READS, rows, ends)
@@ -199,7 +196,7 @@ class SimStage(RampAndTrack, Stage):
         x0 = self._read_position_impl(20)
         dt = 1.0 / rate_Hz
         n_window = max(2, int(round(settle.window_s / dt)))
-        c = loops.settings(
+        c = loops.settings_array(
             loops.PMOVE, target=target_m, gain=gain, max_f=max_force,
             t_end=plant.t + timeout_s, deadline=self.deadline_s, dt=dt, damping=damping,
             brake=brake is not None, decel=brake.decel_m_per_s2 if brake else 0.0,
@@ -213,8 +210,8 @@ class SimStage(RampAndTrack, Stage):
             lo=lim.travel_min_m, hi=lim.travel_max_m)
         steps = int(timeout_s * rate_Hz) + 2
         hist = np.empty(steps)
-        rows = np.empty((6, steps // int(c["record_every"]) + 2))
-        status, n = loops.p_loop(*self._loop_args(steps), self._mot, c, hist, rows)
+        rows = np.empty((6, steps // int(c[0]["record_every"]) + 2))
+        status, n = loops.p_loop(*self._loop_args(steps), self._mota, c, hist, rows)
         rec.extend(rows[:, :n])
         if status == loops.DEADLINE:
             self._abort()

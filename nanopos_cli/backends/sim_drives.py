@@ -25,12 +25,12 @@ class RampAndTrack:
         x0 = self._read_position_impl(20)
         every = max(1, int(round(record_dt_s / 1e-3)))    # the force is updated every ms
         lim = self.limits
-        c = loops.settings(loops.RAMP, rate=rate, max_f=max_force, deadline=self.deadline_s,
+        c = loops.settings_array(loops.RAMP, rate=rate, max_f=max_force, deadline=self.deadline_s,
                            lo=lim.travel_min_m, hi=lim.travel_max_m, every=every,
                            tol=motion_tol, x0=x0)
         steps = int(math.ceil(max_force / max(abs(rate), 1e-300) / 1e-3))
         rows, out = np.empty((6, steps // every + 4)), np.array([0.0, math.nan])
-        status, n = loops.ramp(*self._loop_args(steps), self._mot, c, rows, out)
+        status, n = loops.ramp(*self._loop_args(steps), self._mota, c, rows, out)
         if out[0] != 0.0:                  # the amplifier as set before the last step
             self.motor.force_mode(float(out[0]), float(out[1]))
         broke = float(out[0]) if status == loops.BROKE else None
@@ -49,12 +49,12 @@ class RampAndTrack:
         x0 = self._read_position_impl(1)
         x_prev = self.sensor.scalar(self.plant.xs, self.plant.t)
         lim = self.limits
-        c = loops.settings(loops.FOLLOW, dt=1.0 / rate_Hz, kp=kp, kv=kv, max_f=max_force,
+        c = loops.settings_array(loops.FOLLOW, dt=1.0 / rate_Hz, kp=kp, kv=kv, max_f=max_force,
                            deadline=self.deadline_s, lo=lim.travel_min_m, hi=lim.travel_max_m,
                            x_prev=x_prev)
         ref = np.ascontiguousarray(ref, dtype=float)
         rows = np.empty((6, ref.size))
-        status, n = loops.follow(*self._loop_args(ref.size), self._mot, c, ref, rows)
+        status, n = loops.follow(*self._loop_args(ref.size), self._mota, c, ref, rows)
         self._ended(status, rows[:, :n], rec)
         self._drive_off()
         return OpResult(rec.arrays(), True, x0, self._read_position_impl(1),

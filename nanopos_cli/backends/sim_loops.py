@@ -5,7 +5,8 @@ and reading the sensor as physics/sensor.py does.  The sensor's noise is drawn f
 operation before the loop starts, by the stage's numpy Generator (as many values as the
 operation could read; what an operation that ends early leaves is not used).
 
-Each loop's settings are a record (its dtype beside it); each fills record rows ``rec`` (time,
+Each loop's settings are a record (its dtype beside it), passed with the plant's state and
+parameters, the sensor and the motor as arrays of one record; each fills record rows ``rec`` (time,
 reading, true position, force, current, voltage), sized for the whole operation by its
 caller, and returns its status and the rows filled.
 """
@@ -24,14 +25,9 @@ TIMEOUT, RESTED, DEADLINE, TRAVEL, BROKE = range(5)
 F8 = np.float64
 
 
-def settings(dtype: np.dtype, **values) -> np.void:
-    """A loop's settings record (a structured scalar, read by field name), every field
-    given."""
-    return settings_array(dtype, **values)[0]
-
-
 def settings_array(dtype: np.dtype, **values) -> np.ndarray:
-    """``settings`` as an array of one record (what the hot loops take: ticks, capture_rows)."""
+    """A loop's settings, every field given, as an array of one record: every loop takes its
+    records so (numba takes an array from Python in 0.4 us, a record in 2.5)."""
     if set(dtype.names) != set(values):
         raise TypeError(f"settings for {sorted(dtype.names)}, given {sorted(values)}")
     return np.array([tuple(values[n] for n in dtype.names)], dtype)
@@ -101,11 +97,12 @@ def _braked(u, e, v, decel, gain, standoff):
 
 
 @njit(cache=True)
-def p_loop(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, c, hist, rec):
+def p_loop(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, mota, ca, hist, rec):
     """Every period read, apply the P law (with the approach's damping and braking curve),
     advance the plant one period; every check_every periods, stuck, test the rest window (the
     means of its two halves within tol, its spread within spread_tol).  ``hist`` holds a
     reading per period (sized for the whole timeout).  Returns (status, rows)."""
+    S, P, sen, mot, c = Sa[0], Pa[0], sena[0], mota[0], ca[0]
     lag, n_window = int(c.lag), int(c.n_window)
     check_every, record_every = int(c.check_every), int(c.record_every)
     kk, r, ni = 0, 0, 0
@@ -241,10 +238,11 @@ RAMP = np.dtype([(n, F8) for n in (
 
 
 @njit(cache=True)
-def ramp(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, c, rec, out):
+def ramp(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, mota, ca, rec, out):
     """The force raised by c.rate every ms from 0 to c.max_f, a reading after each step,
     stopped where the reading has moved by c.tol from c.x0 (BROKE; out: the last force, the
     speed before its step).  Returns (status, rows)."""
+    S, P, sen, mot, c = Sa[0], Pa[0], sena[0], mota[0], ca[0]
     dt = 1e-3
     sign = 1.0 if c.rate > 0 else -1.0
     every = int(c.every)
@@ -272,9 +270,10 @@ FOLLOW = np.dtype([(n, F8) for n in ("dt", "kp", "kv", "max_f", "deadline", "lo"
 
 
 @njit(cache=True)
-def follow(S, z, P, k, d, d_in, W, FR, PH, KN, sen, noise, mot, c, ref, rec):
+def follow(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, mota, ca, ref, rec):
     """One force per sample of ``ref``: read, the P-P law on the reading (and its difference
     from the last), record, advance one period.  Returns (status, rows)."""
+    S, P, sen, mot, c = Sa[0], Pa[0], sena[0], mota[0], ca[0]
     x_prev, ni = c.x_prev, 0
     for r in range(ref.size):
         if S.t >= c.deadline:

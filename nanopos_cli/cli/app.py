@@ -50,7 +50,7 @@ SIMULATING = {"position", "pulse", "sweep", "identify", "presliding", "track", "
               "campaign", "commission", "emulate", "check"}
 
 
-def _compile_notice(name: str) -> None:
+def _compile_notice() -> None:
     """Once after an install: say that the simulator compiles, and compile it all now (not
     in the middle of the command's work)."""
     from nanopos_cli.backends.sim_compile import COMPILE_S, KERNELS
@@ -69,7 +69,7 @@ def _interruptible(fn, name: str):
     def command(*args, **kwargs):
         try:
             if name in SIMULATING:
-                _compile_notice(name)
+                _compile_notice()
             return fn(*args, **kwargs)
         except KeyboardInterrupt:
             raise Interrupted() from None

@@ -34,7 +34,6 @@ class Interferometer:
         rate, tau = (drift.rate_m_per_s, drift.time_constant_s or 0.0) if drift else (0.0, 0.0)
         self.records = np.array([(params.noise_rms_m, params.resolution_m, rate, tau)],
                                 RECORD)           # one record, as the compiled loops take it
-        self.record = self.records[0]
 
     def noise(self, n: int) -> np.ndarray:
         """The noise of n readings (none where the sensor has no noise)."""

@@ -1,13 +1,15 @@
 """What a user waits for: the wall time of whole commands of the installed ``nanopos``, each run
 from an empty folder, the median of several runs (the README's speed section).
 
-    python docs/timings.py [--repeats 5]
+    python docs/timings.py [--repeats 5] [--help-only]
 
 Measured: the first ``position``, ``sweep`` and ``diagnose`` with an empty user kernel cache
 (an installed nanopos ships its kernels compiled, so this is what a fresh install does), then
 warm: ``position --target
 10um``, ``position --runs 200`` at 10 um and 1 mm, ``sweep``, ``diagnose`` of the shipped EMPS
-record, ``campaign`` of the shipped example (its runs per second in one process), ``--help``.
+record, ``campaign`` of the shipped example (its runs per second in one process), ``--help``
+and every command's ``--help`` (with, as the floor, the interpreter alone and a one-option
+typer app's command help in the same environment).
 The machine and the date are printed with the table; a Python loop's time is printed too, as a
 gauge of how busy this (shared) machine was.
 """
@@ -56,10 +58,54 @@ def gauge() -> float:
     return time.perf_counter() - t0
 
 
+FLOOR_APP = """
+import typer
+app = typer.Typer(rich_markup_mode=None)
+@app.command()
+def a(x: int = typer.Option(1, help="y")): pass
+@app.command()
+def b(): pass
+app()
+"""
+
+
+def _wall(argv: list[str]) -> float:
+    cwd = tempfile.mkdtemp(prefix="nanopos-timing-")
+    t0 = time.perf_counter()
+    subprocess.run(argv, cwd=cwd, capture_output=True, check=True)
+    return time.perf_counter() - t0
+
+
+def help_rows(n: int) -> list[tuple]:
+    """``--help`` of nanopos and of each command: the median of n; the floor beside it."""
+    out = json.loads(run(["schema", "--json"])[1])
+    commands = list(out["commands"])
+    rows = [("--help", statistics.median(run(["--help"])[0] for _ in range(n)))]
+    each = {c: statistics.median(run([c, "--help"])[0] for _ in range(n)) for c in commands}
+    slow = max(each, key=each.get)
+    rows.append((f"COMMAND --help, {len(commands)} commands", statistics.median(each.values()),
+                 f"slowest {slow} {each[slow]:.3f} s"))
+    py = [sys.executable, "-c", "pass"]
+    rows.append(("floor: the interpreter alone", statistics.median(_wall(py) for _ in range(n))))
+    app = [sys.executable, "-c", FLOOR_APP, "a", "--help"]
+    rows.append(("floor: a one-option typer app's command --help",
+                 statistics.median(_wall(app) for _ in range(n))))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
-    n = ap.parse_args().repeats
+    ap.add_argument("--help-only", action="store_true", help="Only the --help rows.")
+    args = ap.parse_args()
+    n = args.repeats
+    if args.help_only:
+        print(f"{platform.node()}: {os.cpu_count()} cores, Python "
+              f"{platform.python_version()}, {datetime.date.today()}; a 10^7-step Python "
+              f"loop took {gauge():.2f} s\n\n| --help | median of {n} | |\n|---|---|---|")
+        for r in help_rows(n):
+            print(f"| {r[0]} | {r[1]:.3f} s | {r[2] if len(r) > 2 else ''} |")
+        return
     env = dict(os.environ)
     env.pop("NUMBA_CACHE_DIR", None)
     emps = ROOT / "data" / "emps" / "emps_estimation.csv"

@@ -43,12 +43,34 @@ def console_script(name: str = "nanopos") -> str:
 NANOPOS = console_script()
 
 
+_SCHEMAS: dict = {}
+
+
+def check_json(args, result: subprocess.CompletedProcess) -> None:
+    """Every successful ``--json`` output of the suite, validated against the JSON Schema the
+    installed package publishes for its command (``nanopos schema COMMAND``)."""
+    args = [str(a) for a in args]
+    if result.returncode != 0 or "--json" not in args or not result.stdout.strip():
+        return
+    import json
+
+    import jsonschema
+    command = next(a for a in args if a != "--debug")
+    if command not in _SCHEMAS:
+        from nanopos_cli.results import schema
+        _SCHEMAS[command] = schema(command)
+    data = json.loads(result.stdout.splitlines()[0] if command == "emulate" else result.stdout)
+    jsonschema.validate(data, _SCHEMAS[command])
+
+
 def console(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
     """The console script ``nanopos ARGS`` in ``cwd`` (default: a new empty temporary
-    folder), in a process of its own."""
+    folder), in a process of its own; a ``--json`` output is checked against its schema."""
     cwd = cwd if cwd is not None else tempfile.mkdtemp(prefix="nanopos-cwd-")
-    return subprocess.run([NANOPOS, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout, **kw)
+    result = subprocess.run([NANOPOS, *map(str, args)], capture_output=True, text=True,
+                            cwd=cwd, timeout=timeout, **kw)
+    check_json(args, result)
+    return result
 
 
 def nanopos(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
@@ -85,4 +107,6 @@ def nanopos(*args, cwd=None, timeout=900, **kw) -> subprocess.CompletedProcess:
             sys.argv, sys.stdin = old_argv, old_stdin
     for w in caught:
         err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
-    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
+    result = subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
+    check_json(args, result)
+    return result

@@ -13,7 +13,8 @@ from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.loading import load_profile, load_spec, packaged_experiments
 from nanopos_cli.config.profile import StageProfile, UndeclaredSpec
 from nanopos_cli.physics.effects import DwellStiction
-from nanopos_cli.procedures.breakaway import plan_breakaway, run_breakaway
+from nanopos_cli.procedures.breakaway import BREAKAWAY
+from nanopos_cli.procedures.experiment import run_on
 
 PAPER = load_profile("paper").model
 SPEC = load_spec(packaged_experiments() / "breakaway.yaml", "breakaway").model
@@ -50,7 +51,7 @@ def test_the_plant_breaks_away_at_the_static_friction_the_dwell_has_built(law):
 def test_a_clean_stage_shows_no_dwell_law_and_no_memory():
     for seed in (0, 1):
         spec = SPEC.model_copy(update={"seed": seed})
-        r = run_breakaway(spec, PAPER, plan_breakaway(spec, PAPER))
+        r = run_on(BREAKAWAY, BREAKAWAY.plan(spec, PAPER), seed=seed)
         f = r["fit"]
         assert r["broke_away"] == r["trials"] == 56
         assert f["law"] == "none", f["laws"]
@@ -70,7 +71,7 @@ def test_a_dwell_law_and_the_memory_are_measured(seed, law):
     world = _world({"dwell_stiction": {"extra": extra, "time_constant": tau, "law": law,
                                        "reversal": rev}})
     spec = SPEC.model_copy(update={"seed": seed})
-    r = run_breakaway(spec, world, plan_breakaway(spec, world))
+    r = run_on(BREAKAWAY, BREAKAWAY.plan(spec, world), seed=seed)
     f = r["fit"]
     truth = DwellStiction(extra, tau, law, rev)
     a0, a1 = f["ages_s"]
@@ -161,7 +162,7 @@ def test_the_loop_closed_with_the_measured_dwell_law(tmp_path):
         r = nanopos("position", "--stage", world, "--target", "10um", "--runs", "16", "--seed",
                     "1000", *extra, "--out", tmp_path / "runs", "--json")
         assert r.returncode == 0, r.stderr
-        out[label] = json.loads(r.stdout)["adaptive"]
+        out[label] = json.loads(r.stdout)["controllers"]["adaptive"]
     a, dc = out["augmented"], out["declared"]
     assert a["success_rate_10nm"] == 1.0 and a["success_rate_10nm_held"] == 1.0
     assert a["success_rate_10nm_held"] >= dc["success_rate_10nm_held"]

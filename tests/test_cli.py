@@ -52,7 +52,7 @@ def test_position_runs_json(tmp_path):
     r = nanopos("position", "--target", "10um", "--runs", "3", "--controller", "all", "--json",
                 "--out", str(tmp_path), "--workers", "1")
     assert r.returncode == 0, r.stderr
-    s = json.loads(r.stdout)
+    s = json.loads(r.stdout)["controllers"]
     for name in ("adaptive", "p", "fixed-pulse"):
         for key in ("success_rate_10nm", "success_rate_20nm", "pulses_median",
                     "settle_time_median_s"):

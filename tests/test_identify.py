@@ -50,9 +50,10 @@ def test_emps_default_processing_differs_but_agrees(emps):
 @pytest.mark.slow
 def test_identify_experiment_on_paper_stage(paper):
     from nanopos_cli.config.experiments import IdentifySpec
-    from nanopos_cli.procedures.identify import plan_identify, run_identify
+    from nanopos_cli.procedures.experiment import run_on
+    from nanopos_cli.procedures.identify import IDENTIFY
     spec = IdentifySpec(seed=0)
-    r = run_identify(spec, paper, plan_identify(spec, paper))
+    r = run_on(IDENTIFY, IDENTIFY.plan(spec, paper), seed=spec.seed)
     p = r["params"]
     assert p["static_friction_N"] == pytest.approx(274.0, rel=0.03)
     assert p["coulomb_friction_N"] == pytest.approx(152.0, rel=0.03)

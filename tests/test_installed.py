@@ -18,7 +18,8 @@ from clirun import console, nanopos
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["validate", "pulse", "position", "sweep", "identify", "presliding", "track",
-            "breakaway", "recover", "diagnose", "paper", "bench", "plot", "emulate"]
+            "breakaway", "recover", "diagnose", "paper", "bench", "plot", "emulate",
+            "campaign", "commission", "schema"]
 
 
 def _tracked(folder: str, pattern: str) -> list[Path]:

@@ -3,7 +3,8 @@ import pytest
 
 from nanopos_cli.config.experiments import PreslidingTestSpec
 from nanopos_cli.config.loading import load_profile
-from nanopos_cli.procedures.presliding import run_presliding
+from nanopos_cli.procedures.experiment import run_on
+from nanopos_cli.procedures.presliding import PRESLIDING
 
 pytestmark = pytest.mark.slow
 
@@ -11,7 +12,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def slide_result():
     prof = load_profile("paper-slide").model
-    return prof, run_presliding(PreslidingTestSpec(load_step=0.02), prof)
+    return prof, run_on(PRESLIDING, PRESLIDING.plan(PreslidingTestSpec(load_step=0.02), prof))
 
 
 def test_parameters_recovered_on_the_bench_slide(slide_result):
@@ -40,7 +41,7 @@ def test_branches_reproduced_within_twice_noise(slide_result):
 
 def test_coupled_paper_stage_reports_what_it_cannot_see():
     prof = load_profile("paper").model
-    r = run_presliding(PreslidingTestSpec(), prof)
+    r = run_on(PRESLIDING, PRESLIDING.plan(PreslidingTestSpec(), prof))
     assert r["within_twice_noise"]
     assert {"n", "lambda_m", "alpha_per_s"} <= set(r["not_determined"])
     assert r["params"]["lambda_m"] is None

@@ -14,7 +14,8 @@ import pytest
 from clirun import NANOPOS, nanopos
 
 pytestmark = pytest.mark.slow
-VOLATILE = {"run_dir", "wall_s", "profile_fragment_file", "samples_file", "plots"}
+VOLATILE = {"planning_s", "run_dir", "wall_s", "profile_fragment_file", "samples_file",
+            "plots"}
 SWEEP = ["sweep", "--widths", "5ms:200ms:8", "--repeats", "6", "--workers", "1"]
 IDENTIFY = ["identify", "--positions", "3"]
 

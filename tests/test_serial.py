@@ -17,7 +17,7 @@ from nanopos_cli.backends.protocol import Reply, Request, lrc, parse_reply, pars
 from nanopos_cli.config.loading import load_profile, packaged_experiments
 from nanopos_cli.errors import ProtocolError
 
-VOLATILE = {"run_dir", "wall_s", "samples_file", "plots", "profile_fragment_file",
+VOLATILE = {"planning_s", "run_dir", "wall_s", "samples_file", "plots", "profile_fragment_file",
             "augmented_model"}
 
 
@@ -158,6 +158,11 @@ def test_over_the_wire_equals_in_process(name, args, tmp_path):
         wire = _run(*args, "--backend", address, "--out", tmp_path / "wire")
         assert device.force_N == 0.0                  # every run ends with the stage stopped
     local = _run(*args, "--out", tmp_path / "local")
+    if name == "identify":
+        # the simulated world's true friction is the stage's to tell: in process the stage is
+        # the simulator; over the wire the host does not know the device's world
+        assert "simulated" in local and "simulated" not in wire
+        local.pop("simulated")
     assert _strip(wire) == _strip(local)
 
 
@@ -179,7 +184,8 @@ def test_track_diagnose_and_position_closed_over_the_wire(tmp_path):
                                                               diag["augmented_model"]])):
             s = _run("position", "--target", "10um", "--runs", "16", "--seed", "1000",
                      "--backend", address, *extra, "--out", tmp_path)
-            rates[label] = (s["adaptive"]["success_rate_10nm"], s["adaptive"]["pulses_p95"])
+            a = s["controllers"]["adaptive"]
+            rates[label] = (a["success_rate_10nm"], a["pulses_p95"])
     # the declared model gets there too (its pulses are escalated where they do not break
     # away), with more pulses
     assert rates["augmented"][0] == 1.0 and rates["augmented"][0] >= rates["declared"][0]

@@ -8,13 +8,14 @@ from clirun import nanopos
 from nanopos_cli.config.experiments import SweepSpec
 from nanopos_cli.estimators.sweep_fit import Eq3Fit, agreement_window, departure_width, fit_b
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
+from nanopos_cli.procedures.experiment import run_on
+from nanopos_cli.procedures.sweep import SWEEP
 
 
 def test_sweep_on_paper_macro_matches_eq3(paper_macro):
     widths = sorted(set([float(w) for w in np.geomspace(1e-3, 1.0, 30)] + [0.2]))
     spec = SweepSpec(widths={"values": widths}, repeats=3, start_positions=2)
-    r = run_sweep(spec, paper_macro, plan_sweep(spec, paper_macro), workers=1)
+    r = run_on(SWEEP, SWEEP.plan(spec, paper_macro), seed=spec.seed, workers=1)
     i = r["widths_s"].tolist().index(0.2)
     assert r["mean_displacement_m"][i] == pytest.approx(9.095e-6, rel=0.01)
     assert r["mean_displacement_200ms_interpolated"] is False

@@ -105,6 +105,9 @@ class Stage(ABC):
 
     limits: Limits
     resolution_m: float
+    # the stage profile a simulated world was built from: the truth only a simulator can tell
+    # (an estimator's check); None on a real stage, whose truth nobody knows
+    world = None
 
     @property
     @abstractmethod

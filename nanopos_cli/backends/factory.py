@@ -20,9 +20,11 @@ def open_stage(profile: StageProfile, backend: str = "sim", seed: int = 0,
     if backend == "sim":
         from nanopos_cli.backends.sim import SimStage
         s = profile.sensor
-        return SimStage(plant_params(profile), drive_params(profile),
-                        SensorParams(s.resolution, s.noise_rms, s.sample_rate),
-                        limits_of(profile), seed=seed, start_m=start_m, name=profile.name)
+        stage = SimStage(plant_params(profile), drive_params(profile),
+                         SensorParams(s.resolution, s.noise_rms, s.sample_rate),
+                         limits_of(profile), seed=seed, start_m=start_m, name=profile.name)
+        stage.world = profile
+        return stage
     if not is_url(backend):
         raise SpecError(f"backend {backend!r}: 'sim', or the address of a stage (a device path "
                         f"such as /dev/ttyUSB0, or socket://HOST:PORT)", field="backend")

@@ -11,15 +11,15 @@ import typer
 from nanopos_cli.cli import options as o
 from nanopos_cli.cli import render
 from nanopos_cli.cli.output import show
-from nanopos_cli.io.records import RunWriter
 
 app = typer.Typer()
 
 
 def record_file_analysis(command: str, out_dir: str, summary: dict, resolved: dict,
-                         formats=("csv", "parquet"), journal=None, plan=None) -> RunWriter:
+                         formats=("csv", "parquet"), journal=None, plan=None):
     """The run directory of an analysis of a file: its identity is the file and its hash."""
     identity = {"backend": "file", "file": summary["data"], "sha256": summary["data_sha256"]}
+    from nanopos_cli.io.records import RunWriter
     with RunWriter(out_dir, command, spec_text=None, resolved=resolved, identity=identity,
                    seed=None, formats=formats) as rw:
         for frame in journal or ():
@@ -71,7 +71,7 @@ def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (
     plot_fn = None
     if plot and plan.kind == "motion":
         from nanopos_cli.io.plots import plot_diagnose as plot_fn
-    show(summary, json_out, report, plot_fn)
+    show("diagnose", summary, json_out, report, plot_fn)
 
 
 @app.command(help="Check a spec or stage profile; print it resolved in SI units, or the error.\n\n"
@@ -89,7 +89,7 @@ def validate(path: Path = typer.Argument(..., help="Spec or stage-profile YAML f
         out["stage_profile"] = profile.model_dump(mode="json", by_alias=True)
         out["stage_provenance"] = prov
     if json_out:
-        return render.emit_json(out)
+        return render.emit_json(out, "validate")
     import yaml
     render.err.print(f"[green]valid[/]: {path} (sha256 {loaded.sha256[:12]})")
     sys.stdout.write(yaml.safe_dump(out["resolved"], sort_keys=False))
@@ -101,7 +101,7 @@ def plot(run_dir: Path = typer.Argument(..., help="A run directory."), json_out:
     from nanopos_cli.io.plots import plot_run
     paths = [str(p) for p in plot_run(run_dir)]
     if json_out:
-        return render.emit_json({"plots": paths})
+        return render.emit_json({"plots": paths}, "plot")
     for p in paths:
         render.err.print(f"wrote {p}")
 
@@ -119,7 +119,7 @@ def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the
         summary = reproduce(out, runs, lambda i: status.update(
             f"{i['step']} ({i['elapsed_s']:.0f} s)"))
     if json_out:
-        return render.emit_json(summary)
+        return render.emit_json(summary, "paper")
     render.table("the paper, reproduced", [(c["claim"], c["nanopos"], "yes" if c["agrees"]
                                             else "NO") for c in summary["claims"]],
                  ("the paper", "nanopos", "agrees"))
@@ -149,7 +149,7 @@ def bench(repeats: int = typer.Option(5, help="Pulse trains per model."),
         from nanopos_cli.procedures.bench import campaign_timing
         r.update(campaign_timing())
     if json_out:
-        return render.emit_json(r)
+        return render.emit_json(r, "bench")
     render.bench_report(r)
 
 
@@ -162,6 +162,28 @@ def recover(run_dir: Path = typer.Argument(..., help="A run directory."),
     from nanopos_cli.io.records import recover as recover_run
     summary = recover_run(run_dir)
     if json_out:
-        return render.emit_json(summary)
+        return render.emit_json(summary, "recover")
     render.err.print(f"recovered {summary['rows']} journal rows of a {summary['command']} run "
                      f"({summary['was']}); marked aborted: {summary['run_dir']}")
+
+
+@app.command(help="The JSON Schema of each command's --json output (generated from its typed "
+                  "result): every command, or one.\n\n"
+                  "Example: `nanopos schema position`")
+def schema(command: Optional[str] = typer.Argument(None, help="A command (default: all)."),
+           json_out: o.Json = False):
+    from nanopos_cli.results import RESULTS
+    from nanopos_cli.results import schema as schema_of
+    if command is not None and command not in RESULTS:
+        from nanopos_cli.errors import SpecError
+        raise SpecError(f"no command {command!r}; one of {', '.join(RESULTS)}",
+                        field="COMMAND")
+    names = [command] if command else list(RESULTS)
+    out = {"commands": {n: schema_of(n) for n in names}}
+    if json_out or command:
+        import json
+        sys.stdout.write(json.dumps(out if json_out else out["commands"][command], indent=1)
+                         + "\n")
+        return
+    render.table("nanopos commands and their --json results", [
+        (n, ", ".join(t.__name__ for t in RESULTS[n])) for n in names], ("command", "result"))

@@ -12,32 +12,34 @@ from nanopos_cli import __version__
 from nanopos_cli.cli import analysis, campaign, commission, emulate, experiments
 from nanopos_cli.errors import BackendError, NanoposError
 
+ROOT_OPTIONS = {"--version": "print the version and exit",
+                "--debug": "on an error, print the traceback too (nanopos --debug sweep ...)"}
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  rich_markup_mode="markdown",
+                  rich_markup_mode=None,
                   help="nanopos: nanometre positioning of friction-limited stages.\n\n"
-                       "Example: `nanopos position --target 10um`")
+                       "Example: `nanopos position --target 10um`\n\n"
+                       "Before the command: " + "; ".join(f"{k}: {v}" for k, v in
+                                                          ROOT_OPTIONS.items()) + ".")
 
 EXIT_RUNTIME = 1        # the stage failed: a fault, a lost connection (stopped first)
 EXIT_INPUT = 2          # usage and input errors: nothing moved, nothing written
 EXIT_INTERRUPTED = 130  # Ctrl-C: the run directory keeps what was measured
 
 
-def _version(value: bool):
-    if value:
-        typer.echo(f"nanopos {__version__}")
-        raise typer.Exit()
-
-
 DEBUG = {"on": False}
 
 
-@app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version and exit."),
-          debug: bool = typer.Option(False, "--debug", help="On an error, print the traceback "
-                                                            "too (before the command: "
-                                                            "nanopos --debug sweep ...).")):
-    DEBUG["on"] = debug
+def _root_options(argv: list[str]) -> list[str]:
+    """Take --version and --debug from before the command.  They are read here, not declared
+    to typer: a root option typer parses makes every command's --help import pydantic."""
+    rest = list(argv)
+    while rest and rest[0] in ROOT_OPTIONS:
+        if rest.pop(0) == "--version":
+            sys.stdout.write(f"nanopos {__version__}\n")
+            sys.exit(0)
+        DEBUG["on"] = True
+    return rest
 
 
 class Interrupted(Exception):
@@ -89,7 +91,7 @@ def main() -> None:
     stopped, the run directory keeps what was measured, marked interrupted)."""
     from nanopos_cli.cli.render import error_line
     try:
-        app()
+        app(args=_root_options(sys.argv[1:]), prog_name="nanopos")
     except (Interrupted, KeyboardInterrupt):
         sys.stderr.write("nanopos: interrupted; the run directory keeps what was measured\n")
         sys.exit(EXIT_INTERRUPTED)

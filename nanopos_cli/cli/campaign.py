@@ -33,7 +33,8 @@ def campaign(spec_path: Path = typer.Argument(..., help="Campaign spec (YAML, ki
     spec = prep.spec
     plan = plan_campaign(spec, prep.profile)      # every point validated and planned here
     if dry_run:
-        return show_plan({"points": plan["points"], "runs": len(plan["runs"])}, json_out)
+        return show_plan("campaign", {"points": plan["points"], "runs": len(plan["runs"])},
+                         json_out)
     done = rows_of_journal(read_journal(resume)) if resume else []
     identity = {"backend": "sim", "executor": scheduler or "local", "stage": prep.profile.name}
     with recording("campaign", prep, identity, resume) as rw:
@@ -47,4 +48,4 @@ def campaign(spec_path: Path = typer.Argument(..., help="Campaign spec (YAML, ki
     plot_fn = None
     if spec.output.plot:
         from nanopos_cli.io.campaign_plot import plot_campaign as plot_fn
-    show(summary, json_out, render.campaign_report, plot_fn, prep.provenance)
+    show("campaign", summary, json_out, render.campaign_report, plot_fn, prep.provenance)

@@ -55,7 +55,7 @@ def commission(draft: str = typer.Option(..., help="Draft profile: a shipped dra
             "steps": ["bootstrap identify", "identify", "presliding", "sweep", "check"],
             "check_runs": check_runs, "check_target_m": target_m}
     if dry_run:
-        return show_plan(plan, json_out)
+        return show_plan("commission", plan, json_out)
     seed = 0 if seed is None else seed
     resolved = {"draft": loaded.model.model_dump(mode="json", by_alias=True), "plan": plan}
     with RunWriter(out_dir, "commission", spec_text=loaded.text, resolved=resolved,
@@ -66,7 +66,7 @@ def commission(draft: str = typer.Option(..., help="Draft profile: a shipped dra
             result = _run(loaded, world, backend, seed, rw.dir, check_runs, target_m, workers,
                           prog)
         summary = _write(rw, loaded, result, time.perf_counter() - t0)
-    show(summary, json_out, render.commission_report)
+    show("commission", summary, json_out, render.commission_report)
 
 
 def _run(loaded, world, backend, seed, run_dir, check_runs, target_m, workers, prog):
@@ -80,7 +80,7 @@ def _run(loaded, world, backend, seed, run_dir, check_runs, target_m, workers, p
         with RunWriter(run_dir, kind, spec_text=None, resolved=resolved,
                        identity={"backend": backend}, seed=spec.seed,
                        formats=tuple(spec.output.formats)) as sub:
-            result = run(sub.append, None)
+            result = run(sub.append, lambda info: None)
             tables, drop = FRAGMENTS[kind]
             finish(sub, result, tables=tables, drop=drop)
         return result, str(sub.dir)

@@ -35,7 +35,10 @@ def emulate(stage: Optional[str] = typer.Option("paper", help=o.STAGE_HELP),
                                                     "on a device fault."),
             stuck: bool = typer.Option(False, "--stuck", help="The axis does not move."),
             disconnect_after: int = typer.Option(0, help="Stop answering after N requests."),
-            fault_seed: int = typer.Option(0, help="Seed of the random faults.")):
+            fault_seed: int = typer.Option(0, help="Seed of the random faults."),
+            json_out: bool = typer.Option(False, "--json", help="Print the address as a JSON "
+                                                                "line ({address, stage, seed, "
+                                                                "transport}).")):
     import signal
     import sys
     import threading
@@ -52,6 +55,13 @@ def emulate(stage: Optional[str] = typer.Option("paper", help=o.STAGE_HELP),
         signal.signal(sig, lambda *_: stop.set())
 
     def announce(address: str) -> None:
+        if json_out:                 # one line: a script reads it, then the emulator serves
+            import json
+
+            from nanopos_cli.results import typed
+            address = json.dumps(typed("emulate", {
+                "address": address, "stage": stage, "seed": seed,
+                "transport": "tcp" if tcp is not None else "pty"}).summary())
         sys.stdout.write(address + "\n")
         sys.stdout.flush()
 

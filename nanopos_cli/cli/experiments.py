@@ -1,11 +1,11 @@
 """The experiment commands: pulse, position, sweep, identify, presliding, track, breakaway.
-Each parses its options, plans (refused before anything moves or is written), runs one
-procedure, shows."""
+Each declares its options and its experiment; cli/runner.py plans (refused before anything
+moves or is written), runs, records and shows."""
 
 from __future__ import annotations
 
 import json
-from contextlib import closing
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -14,8 +14,8 @@ import typer
 from nanopos_cli.cli import options as o
 from nanopos_cli.cli import render
 from nanopos_cli.cli.output import finish, recording, show, show_plan
+from nanopos_cli.cli.runner import Command, execute
 from nanopos_cli.errors import SpecError
-from nanopos_cli.io.records import read_journal
 
 app = typer.Typer()
 PLOT_PULSE = o.plot_option("pulse.png")
@@ -26,11 +26,23 @@ PLOT_PRESLIDING = o.plot_option("presliding.png (Fig. 7)")
 PLOT_BREAKAWAY = o.plot_option("breakaway.png (breakaway force against the dwell)")
 
 
+def read_journal(run_dir):
+    from nanopos_cli.io.records import read_journal as read
+    return read(run_dir)
+
+
 def _plot(enabled: bool, fn_name: str):
     if not enabled:
         return None
     from nanopos_cli.io import plots
     return getattr(plots, fn_name)
+
+
+def _prepare(kind, resume, spec_path, stage, *common, **options):
+    """The spec of a new run (its options applied), or the recorded one of ``--resume``."""
+    if resume:
+        return o.prepare_resume(kind, resume, spec_path, stage)
+    return o.prepare(kind, spec_path, stage, *common, **options)
 
 
 @app.command(help="One force pulse from rest; the displacement beside eqs. (2) and (3).\n\n"
@@ -41,20 +53,11 @@ def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200
           spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, out: o.Out = None,
           plot: PLOT_PULSE = None, dry_run: o.DryRun = False, json_out: o.Json = False):
-    from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.pulse import plan_pulse, run_pulse
+    from nanopos_cli.procedures.pulse import PULSE
     prep = o.prepare("pulse", spec_path, stage, seed, backend, out, plot,
                      width=(o.quantity(width, "time", "--width"), "--width"),
                      amplitude=(amplitude, "--amplitude"))
-    spec, profile = prep.spec, prep.profile
-    plan = plan_pulse(spec, profile)             # refused here, before anything moves
-    if dry_run:
-        return show_plan(plan, json_out)
-    with open_stage(profile, spec.backend, spec.seed) as st, \
-            recording("pulse", prep, st.identity) as rw:
-        summary = finish(rw, run_pulse(spec, profile, rw.append, st))
-    show(summary, json_out, render.pulse_report, _plot(spec.output.plot, "plot_pulse"),
-         prep.provenance)
+    execute(Command(PULSE, render.pulse_report, "plot_pulse"), prep, dry_run, json_out)
 
 
 @app.command(help="Closed-loop positioning: P control, then adaptive pulse width.\n\n"
@@ -77,7 +80,7 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
              plot: PLOT_POSITION = None, dry_run: o.DryRun = False,
              resume: o.Resume = None, json_out: o.Json = False):
     from nanopos_cli.config.loading import load_profile
-    from nanopos_cli.procedures.position import model_of, plan_position
+    from nanopos_cli.procedures.position import POSITION, model_of, plan_position
     controllers = ["adaptive", "p", "fixed-pulse"] if controller == "all" else None
     prep = o.prepare_resume("position", resume, spec_path, stage) if resume else o.prepare(
                      "position", spec_path, stage, seed, backend, out, plot,
@@ -90,51 +93,47 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
                      model=(load_profile(model).model if model else None, "--model"))
     spec, profile = prep.spec, prep.profile
     controllers = controllers or [spec.controller]
+    t_plan = time.perf_counter()
     model_profile = model_of(spec, profile)
     plans = [plan_position(spec, model_profile, c) for c in controllers]   # refused here
+    planning_s = time.perf_counter() - t_plan
     if dry_run:
-        return show_plan({c: p for c, p in zip(controllers, plans)}, json_out)
+        return show_plan("position", {c: p for c, p in zip(controllers, plans)}, json_out)
     resolved = {"controllers": controllers}
     if spec.model is not None:
         resolved["model_profile"] = model_profile.model_dump(mode="json", by_alias=True)
     if resume or spec.runs > 1 or len(controllers) > 1:
-        return _position_study(prep, controllers, resolved, workers, json_out, resume)
-    _position_once(prep, plans[0], resolved, json_out)
+        return _position_study(prep, dict(zip(controllers, plans)), planning_s, resolved,
+                               workers, json_out, resume)
+    execute(Command(POSITION, render.position_report, "plot_position"), prep, False, json_out,
+            plan=plans[0], **resolved)
 
 
-def _position_once(prep, plan, resolved, json_out):
-    import time
-
-    from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.position import run_position
-    spec = prep.spec
-    with open_stage(prep.profile, spec.backend, spec.seed, start_m=plan.start_m) as st, \
-            recording("position", prep, st.identity, **resolved) as rw:
-        t0 = time.perf_counter()
-        with render.live_status(enabled=not json_out) as status:
-            summary = run_position(plan, st, rw.append, status)
-        summary["wall_s"] = time.perf_counter() - t0
-        finish(rw, summary)
-    show(summary, json_out, render.position_report, _plot(spec.output.plot, "plot_position"),
-         prep.provenance)
-
-
-def _position_study(prep, controllers, resolved, workers, json_out, resume=None):
+def _position_study(prep, plans, planning_s, resolved, workers, json_out, resume=None):
+    """``--runs N`` (or several controllers): the runs share one plan per controller."""
     from nanopos_cli.procedures.montecarlo import run_study, runs_of_journal
     spec = prep.spec
     identity = {"backend": spec.backend, "stage": prep.profile.name,
                 "seeds": [spec.seed, spec.seed + spec.runs - 1]}
     if resume:
-        controllers = json.loads((resume / "spec.resolved.json").read_text())["controllers"]
+        recorded = json.loads((resume / "spec.resolved.json").read_text())["controllers"]
+        plans = {c: plans.get(c) or plan_position_of(spec, prep.profile, c) for c in recorded}
     done = runs_of_journal(read_journal(resume)) if resume else []
     with recording("position", prep, identity, resume, **resolved) as rw:
-        with render.progress_bar("positioning runs", spec.runs * len(controllers)) as prog:
-            results, summary = run_study(spec, prep.profile, controllers, workers, prog,
-                                         rw.append, done)
+        with render.progress_bar("positioning runs", spec.runs * len(plans)) as prog:
+            results, summary = run_study(spec, prep.profile, list(plans), workers, prog,
+                                         rw.append, done, plans)
+        summary["planning_s"] = planning_s
         rw.table("runs", results)
         finish(rw, summary)
-    show(summary, json_out, lambda s: render.mc_report(s["controllers"], spec.target),
+    show("position", summary, json_out,
+         lambda s: render.mc_report(s["controllers"], spec.target),
          _plot(spec.output.plot, "plot_mc"), prep.provenance)
+
+
+def plan_position_of(spec, profile, controller):
+    from nanopos_cli.procedures.position import model_of, plan_position
+    return plan_position(spec, model_of(spec, profile), controller)
 
 
 def widths_option(text: str | None) -> dict | None:
@@ -172,28 +171,14 @@ def sweep(widths: Optional[str] = typer.Option(
           backend: o.Backend = None, workers: o.Workers = None, out: o.Out = None,
           plot: PLOT_SWEEP = None, dry_run: o.DryRun = False, resume: o.Resume = None,
           json_out: o.Json = False):
-    import time
-
-    from nanopos_cli.procedures.sweep import plan_sweep, rows_of_journal, run_sweep
-    prep = o.prepare_resume("sweep", resume, spec_path, stage) if resume else o.prepare(
-        "sweep", spec_path, stage, seed, backend, out, plot,
-        widths=(widths_option(widths), "--widths"), amplitude=(amplitude, "--amplitude"),
-        repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"))
-    spec, profile = prep.spec, prep.profile
-    plan = plan_sweep(spec, profile)             # refused here, before anything moves
-    if dry_run:
-        return show_plan(plan, json_out)
-    identity = {"backend": spec.backend, "stage": profile.name, "seed": spec.seed}
-    done = rows_of_journal(read_journal(resume)) if resume else []
-    with recording("sweep", prep, identity, resume, widths_s=plan["widths_s"]) as rw:
-        t0 = time.perf_counter()
-        with render.progress_bar("pulses", plan["pulses"]) as prog:
-            result = run_sweep(spec, profile, plan, rw.append, prog, workers, done)
-        result["wall_s"] = time.perf_counter() - t0
-        finish(rw, result, ("pulse_model.yaml", "Measured by nanopos sweep; add to a stage "
-                            "profile to seed the positioning controller."), drop=("rows",))
-    show(result, json_out, render.sweep_report, _plot(spec.output.plot, "plot_sweep"),
-         prep.provenance)
+    from nanopos_cli.procedures.sweep import SWEEP
+    prep = _prepare("sweep", resume, spec_path, stage, seed, backend, out, plot,
+                    widths=(widths_option(widths), "--widths"),
+                    amplitude=(amplitude, "--amplitude"),
+                    repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"))
+    execute(Command(SWEEP, render.sweep_report, "plot_sweep", drop=("rows",), fragment=(
+        "pulse_model.yaml", "Measured by nanopos sweep; add to a stage profile to seed the "
+        "positioning controller.")), prep, dry_run, json_out, resume, workers)
 
 
 @app.command(help="Identify friction: an experiment on the stage (breakaway ramps and "
@@ -215,47 +200,24 @@ def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Par
              backend: o.Backend = None, out: o.Out = None,
              plot: PLOT_FRICTION = None, dry_run: o.DryRun = False, resume: o.Resume = None,
              json_out: o.Json = False):
-    prep = o.prepare_resume("identify", resume, spec_path, stage) if resume else o.prepare(
-        "identify", spec_path, stage, seed, backend, out, plot,
-        positions=(o.at_least(positions, 1, "--positions"), "--positions"),
-        stribeck=(stribeck, "--stribeck"))
-    if data is not None:
-        from nanopos_cli.procedures.identify_file import processing_of
-        proc = processing_of(processing, o.quantity(cutoff, "frequency", "--cutoff"), decimate)
-        return _identify_file(prep, data, model, proc, json_out)
-    _identify_experiment(prep, dry_run, json_out, resume)
-
-
-def _identify_file(prep, data, model, proc, json_out):
+    prep = _prepare("identify", resume, spec_path, stage, seed, backend, out, plot,
+                    positions=(o.at_least(positions, 1, "--positions"), "--positions"),
+                    stribeck=(stribeck, "--stribeck"))
+    if data is None:
+        from nanopos_cli.procedures.identify import IDENTIFY
+        return execute(Command(IDENTIFY, render.identify_report, "plot_friction",
+                               tables=("breakaways", "per_position"), drop=("steps",),
+                               fragment=("friction.yaml", "Identified by nanopos identify; a "
+                                         "stage-profile fragment.")),
+                       prep, dry_run, json_out, resume)
     from nanopos_cli.cli.analysis import record_file_analysis
-    from nanopos_cli.procedures.identify_file import identify_file
+    from nanopos_cli.procedures.identify_file import identify_file, processing_of
+    proc = processing_of(processing, o.quantity(cutoff, "frequency", "--cutoff"), decimate)
     summary = identify_file(data, prep.profile, model, proc, prep.spec.stribeck)
     resolved = {"data": str(data), "model": model, "processing": proc.__dict__}
     record_file_analysis("identify", prep.spec.output.dir, summary, resolved,
                          tuple(prep.spec.output.formats))
-    show(summary, json_out, render.identify_report)
-
-
-def _identify_experiment(prep, dry_run, json_out, resume=None):
-    import time
-
-    from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.identify import plan_identify, run_identify, segments_of_journal
-    spec, profile = prep.spec, prep.profile
-    plan = plan_identify(spec, profile)          # refused here, before anything moves
-    if dry_run:
-        return show_plan(plan, json_out)
-    done = segments_of_journal(read_journal(resume)) if resume else {}
-    with open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0]) as st, \
-            recording("identify", prep, st.identity, resume, plan=plan) as rw:
-        t0 = time.perf_counter()
-        with render.progress_bar("positions x directions", 2 * len(plan["positions_m"])) as p:
-            result = run_identify(spec, profile, plan, rw.append, p, stage=st, done=done)
-        result["wall_s"] = time.perf_counter() - t0
-        finish(rw, result, ("friction.yaml", "Identified by nanopos identify; a stage-profile "
-                            "fragment."), tables=("breakaways", "per_position"), drop=("steps",))
-    show(result, json_out, render.identify_report, _plot(spec.output.plot, "plot_friction"),
-         prep.provenance)
+    show("identify", summary, json_out, render.identify_report)
 
 
 @app.command(help="Static load tests of the slide (loading to breakaway, unloading from several "
@@ -270,25 +232,12 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
                                                     "load test the interruption cut (re-seat "
                                                     "the slide first)."),
                json_out: o.Json = False):
-    from nanopos_cli.backends.factory import open_load_rig
-    from nanopos_cli.procedures.presliding import plan_presliding, run_presliding
-    prep = o.prepare_resume("presliding", resume, spec_path, stage) if resume else o.prepare(
-        "presliding", spec_path, stage, seed, backend, out, plot,
-        load_step=(o.quantity(load_step, "force", "--load-step"), "--load-step"))
-    spec, profile = prep.spec, prep.profile
-    plan = plan_presliding(spec, profile)        # refused here, before anything is loaded
-    if dry_run:
-        return show_plan(plan, json_out)
-    done = read_journal(resume).to_dict("records") if resume and read_journal(resume) \
-        is not None else []
-    rig = open_load_rig(profile, spec.backend, spec.seed)
-    with closing(rig), recording("presliding", prep, rig.identity, resume) as rw:
-        with render.progress_bar("load tests", 4) as prog:
-            result = run_presliding(spec, profile, rw.append, prog, rig, done, restart_segment)
-        finish(rw, result, ("presliding.yaml", "Identified by nanopos presliding; a "
-                            "stage-profile fragment."))
-    show(result, json_out, render.presliding_report, _plot(spec.output.plot, "plot_presliding"),
-         prep.provenance)
+    from nanopos_cli.procedures.presliding import PRESLIDING
+    prep = _prepare("presliding", resume, spec_path, stage, seed, backend, out, plot,
+                    load_step=(o.quantity(load_step, "force", "--load-step"), "--load-step"))
+    execute(Command(PRESLIDING, render.presliding_report, "plot_presliding", fragment=(
+        "presliding.yaml", "Identified by nanopos presliding; a stage-profile fragment.")),
+        prep, dry_run, json_out, resume, resume_options={"restart_segment": restart_segment})
 
 
 @app.command(help="Follow an excitation (back-and-forth moves at plateau speeds) with the "
@@ -298,26 +247,17 @@ def presliding(load_step: Optional[str] = typer.Option(None, help='Load incremen
 def track(spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
           backend: o.Backend = None, out: o.Out = None, dry_run: o.DryRun = False,
           resume: o.Resume = None, json_out: o.Json = False):
-    from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.track import plan_track, run_track
-    prep = o.prepare_resume("track", resume, spec_path, stage) if resume else o.prepare(
-        "track", spec_path, stage, seed, backend, out)
-    spec, profile = prep.spec, prep.profile
-    plan = plan_track(spec, profile)             # refused here, before anything moves
-    shown = {k: v for k, v in plan.items() if k not in ("reference_m", "excitation")}
-    shown["excitation"] = plan["excitation"].model_dump(mode="json")
-    if dry_run:
-        return show_plan(shown, json_out)
-    with open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"]) as st, \
-            recording("track", prep, st.identity, resume, plan=shown) as rw:
-        rw.restart_journal()          # one device operation: an interrupted one is run again
-        with render.err.status(f"tracking {plan['duration_s']:.0f} s of excitation"):
-            summary = run_track(spec, profile, plan, st, rw.append)
-        summary["stage"] = prep.provenance.get("stage", "inline")
-        name = "samples.parquet" if "parquet" in spec.output.formats else "samples.csv"
-        summary["samples_file"] = str(rw.dir / name)
-        finish(rw, summary)
-    show(summary, json_out, render.track_report, provenance=prep.provenance)
+    from nanopos_cli.procedures.track import TRACK
+    prep = _prepare("track", resume, spec_path, stage, seed, backend, out)
+    execute(Command(TRACK, render.track_report, one_operation=True, after=_track_files,
+                    status=lambda plan: f"tracking {plan['duration_s']:.0f} s of excitation"),
+            prep, dry_run, json_out, resume)
+
+
+def _track_files(rw, result: dict, prep) -> None:
+    result["stage"] = prep.provenance.get("stage", "inline")
+    name = "samples.parquet" if "parquet" in prep.spec.output.formats else "samples.csv"
+    result["samples_file"] = str(rw.dir / name)
 
 
 @app.command(help="Breakaway force against the dwell at rest and the previous slide's direction "
@@ -330,28 +270,24 @@ def breakaway(dwells: Optional[str] = typer.Option(None, help='Dwells, e.g. "0.5
               spec_path: o.Spec = None, stage: o.Stage = None, seed: o.Seed = None,
               backend: o.Backend = None, out: o.Out = None, plot: PLOT_BREAKAWAY = None,
               dry_run: o.DryRun = False, json_out: o.Json = False):
-    from nanopos_cli.backends.factory import open_stage
-    from nanopos_cli.procedures.breakaway import plan_breakaway, run_breakaway
+    from nanopos_cli.procedures.breakaway import BREAKAWAY
     prep = o.prepare("breakaway", spec_path, stage, seed, backend, out, plot,
                      dwells=(o.quantities(dwells, "time", "--dwells"), "--dwells"),
                      repeats=(o.at_least(repeats, 1, "--repeats"), "--repeats"),
                      ramp_rate=(o.quantity(ramp_rate, "force_rate", "--ramp-rate"), "--ramp-rate"))
-    spec, profile = prep.spec, prep.profile
-    plan = plan_breakaway(spec, profile)         # refused here, before anything moves
-    if dry_run:
-        return show_plan(plan, json_out)
-    with open_stage(profile, spec.backend, spec.seed, start_m=plan["centre_m"]) as st, \
-            recording("breakaway", prep, st.identity) as rw:
-        with render.progress_bar("trials", len(plan["trials"])) as prog:
-            result = run_breakaway(spec, profile, plan, rw.append, prog, st)
-        augmented = result.pop("augmented_profile")
-        if augmented is not None:
-            result["augmented_model"] = str(rw.fragment(
-                "augmented_model.yaml", f"{profile.name} (declared) plus the dwell stiction "
-                "nanopos breakaway measured.\nUse: nanopos position --stage STAGE --model "
-                "augmented_model.yaml", augmented))
-        finish(rw, result, ("dwell_stiction.yaml", "Measured by nanopos breakaway; add to a "
-                            "stage profile (friction.static, effects.dwell_stiction)."),
-               tables=("trial_rows",))
-    show(result, json_out, render.breakaway_report, _plot(spec.output.plot, "plot_breakaway"),
-         prep.provenance)
+    execute(Command(BREAKAWAY, render.breakaway_report, "plot_breakaway", after=_augmented,
+                    tables=("trial_rows",), fragment=(
+                        "dwell_stiction.yaml", "Measured by nanopos breakaway; add to a stage "
+                        "profile (friction.static, effects.dwell_stiction).")),
+            prep, dry_run, json_out)
+
+
+def _augmented(rw, result: dict, prep) -> None:
+    """The declared profile plus the dwell law measured, as a profile the controller can
+    plan with."""
+    augmented = result.pop("augmented_profile")
+    if augmented is not None:
+        result["augmented_model"] = str(rw.fragment(
+            "augmented_model.yaml", f"{prep.profile.name} (declared) plus the dwell stiction "
+            "nanopos breakaway measured.\nUse: nanopos position --stage STAGE --model "
+            "augmented_model.yaml", augmented))

@@ -5,15 +5,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import TYPE_CHECKING, Annotated, Any, Optional
 
 import typer
-from pydantic import ValidationError
 
-from nanopos_cli.config.loading import Loaded, load_spec, stage_of
-from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import SpecError, UnitError
 from nanopos_cli.units import parse
+
+if TYPE_CHECKING:                      # the models load when a command runs, not for --help
+    from nanopos_cli.config.loading import Loaded
+    from nanopos_cli.config.profile import StageProfile
 
 SPEC_HELP = "Experiment spec (YAML). Default: the shipped example for this command."
 STAGE_HELP = ("Stage profile: a shipped name (paper, paper-macro, paper-slide, paper-ripple, "
@@ -90,6 +91,9 @@ def prepare(kind: str, spec_path: Path | None, stage: str | None, seed: int | No
     """Load the spec of ``kind`` (the shipped example without ``--spec``), apply the common
     options and ``options`` (field -> (value, option name); None values are not given), and
     validate the result as a whole."""
+    from pydantic import ValidationError
+
+    from nanopos_cli.config.loading import load_spec, stage_of
     loaded = load_spec(spec_path, kind)
     spec = loaded.model
     data = spec.model_dump(by_alias=True)
@@ -124,7 +128,7 @@ def prepare_resume(kind: str, run_dir: Path, spec_path: Path | None = None,
     import hashlib
     import json
 
-    from nanopos_cli.config.loading import SPEC_KINDS, load_profile
+    from nanopos_cli.config.loading import SPEC_KINDS, Loaded, load_profile
     d = Path(run_dir)
     try:
         meta = json.loads((d / "metadata.json").read_text(encoding="utf-8"))

@@ -5,15 +5,19 @@ stderr, with the stage profile file that was used."""
 from __future__ import annotations
 
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 from nanopos_cli.cli import render
-from nanopos_cli.io.records import RunWriter
+
+if TYPE_CHECKING:
+    from nanopos_cli.io.records import RunWriter
 
 
 @contextmanager
 def recording(command: str, prep, identity: dict, resume=None, **resolved):
     """A RunWriter for a prepared experiment (created only once the plan has passed), or the
     reopened one of the interrupted run in ``resume``."""
+    from nanopos_cli.io.records import RunWriter
     spec = prep.spec
     if resume is not None:
         with RunWriter.reopen(resume, tuple(spec.output.formats)) as rw:
@@ -41,13 +45,15 @@ def finish(rw: RunWriter, summary: dict, fragment: tuple[str, str] | None = None
     return summary
 
 
-def show(summary: dict, json_out: bool, report, plot_fn=None, provenance: dict | None = None):
-    """Plots (when asked), then JSON on stdout, or the report on stderr."""
+def show(command: str, summary: dict, json_out: bool, report, plot_fn=None,
+         provenance: dict | None = None):
+    """Plots (when asked), then JSON on stdout (checked against the command's result type),
+    or the report on stderr."""
     run_dir = summary.get("run_dir")
     if plot_fn is not None:
         summary["plots"] = [str(p) for p in plot_fn(run_dir)]
     if json_out:
-        render.emit_json(summary)
+        render.emit_json(summary, command)
         return
     if provenance and provenance.get("stage_file"):
         render.err.print(f"stage: {provenance['stage']} ({provenance['stage_source']} profile "
@@ -58,25 +64,25 @@ def show(summary: dict, json_out: bool, report, plot_fn=None, provenance: dict |
         render.err.print(f"run: {run_dir}{extra}")
 
 
-def _printable(obj):
+def printable(obj):
     """A plan as plain data: dataclasses as dicts, without the fields marked internal (the
     model objects a plan carries for the run, such as the controller's rest model)."""
     import dataclasses
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _printable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+        return {f.name: printable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
                 if not f.metadata.get("internal")}
     if isinstance(obj, dict):
-        return {k: _printable(v) for k, v in obj.items()}
+        return {k: printable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_printable(v) for v in obj]
+        return [printable(v) for v in obj]
     return obj
 
 
-def show_plan(plan, json_out: bool) -> None:
+def show_plan(command: str, plan, json_out: bool) -> None:
     """--dry-run: the plan, checked against the limits; nothing moved, nothing written."""
-    plan = _printable(plan)
+    plan = printable(plan)
     if json_out:
-        return render.emit_json({"dry_run": True, "plan": plan})
+        return render.emit_json({"dry_run": True, "plan": plan}, command)
     render.err.print("dry run: the plan passed every limit check; nothing moved")
     for k, v in plan.items():
         render.err.print(f"  {k}: {v}")

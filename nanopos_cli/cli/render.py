@@ -5,17 +5,36 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
-
-from nanopos_cli.io.records import dumps
 from nanopos_cli.units import format_si
 
-err = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
+
+class _Stderr:
+    """The rich console on stderr, created on first use: a command's ``--help`` never loads
+    rich."""
+
+    _console = None
+
+    @property
+    def console(self):
+        if self._console is None:
+            from rich.console import Console
+            type(self)._console = Console(stderr=True, highlight=False,
+                                          width=None if sys.stderr.isatty() else 120)
+        return self._console
+
+    def __getattr__(self, name):
+        return getattr(self.console, name)
 
 
-def emit_json(obj) -> None:
+err = _Stderr()
+
+
+def emit_json(obj, command: str) -> None:
+    """``obj`` as JSON on stdout, after checking it is ``command``'s result type (the schema
+    ``nanopos schema COMMAND`` prints): a field renamed or added is an error, not news."""
+    from nanopos_cli.io.records import dumps
+    from nanopos_cli.results import typed
+    typed(command, obj)
     sys.stdout.write(dumps(obj) + "\n")
     sys.stdout.flush()
 
@@ -29,6 +48,7 @@ def si(v, unit, digits=4) -> str:
 
 
 def table(title: str, rows: list[tuple], headers: tuple) -> None:
+    from rich.table import Table
     t = Table(title=title, title_justify="left")
     for h in headers:
         t.add_column(h, justify="right" if h != headers[0] else "left")
@@ -96,8 +116,9 @@ def progress_bar(description: str, total: int, enabled: bool = True):
     if not enabled:
         yield lambda info: None
         return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=err, transient=False) as prog:
+                  TimeElapsedColumn(), console=err.console, transient=False) as prog:
         task = prog.add_task(description, total=total)
         yield lambda info: prog.update(task, completed=info["done"])
 

@@ -102,6 +102,10 @@ class Diagnosis:
     attribution_after_: list = field(init=False, default_factory=list)
 
     def fit(self, t, q, f):
+        """Fit the declared model, then select and attribute the effects it lacks.  Long by
+        design: the pipeline's steps in their order (declared fit, structure tests,
+        selection, attribution, error after), each one call; split, the order would
+        be scattered."""
         from nanopos_cli.diagnose.rest import diagnose_rest, rest_segments
         s = prepare(t, q, f, self.processing)
         self.signals_ = s

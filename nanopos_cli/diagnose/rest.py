@@ -43,7 +43,10 @@ def _drift_column(t, tau):
 
 
 def diagnose_rest(t, q, segments, min_gain=0.05, folds=5) -> dict | None:
-    """Fit the rest segments; None when there is no rest segment."""
+    """Fit the rest segments; None when there is no rest segment.
+
+    Long by design: each rest law's fit and its held-out test side by side, so the
+    comparison reads as one rule."""
     if not segments:
         return None
     idx = np.concatenate([np.arange(a, b) for a, b in segments])

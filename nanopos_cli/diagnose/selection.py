@@ -117,7 +117,10 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     candidates read (their ``shapes(data, residual, hints)`` and ``columns(data, shape)``).
     Returns the final design, the chosen [(candidate, shape, cv_before, cv_after, bic_before,
     bic_after)], the best rejected candidate (or None) and the final held-out RMS.  A residual
-    already at ``floor`` (the numbers' own precision) has nothing left to explain."""
+    already at ``floor`` (the numbers' own precision) has nothing left to explain.
+
+    Long by design: the stepwise loop with its held-out and BIC tests in one place, so
+    the acceptance rule reads as it is applied."""
     chosen: list[tuple] = []
     X = X0
     r0 = y - X0 @ lstsq(X0, y)

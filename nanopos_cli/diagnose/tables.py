@@ -306,6 +306,9 @@ def pulses_of_positioning(df):
 
 
 def diagnose_pulses(df, profile, hints=None, min_gain=0.05, folds=5) -> dict:
+    """A pulse record against eq. (3): the declared fit, the candidate effects, the
+    displacement error before and after.  Long by design: one result built in the order
+    of the report."""
     from nanopos_cli.physics.pulse import eq3_displacement
     M, fc, c = profile.mass, profile.friction.coulomb, profile.friction.viscous
     w = df["width_s"].to_numpy(float)

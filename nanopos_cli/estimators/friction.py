@@ -122,6 +122,9 @@ class SteadyStateFriction:
     notes_: list = field(init=False, default_factory=list)
 
     def fit(self, points: dict, breakaways: dict | None = None):
+        """Fit Coulomb and viscous friction (and, when chosen, a Stribeck rise) per direction.
+        Long by design: the model choice (AICc) and the fits it compares are one
+        decision."""
         v = np.asarray(points["speed_m_per_s"], float)
         f = np.asarray(points["force_N"], float)
         pos = np.asarray(points.get("position_index", np.zeros(len(v))), int)

@@ -103,12 +103,13 @@ def _positioning(profile, stage) -> dict:
 def sweep_timing(seed: int = 0, workers: int | None = None) -> dict:
     """Wall time of a 50-width x 15-repeat sweep in both directions on the paper stage."""
     from nanopos_cli.config.experiments import SweepSpec
-    from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
+    from nanopos_cli.procedures.experiment import run_on
+    from nanopos_cli.procedures.sweep import SWEEP
     profile = load_profile("paper").model
     spec = SweepSpec(seed=seed)
-    plan = plan_sweep(spec, profile)
+    plan = SWEEP.plan(spec, profile)
     t0 = time.perf_counter()
-    run_sweep(spec, profile, plan, workers=workers)
+    run_on(SWEEP, plan, seed=seed, workers=workers)
     return {"sweep_pulses": plan["pulses"], "sweep_wall_s": time.perf_counter() - t0}
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.backends.base import Stage
-from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.experiments import BreakawaySpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.params import limits_of
@@ -30,6 +29,7 @@ from nanopos_cli.config.relative import resolved
 from nanopos_cli.errors import BackendError, LimitError
 from nanopos_cli.estimators.breakaway_fit import BreakawayFit
 from nanopos_cli.physics import pulse as closed
+from nanopos_cli.procedures.experiment import Experiment, Plan
 from nanopos_cli.procedures.frames import Progress, Sink, approach, frame_of, noop
 
 TRIAL_COLUMNS = ("trial", "time_s", "dwell_s", "age_s", "dwell_requested_s", "previous",
@@ -40,7 +40,7 @@ MAX_COASTS = 20            # a slide that has not stopped after this many coast 
 SLIDE_ATTEMPTS, SLIDE_RAISE = 4, 1.25    # a slide the aged contact holds: again, 25 % stronger
 
 
-def plan_breakaway(spec: BreakawaySpec, profile: StageProfile) -> dict:
+def plan_breakaway(spec: BreakawaySpec, profile: StageProfile) -> Plan:
     """The trials and their forces, refused before anything moves."""
     lim = limits_of(profile)
     amp = force_value(spec.slide_amplitude, profile)
@@ -76,13 +76,14 @@ def plan_breakaway(spec: BreakawaySpec, profile: StageProfile) -> dict:
                                            for t in trials]))
     lim.check_position(centre + (run + 2) * reach, "the slides from the centre")
     lim.check_position(centre - (run + 2) * reach, "the slides from the centre")
-    return {"slide_amplitude_N": amp, "slide_width_s": width, "slide_reach_m": reach,
-            "ramp_rate_N_per_s": spec.ramp_rate, "ramp_max_force_N": fmax,
-            "motion_tol_m": resolved(spec.motion_tol, "length", profile, "motion_tol"),
-            "ramp_stop_m": resolved(spec.ramp_stop, "length", profile, "ramp_stop"),
-            "centre_m": centre, "trials": trials,
-            "stage_time_s": float(sum(t["dwell_requested_s"] for t in trials)
-                                  + len(trials) * (width + spec.coast + fmax / spec.ramp_rate))}
+    return Plan(spec, profile, {
+        "slide_amplitude_N": amp, "slide_width_s": width, "slide_reach_m": reach,
+        "ramp_rate_N_per_s": spec.ramp_rate, "ramp_max_force_N": fmax,
+        "motion_tol_m": resolved(spec.motion_tol, "length", profile, "motion_tol"),
+        "ramp_stop_m": resolved(spec.ramp_stop, "length", profile, "ramp_stop"),
+        "centre_m": centre, "trials": trials,
+        "stage_time_s": float(sum(t["dwell_requested_s"] for t in trials)
+                              + len(trials) * (width + spec.coast + fmax / spec.ramp_rate))})
 
 
 def _runs(signs):
@@ -139,9 +140,9 @@ def _slide(stage: Stage, force_N: float, width_s: float, coast_s: float, tol_m: 
                        f"of {coast_s:g} s")
 
 
-def run_breakaway(spec: BreakawaySpec, profile: StageProfile, plan: dict, sink: Sink = noop,
-                  progress: Progress = noop, stage: Stage | None = None) -> dict:
-    stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["centre_m"])
+def run_breakaway(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progress = noop,
+                  done=None) -> dict:
+    spec, profile = plan.spec, plan.profile
     if not stage.is_simulated:
         sink(frame_of(approach(stage, profile, plan["centre_m"]), phase="approach"))
     rows = []
@@ -157,7 +158,8 @@ def run_breakaway(spec: BreakawaySpec, profile: StageProfile, plan: dict, sink: 
     res = fit.result_
     from nanopos_cli.diagnose.core import augmented_profile
     frag = fit.fragment()
-    return {"augmented_profile": augmented_profile(profile, frag) if "effects" in frag else None,"stage": profile.name, "trials": len(rows), "law": res["law"],
+    return {"augmented_profile": augmented_profile(profile, frag) if "effects" in frag else None,
+            "stage": profile.name, "trials": len(rows), "law": res["law"],
             "broke_away": int(sum(np.isfinite(r["breakaway_force_N"]) for r in rows)),
             "slides_raised": int(sum(r["slide_attempts"] > 1 for r in rows)),
             "ramp_rate_N_per_s": spec.ramp_rate, "fit": res,
@@ -200,3 +202,8 @@ def _trial(stage: Stage, spec, plan, i: int, tr: dict, sink: Sink) -> dict:
             "direction": s, "slide_m": x_slid - x_before,
             "breakaway_force_N": abs(float(f)) if f is not None else float("nan"),
             "position_m": x_slid}
+
+
+BREAKAWAY = Experiment("breakaway", plan_breakaway, run_breakaway,
+                       start_m=lambda plan: plan["centre_m"],
+                       work=lambda plan: ("trials", len(plan["trials"])))

@@ -42,28 +42,32 @@ def plan_campaign(campaign: CampaignSpec, profile: StageProfile) -> dict:
             "factors": list(campaign.design.factors)}
 
 
-def _plan(base: str, spec, prof) -> dict:
+def _experiment(base: str):
+    from nanopos_cli.procedures.identify import IDENTIFY
+    from nanopos_cli.procedures.position import POSITION
+    from nanopos_cli.procedures.pulse import PULSE
+    from nanopos_cli.procedures.sweep import SWEEP
+    return {"position": POSITION, "pulse": PULSE, "sweep": SWEEP, "identify": IDENTIFY}[base]
+
+
+def _plan(base: str, spec, prof):
+    """A point's plan, shared by its seeds (the controller plans with the spec's model)."""
     if base == "position":
-        from nanopos_cli.procedures.position import model_of, plan_position
-        return plan_position(spec, model_of(spec, prof))
-    if base == "pulse":
-        from nanopos_cli.procedures.pulse import plan_pulse
-        return plan_pulse(spec, prof)
-    if base == "sweep":
-        from nanopos_cli.procedures.sweep import plan_sweep
-        return plan_sweep(spec, prof)
-    from nanopos_cli.procedures.identify import plan_identify
-    return plan_identify(spec, prof)
+        from nanopos_cli.procedures.position import model_of
+        prof = model_of(spec, prof)
+    return _experiment(base).plan(spec, prof)
 
 
 def run_one(base: str, spec, prof: StageProfile, seed: int, plan=None) -> dict:
-    """One run of the base experiment: its figures of merit (scalars).  ``plan``: a
-    positioning's plan for this point, shared by its seeds (a fresh copy per run)."""
+    """One run of the base experiment on a world of ``prof`` for ``seed``: its figures of
+    merit (scalars).  ``plan``: the point's plan, shared by its seeds (planned here when
+    not given)."""
+    from nanopos_cli.procedures.experiment import run_on
     spec = spec.model_copy(update={"seed": seed})
+    plan = plan if plan is not None else _plan(base, spec, prof)
     t0 = time.perf_counter()
+    r = run_on(_experiment(base), plan, prof, spec.backend, seed, workers=1)
     if base == "position":
-        from nanopos_cli.procedures.montecarlo import position_once
-        r = position_once(spec, prof, seed, plan=plan)
         err = abs(r.get("final_error_true_m", r["final_error_m"]))
         held = abs(r.get("held_error_true_m", float("nan")))
         out = {"abs_error_m": err, "success_10nm": float(err <= 10e-9),
@@ -72,17 +76,11 @@ def run_one(base: str, spec, prof: StageProfile, seed: int, plan=None) -> dict:
                "pulses": r["pulses"],
                "settle_time_s": r["settle_time_s"], "stop_reason": r["stop_reason"]}
     elif base == "pulse":
-        from nanopos_cli.procedures.pulse import run_pulse
-        r = run_pulse(spec, prof)
         out = {k: r[k] for k in ("displacement_m", "eq3_m", "diff_from_eq3")}
     elif base == "sweep":
-        from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
-        r = run_sweep(spec, prof, plan_sweep(spec, prof), workers=1)
         out = {k: r.get(k) for k in ("b_fit", "b_fit_se", "b_scatter", "departure_10pct_width_s",
                                      "mean_displacement_200ms_m")}
     else:
-        from nanopos_cli.procedures.identify import plan_identify, run_identify
-        r = run_identify(spec, prof, plan_identify(spec, prof))
         out = dict(r["params"])
         out["coulomb_scatter_relative_sd"] = r["scatter"].get(
             "coulomb_friction_N", {}).get("relative_sd")
@@ -95,14 +93,12 @@ def chunk_task(job, _tick=None) -> list[dict]:
     A chunk carries each of its points' models once, however many seeds it runs of them."""
     base, points, runs = job
     rows = []
-    plans: dict = {}                # a positioning is planned once per point
+    plans: dict = {}                # each point is planned once, for all its seeds
     for point, seed in runs:
         spec, prof, varied = points[point]
-        plan = None
-        if base == "position":
-            if point not in plans:
-                plans[point] = _plan(base, spec, prof)
-            plan = plans[point]
+        if point not in plans:
+            plans[point] = _plan(base, spec, prof)
+        plan = plans[point]
         rows.append({"point": point, "seed": seed, **varied,
                      **run_one(base, spec, prof, seed, plan)})
     return rows

@@ -24,6 +24,7 @@ from typing import Callable
 from nanopos_cli.config.loading import load_spec
 from nanopos_cli.config.profile import DraftProfile, StageProfile
 from nanopos_cli.errors import BackendError, DataError, LimitError, SpecError
+from nanopos_cli.procedures.experiment import StageSource
 
 BOOTSTRAP_FORCE_FRACTION = 0.5     # placeholder static friction for planning the bootstrap
 LOAD_STEPS_TO_BREAKAWAY = 25       # the paper: 4 mN steps on a 0.1 N slide
@@ -85,7 +86,9 @@ def run_commission(draft: DraftProfile, world: StageProfile, backend: str, seed:
                    progress: Callable = lambda info: None, workers: int | None = None) -> dict:
     """The whole procedure (module docstring).  ``record(kind, spec, profile, run)`` runs one
     experiment step under a run directory of its own inside ``out_dir`` and returns (result,
-    run_dir); ``run(sink, progress)`` is the step's procedure."""
+    run_dir); ``run(sink, progress)`` is the step's procedure.
+
+    Long by design: the five steps of the procedure in their order, each a few lines."""
     from nanopos_cli.backends.factory import open_load_rig, open_stage
     from nanopos_cli.config.params import limits_of
     from nanopos_cli.procedures import identify as ident
@@ -104,10 +107,9 @@ def run_commission(draft: DraftProfile, world: StageProfile, backend: str, seed:
         here = st.read_position(20)
         p0 = planning_profile(draft)
         boot_spec = spec_id.model_copy(update={"positions": 1})
-        plan0 = ident.plan_identify(boot_spec, p0)
-        plan0["positions_m"] = [here]
+        plan0 = ident.plan_identify(boot_spec, p0).replaced(positions_m=[here])
         res0, dir0 = record("identify", boot_spec, p0, lambda sink, prog: ident.run_identify(
-            boot_spec, world, plan0, sink, prog, stage=st))
+            plan0, st, sink, prog))
     steps.append(Step("bootstrap", dir0, {"friction": friction_of(res0)}))
     p1 = planning_profile(draft, friction_of(res0))
 
@@ -116,7 +118,7 @@ def run_commission(draft: DraftProfile, world: StageProfile, backend: str, seed:
     plan1 = ident.plan_identify(spec_id, p1)
     with open_stage(world, backend, seed + 1, start_m=plan1["positions_m"][0]) as st:
         res1, dir1 = record("identify", spec_id, p1, lambda sink, prog: ident.run_identify(
-            spec_id, world, plan1, sink, prog, stage=st))
+            plan1, st, sink, prog))
     friction = friction_of(res1)
     steps.append(Step("identify", dir1, {"friction": friction}))
     p2 = planning_profile(draft, friction)
@@ -137,7 +139,8 @@ def run_commission(draft: DraftProfile, world: StageProfile, backend: str, seed:
                 "load_step": brk / LOAD_STEPS_TO_BREAKAWAY, "max_load": 3 * brk})
             p_pre = planning_profile(draft, friction)
             res2, dir2 = record("presliding", spec_pre, p_pre, lambda sink, prog:
-                                pre.run_presliding(spec_pre, p_pre, sink, prog, rig))
+                                pre.run_presliding(pre.plan_presliding(spec_pre, p_pre),
+                                                   rig, sink, prog))
             presliding = _presliding_section(res2, p_pre)
             steps.append(Step("presliding", dir2, {"breakaway_N": res2["breakaway_N"]}))
         except (LimitError, DataError) as exc:
@@ -152,7 +155,7 @@ def run_commission(draft: DraftProfile, world: StageProfile, backend: str, seed:
     p3 = planning_profile(draft, friction, presliding=presliding)
     plan3 = sw.plan_sweep(spec_sw, p3)
     res3, dir3 = record("sweep", spec_sw, p3, lambda sink, prog: sw.run_sweep(
-        spec_sw, world, plan3, sink, prog, workers))
+        plan3, StageSource(world, backend, spec_sw.seed, workers), sink, prog))
     pulse_model = None
     if res3.get("b_fit"):
         pulse_model = {"b": res3["b_fit"], "b_scatter": res3["b_scatter"],

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.backends.base import Settle
-from nanopos_cli.backends.factory import open_stage
+from nanopos_cli.backends.base import Settle, Stage
 from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import IdentifySpec
 from nanopos_cli.config.params import drive_params, limits_of
@@ -19,6 +18,8 @@ from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
 from nanopos_cli.errors import DataError, LimitError, SpecError
 from nanopos_cli.estimators.steps import analyse_steps, poorly_determined
+from nanopos_cli.procedures.experiment import Experiment, Plan
+from nanopos_cli.procedures.frames import Progress, Sink, noop
 
 STEP_COLUMNS = ("time_s", "position_index", "position_m", "direction", "voltage_V",
                 "current_A", "speed_m_per_s", "omega_rad_per_s", "force_N", "steady",
@@ -121,7 +122,7 @@ def _same_as_journal(brk: dict, old: dict, pi: int, direction: float) -> None:
                         f"{old['force_N']!r} N): the simulator or the spec is not the run's")
 
 
-def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
+def plan_identify(spec: IdentifySpec, profile: StageProfile) -> Plan:
     lim = limits_of(profile)
     centre = 0.5 * (lim.travel_min_m + lim.travel_max_m)
     half = 0.5 * (lim.travel_max_m - lim.travel_min_m) * spec.position_span
@@ -155,7 +156,8 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
                          f"{lim.max_voltage_V:g} V: lower speed_max")
     def rel(field, dim):
         return resolved(getattr(spec, field), dim, profile, field)
-    return {"positions_m": positions, "speeds_m_per_s": [float(s) for s in speeds],
+    return Plan(spec, profile, {
+            "positions_m": positions, "speeds_m_per_s": [float(s) for s in speeds],
             "excursion_m": excursion, "ramp_max_force_N": ramp_force, "step_time_s": step_time,
             "approach_max_force_N": approach_force,
             "approach_gain_N_per_m": resolved(spec.approach.gain, "stiffness", profile,
@@ -167,16 +169,16 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> dict:
             "approach_settle_tol_m": rel("approach_settle_tol", "length"),
             "settle_window_s": rel("settle_window", "time"),
             "settle_tol_m": rel("settle_tol", "length"),
-            "motion_tol_m": rel("motion_tol", "length")}
+            "motion_tol_m": rel("motion_tol", "length")})
 
 
-def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=None,
-                 progress=None, stage=None, done: dict | None = None) -> dict:
+def run_identify(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progress = noop,
+                 done: dict | None = None) -> dict:
     """The experiment: at each position and direction a breakaway ramp and the voltage steps
     (one journal frame per segment).  ``done`` (resume): segments already journaled, by
     (position index, direction), as (breakaway row, step rows); a real stage skips them, a
     simulated one replays them (its world has a history) without journaling them again."""
-    stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["positions_m"][0])
+    spec, profile = plan.spec, plan.profile
     d = drive_params(profile)
     steps, breaks = [], []
     total = len(plan["positions_m"]) * 2
@@ -201,44 +203,55 @@ def run_identify(spec: IdentifySpec, profile: StageProfile, plan: dict, sink=Non
                 brk, rows = _segment(stage, spec, plan, d, pi, x_p, direction)
                 if old is not None:               # a simulated world replays its history
                     _same_as_journal(brk, old[0], pi, direction)
-                elif sink:
+                else:
                     sink(segment_frame(brk, rows))
             breaks.append(brk)
             steps += rows
             count += 1
-            if progress:
-                progress({"done": count, "total": total})
+            progress({"done": count, "total": total})
     result = analyse_steps(steps, breaks, spec.stribeck)
     result["breakaways"] = breaks
     result["steps"] = steps
-    if stage.is_simulated:
-        # what a perfect estimator would report: the same per-position fit applied to the
-        # simulator's true friction at the same points (F_c(x, t) + c v)
-        from nanopos_cli.estimators.friction import fit_direction
-        fc0, c0 = profile.friction.coulomb, profile.friction.viscous
-        per_pos = []
-        for p in range(len(plan["positions_m"])):
-            vals = []
-            for sgn in (1, -1):
-                rows = [r for r in steps if r["position_index"] == p and r["steady"]
-                        and np.sign(r["speed_m_per_s"]) == sgn]
-                if len(rows) >= 3:
-                    v = np.array([r["speed_m_per_s"] for r in rows])
-                    ftrue = sgn * (fc0 * np.array([r["friction_factor_true"] for r in rows])
-                                   + c0 * np.abs(v))
-                    vals.append(fit_direction(v, ftrue, "off").coulomb_N)
-            if vals:
-                per_pos.append(float(np.mean(vals)))
-        result["simulated"] = {
-            "coulomb_friction_N": float(np.mean(per_pos)),
-            "coulomb_per_position_N": per_pos,
-            "static_friction_N": profile.friction.static * float(
-                np.mean([b["friction_factor_true"] for b in breaks])),
-            "viscous_Ns_per_m": profile.friction.viscous,
-            "coulomb_scatter_relative_sd": float(np.std(per_pos, ddof=1) / np.mean(per_pos))
-            if len(per_pos) > 1 else 0.0,
-            "profile": {"static_friction_N": profile.friction.static,
-                        "coulomb_friction_N": profile.friction.coulomb,
-                        "viscous_Ns_per_m": profile.friction.viscous}}
+    if stage.world is not None:
+        result["simulated"] = _simulated_truth(stage.world, steps, breaks,
+                                               len(plan["positions_m"]))
     result["poorly_determined"] = poorly_determined(result["params"], result["intervals"])
     return result
+
+
+def _simulated_truth(world, steps: list[dict], breaks: list[dict], n_positions: int) -> dict:
+    """What a perfect estimator would report on a simulated stage: the same per-position fit
+    applied to the world's true friction at the same points (F_c(x, t) + c v); the truth
+    comes from the stage's world, never from the profile the experiment planned with."""
+    from nanopos_cli.estimators.friction import fit_direction
+    fc0, c0 = world.friction.coulomb, world.friction.viscous
+    per_pos = []
+    for p in range(n_positions):
+        vals = []
+        for sgn in (1, -1):
+            rows = [r for r in steps if r["position_index"] == p and r["steady"]
+                    and np.sign(r["speed_m_per_s"]) == sgn]
+            if len(rows) >= 3:
+                v = np.array([r["speed_m_per_s"] for r in rows])
+                ftrue = sgn * (fc0 * np.array([r["friction_factor_true"] for r in rows])
+                               + c0 * np.abs(v))
+                vals.append(fit_direction(v, ftrue, "off").coulomb_N)
+        if vals:
+            per_pos.append(float(np.mean(vals)))
+    return {
+        "coulomb_friction_N": float(np.mean(per_pos)),
+        "coulomb_per_position_N": per_pos,
+        "static_friction_N": world.friction.static * float(
+            np.mean([b["friction_factor_true"] for b in breaks])),
+        "viscous_Ns_per_m": world.friction.viscous,
+        "coulomb_scatter_relative_sd": float(np.std(per_pos, ddof=1) / np.mean(per_pos))
+        if len(per_pos) > 1 else 0.0,
+        "profile": {"static_friction_N": world.friction.static,
+                    "coulomb_friction_N": world.friction.coulomb,
+                    "viscous_Ns_per_m": world.friction.viscous}}
+
+
+IDENTIFY = Experiment("identify", plan_identify, run_identify,
+                      start_m=lambda plan: plan["positions_m"][0],
+                      work=lambda plan: ("positions x directions", 2 * len(plan["positions_m"])),
+                      resume=segments_of_journal)

@@ -18,9 +18,9 @@ def position_once(spec: PositionSpec, profile: StageProfile, seed: int,
                   controller: str | None = None, sink: Sink = noop,
                   progress: Progress = noop, plan=None) -> dict:
     """One positioning run on a stage of ``profile`` for ``seed``: planned here, or from
-    ``plan`` (a fresh copy of it: many runs share one plan)."""
-    plan = plan_position(spec, model_of(spec, profile), controller) if plan is None \
-        else plan.fresh()
+    ``plan`` (many runs share one plan; each run adapts its own copy of the law)."""
+    if plan is None:
+        plan = plan_position(spec, model_of(spec, profile), controller)
     wall = time.perf_counter()
     with open_stage(profile, spec.backend, seed, start_m=plan.start_m) as stage:
         out = run_position(plan, stage, sink, progress)
@@ -59,16 +59,17 @@ def runs_of_journal(df) -> list[dict]:
 def monte_carlo(spec: PositionSpec, profile: StageProfile, controllers: list[str],
                 runs: int, seed0: int, workers: int | None = None,
                 progress: Progress = noop, sink: Sink = noop,
-                done: list[dict] | None = None) -> list[dict]:
+                done: list[dict] | None = None, plans: dict | None = None) -> list[dict]:
     """Seeded runs of each controller on the same seeds, in parallel over the cores, from one
-    plan per controller, each journaled (one row) as it ends; ``done`` (resume): runs journaled already, not run again
-    (each run is a world of its own).  Rows ordered by controller, then seed."""
+    plan per controller (``plans``, or planned here), each journaled (one row) as it ends;
+    ``done`` (resume): runs journaled already, not run again (each run is a world of its
+    own).  Rows ordered by controller, then seed."""
     model = model_of(spec, profile)
     if spec.model is not None:                        # read once, not in every run
         spec = spec.model_copy(update={"model": model})
-    # planned once per controller (refused here before anything runs); each run starts from
-    # a fresh copy
-    plans = {c: plan_position(spec, model, c) for c in controllers}
+    # planned once per controller (refused here before anything runs); the runs share it
+    if plans is None:
+        plans = {c: plan_position(spec, model, c) for c in controllers}
     have = {(r["controller"], r["seed"]): r for r in (done or [])}
     jobs = [(spec, profile, seed0 + i, c, plans[c]) for c in controllers for i in range(runs)
             if (c, seed0 + i) not in have]
@@ -144,14 +145,13 @@ def _held_and_steps(err, held, step) -> dict:
 
 def run_study(spec: PositionSpec, profile: StageProfile, controllers: list[str],
               workers: int | None = None, progress: Progress = noop, sink: Sink = noop,
-              done: list[dict] | None = None) -> tuple[list[dict], dict]:
-    """``spec.runs`` seeded runs of each controller: every run's figures, and the summary
-    (statistics per controller, also under ``controllers``)."""
+              done: list[dict] | None = None, plans: dict | None = None
+              ) -> tuple[list[dict], dict]:
+    """``spec.runs`` seeded runs of each controller, from one plan per controller (``plans``,
+    or planned here): every run's figures, and the summary (statistics per controller)."""
     t0 = time.perf_counter()
     results = monte_carlo(spec, profile, controllers, spec.runs, spec.seed, workers, progress,
-                          sink, done)
-    stats = mc_statistics(results)
+                          sink, done, plans)
     summary = {"target_m": spec.target, "runs": spec.runs, "seed0": spec.seed,
-               "controllers": stats, "wall_s": time.perf_counter() - t0}
-    summary.update(stats)
+               "controllers": mc_statistics(results), "wall_s": time.perf_counter() - t0}
     return results, summary

@@ -23,11 +23,14 @@ def _writer(out, command, loaded, profile, identity, seed):
 
 
 def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
+    """Every figure of the paper on the simulated stages, then the claims table.  Long by
+    design: one block per figure, in the paper's order."""
     from nanopos_cli.io import plots
-    from nanopos_cli.procedures.identify import plan_identify, run_identify
+    from nanopos_cli.procedures.experiment import run_on
+    from nanopos_cli.procedures.identify import IDENTIFY
     from nanopos_cli.procedures.montecarlo import mc_statistics, monte_carlo, position_once
-    from nanopos_cli.procedures.presliding import run_presliding
-    from nanopos_cli.procedures.sweep import plan_sweep, run_sweep
+    from nanopos_cli.procedures.presliding import PRESLIDING
+    from nanopos_cli.procedures.sweep import SWEEP
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figs: dict[str, list[str]] = {}
@@ -44,7 +47,8 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     prof, _ = stage_of(ld.model)
     with _writer(out, "identify", ld, prof, {"backend": "sim", "stage": prof.name},
                  ld.model.seed) as rw:
-        r = run_identify(ld.model, prof, plan_identify(ld.model, prof), rw.append)
+        r = run_on(IDENTIFY, IDENTIFY.plan(ld.model, prof), backend=ld.model.backend,
+                   seed=ld.model.seed, sink=rw.append)
         rw.table("breakaways", r.pop("breakaways"))
         r.pop("steps")
         rw.finish(r)
@@ -56,7 +60,8 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     prof, _ = stage_of(ld.model)
     with _writer(out, "presliding", ld, prof, {"backend": "sim", "stage": prof.name},
                  ld.model.seed) as rw:
-        r = run_presliding(ld.model, prof, rw.append)
+        r = run_on(PRESLIDING, PRESLIDING.plan(ld.model, prof), backend=ld.model.backend,
+                   seed=ld.model.seed, sink=rw.append)
         rw.finish(r)
     figs["fig7"] = [str(p) for p in plots.plot_presliding(rw.dir)]
     res["fig7"] = r
@@ -68,7 +73,8 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
         prof, _ = stage_of(spec)
         with _writer(out, "sweep", ld, prof, {"backend": "sim", "stage": prof.name},
                      spec.seed) as rw:
-            r = run_sweep(spec, prof, plan_sweep(spec, prof), rw.append)
+            r = run_on(SWEEP, SWEEP.plan(spec, prof), backend=spec.backend, seed=spec.seed,
+                       sink=rw.append)
             r.pop("rows")
             rw.finish(r)
         figs[f"fig10_{stage_name}"] = [str(p) for p in plots.plot_sweep(rw.dir)]
@@ -109,7 +115,9 @@ def near(value, reference: float, rel: float) -> bool:
 
 def claims_table(res: dict) -> list[dict]:
     """Each claim of the paper beside nanopos's number; ``agrees`` is computed from the
-    number (the tolerances above), never written in."""
+    number (the tolerances above), never written in.
+
+    Long by design: a table, one entry per claim."""
     f3, f7 = res["fig3"], res["fig7"]
     sw, swm = res["fig10_paper"], res["fig10_paper-macro"]
     m10, m1 = res["fig11-10um"], res["fig11-1mm"]

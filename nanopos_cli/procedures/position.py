@@ -24,11 +24,12 @@ from nanopos_cli.control.rest import (
 )
 from nanopos_cli.errors import LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
+from nanopos_cli.procedures.experiment import Experiment
 from nanopos_cli.procedures.frames import Progress, Sink, noop, record
 from nanopos_cli.procedures.pulse_rest import pulse_to_rest, rest_known_after_p
 
 
-@dataclass
+@dataclass(frozen=True)
 class PositionPlan:
     target_m: float
     start_m: float
@@ -97,7 +98,9 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     ``profile`` is the controller's model.  Its declared effects (``effects:``) set the
     local friction at the target (amplitudes given as "k Fs" scale with it, and so does the
     first b) and a feed-forward force that cancels the declared cogging and spring there,
-    added to each pulse (not to the P phase, nor while the stage slows down)."""
+    added to each pulse (not to the P phase, nor while the stage slows down).
+
+    Long by design: every field of the plan resolved in one place, in the plan's order."""
     from nanopos_cli.config.params import limits_of
     from nanopos_cli.control.local_model import local_model
     lim = limits_of(profile)
@@ -194,9 +197,10 @@ def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: 
 
 
 def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
-                 progress: Progress = noop) -> dict:
+                 progress: Progress = noop, done=None) -> dict:
     """The run (P control, then pulses until within tolerance); then, simulated, the truth
-    and the hold."""
+    and the hold.  The plan is not changed: the run adapts a fresh copy of its law."""
+    plan = plan.fresh()
     target = plan.target_m
     out = _run_steps(plan, stage, sink, progress)
     if stage.is_simulated:
@@ -216,7 +220,10 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
 
 def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress) -> dict:
     """The run step by step: P control until the stage rests, then pulses until the reading
-    is within tolerance (the results before the simulator's truth)."""
+    is within tolerance (the results before the simulator's truth).
+
+    Long by design: the method's control loop in one piece (P phase, then the pulse loop
+    with its stop rules), so the phases read in the order they run."""
     t_start = stage.now()
     target = plan.target_m
     x = stage.read_position(plan.average_samples)
@@ -370,3 +377,7 @@ def model_of(spec: PositionSpec, profile: StageProfile) -> StageProfile:
         return spec.model
     from nanopos_cli.config.loading import load_profile
     return load_profile(spec.model).model
+
+
+POSITION = Experiment("position", plan_position, run_position,
+                      start_m=lambda plan: plan.start_m)

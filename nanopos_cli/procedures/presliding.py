@@ -8,20 +8,23 @@ stiction holds such a force, so the simulator supports weights only)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from nanopos_cli.backends.base import LoadRig
-from nanopos_cli.backends.factory import open_load_rig
 from nanopos_cli.config.experiments import PreslidingTestSpec
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import DataError, LimitError, SpecError
 from nanopos_cli.estimators import presliding_fit as pf
 from nanopos_cli.physics.presliding import PreslidingParams, SlideRig
+from nanopos_cli.procedures.experiment import Experiment, Plan
+from nanopos_cli.procedures.frames import noop
 
 MIN_LOAD_STEPS = 10        # load steps to breakaway: fewer cannot resolve the virgin curve
 
 
-def plan_presliding(spec: PreslidingTestSpec, profile: StageProfile) -> dict:
+def plan_presliding(spec: PreslidingTestSpec, profile: StageProfile) -> Plan:
     """The test's plan, refused before anything is loaded: the load step against the slide
     friction the profile declares (at least 10 steps to breakaway), the load source."""
     if spec.load_source != "weights" and spec.backend == "sim":
@@ -33,23 +36,37 @@ def plan_presliding(spec: PreslidingTestSpec, profile: StageProfile) -> dict:
         raise SpecError(f"load_step {spec.load_step:g} N is too coarse for a slide that breaks "
                         f"away near {expected:.3g} N (fewer than {MIN_LOAD_STEPS} steps)",
                         field="load_step")
-    return {"expected_breakaway_N": expected, "max_steps": int(spec.max_load / spec.load_step)}
+    return Plan(spec, profile, {"expected_breakaway_N": expected,
+                                "load_step_N": spec.load_step,
+                                "max_steps": int(spec.max_load / spec.load_step)})
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """What an interrupted presliding run left: its journal rows, and whether a real rig may
+    restart the test the interruption cut."""
+    rows: list
+    restart_segment: bool = False
+
+
+def resumed(journal, restart_segment: bool = False) -> Resumed:
+    return Resumed([] if journal is None else journal.to_dict("records"), restart_segment)
 
 
 JOURNAL_COLUMNS = ("test", "level", "load_N", "position_m", "time_s")
 SEGMENTS = (("loading", "breakaway"), ("unload_loading", "unloading"), ("creep",), ("release",))
 
 
-def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
-                   progress=None, rig: LoadRig | None = None, done: list[dict] | None = None,
-                   restart_segment: bool = False) -> dict:
-    """The four load tests on ``rig`` (opened from the spec when not given), then the fit.
-    Each test is journaled when it ends, after a marker row when it starts.  ``done``
-    (resume): the journal's rows; a simulated rig replays the tests done (its contact has a
-    history), a real one skips them; a test cut in the middle is restarted on a real rig only
-    with ``restart_segment`` (its slide must be re-seated first: the contact remembers)."""
-    plan_presliding(spec, profile)
-    slide = rig if rig is not None else open_load_rig(profile, spec.backend, spec.seed)
+def run_presliding(plan: Plan, rig: LoadRig, sink=noop, progress=noop,
+                   done: Resumed | None = None) -> dict:
+    """The four load tests on ``rig``, then the fit.  Each test is journaled when it ends,
+    after a marker row when it starts.  ``done`` (resume): the journal's rows; a simulated rig
+    replays the tests done (its contact has a history), a real one skips them; a test cut in
+    the middle is restarted on a real rig only with ``done.restart_segment`` (its slide must
+    be re-seated first: the contact remembers)."""
+    spec, profile = plan.spec, plan.profile
+    slide = rig
+    done, restart_segment = (done.rows, done.restart_segment) if done else ([], False)
     dF = spec.load_step
     truth = slide.truth()
     if truth is not None and truth["slide_friction_N"] / dF < MIN_LOAD_STEPS:
@@ -72,15 +89,14 @@ def run_presliding(spec: PreslidingTestSpec, profile: StageProfile, sink=None,
             seg = old[k]
             state.update(_state_of(k, seg, spec))
         else:
-            if k not in old and sink:
+            if k not in old:
                 sink(_frame([{"test": "segment", "level": k, "load_N": float("nan"),
                               "position_m": float("nan"), "time_s": float("nan")}]))
             seg = test(slide, spec, state)
-            if k not in old and sink:
+            if k not in old:
                 sink(_frame(seg))
         rows += seg
-        if progress:
-            progress({"done": k + 1, "total": len(tests)})
+        progress({"done": k + 1, "total": len(tests)})
     return analyse([r for r in rows if r["test"] != "breakaway"], state["creep"],
                    state["breakaway"], state["release"], spec, profile, slide)
 
@@ -203,6 +219,8 @@ def _state_of(k: int, seg: list[dict], spec) -> dict:
 
 def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
     # creep is measurable when its amplitude is well above the averaged reading's noise
+    """The fit of the four load tests and what it could not determine.  Long by design: the
+    tests' fits in their order, into one result."""
     resolvable = 3 * max(profile.sensor.noise_rms / np.sqrt(50), 0.1e-9)
     notes = []
     if all(c["amplitude_m"] > resolvable for c in creep) and len(creep) >= 2:
@@ -307,3 +325,8 @@ def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
         out[f"{name}_rms_m"] = float(np.sqrt(np.mean(d ** 2))) if d.size else float("nan")
         out[f"{name}_max_m"] = float(np.max(np.abs(d))) if d.size else float("nan")
     return out
+
+
+PRESLIDING = Experiment("presliding", plan_presliding, run_presliding, opens="rig",
+                        work=lambda plan: ("load tests", 4),
+                        resume=resumed)

@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 from nanopos_cli.backends.base import Settle, Stage
-from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import PulseSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.procedures.frames import Sink, frame_of, noop
+from nanopos_cli.procedures.experiment import Experiment, Plan
+from nanopos_cli.procedures.frames import Progress, Sink, frame_of, noop
 
 
-def plan_pulse(spec: PulseSpec, profile: StageProfile) -> dict:
+def plan_pulse(spec: PulseSpec, profile: StageProfile) -> Plan:
     """The pulse, refused before anything moves: amplitude and width against the limits."""
     from nanopos_cli.config.params import limits_of
     amp = force_value(spec.amplitude, profile)
@@ -22,16 +22,16 @@ def plan_pulse(spec: PulseSpec, profile: StageProfile) -> dict:
     lim = limits_of(profile)
     lim.check_force(amp, "pulse amplitude")
     lim.check_width(width)
-    return {"amplitude_N": amp, "width_s": width,
-            "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
-            "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")}
+    return Plan(spec, profile, {
+        "amplitude_N": amp, "width_s": width,
+        "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
+        "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")})
 
 
-def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = noop,
-              stage: Stage | None = None) -> dict:
-    plan = plan_pulse(spec, profile)
+def run_pulse(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progress = noop,
+              done=None) -> dict:
+    spec, profile = plan.spec, plan.profile
     amp, width = plan["amplitude_N"], plan["width_s"]
-    stage = stage or open_stage(profile, spec.backend, spec.seed)
     stage.limits.check_force(amp, "pulse amplitude")
     stage.limits.check_width(width)
     true0 = stage.true_position()
@@ -54,3 +54,6 @@ def run_pulse(spec: PulseSpec, profile: StageProfile, sink: Sink = noop,
     if tp is not None:
         out["displacement_true_m"] = tp - true0
     return out
+
+
+PULSE = Experiment("pulse", plan_pulse, run_pulse)

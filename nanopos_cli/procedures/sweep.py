@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.backends.base import Settle
-from nanopos_cli.backends.factory import open_stage
 from nanopos_cli.config.experiments import SweepSpec
 from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.params import limits_of
@@ -24,14 +23,15 @@ from nanopos_cli.estimators.sweep_fit import (
     width_statistics,
 )
 from nanopos_cli.physics import pulse as closed
-from nanopos_cli.procedures.frames import approach
+from nanopos_cli.procedures.experiment import Experiment, Plan, StageSource
+from nanopos_cli.procedures.frames import approach, noop
 from nanopos_cli.procedures.parallel import parallel_map
 
 PULSE_COLUMNS = ("time_s", "start_index", "start_position_m", "repeat", "width_s", "direction",
                  "force_N", "displacement_m", "displacement_true_m", "rested")
 
 
-def plan_sweep(spec: SweepSpec, profile: StageProfile) -> dict:
+def plan_sweep(spec: SweepSpec, profile: StageProfile) -> Plan:
     lim = limits_of(profile)
     amp = force_value(spec.amplitude, profile)
     lim.check_force(amp, "sweep amplitude")
@@ -52,10 +52,11 @@ def plan_sweep(spec: SweepSpec, profile: StageProfile) -> dict:
         for sign in (1, -1):
             lim.check_position(s0 + sign * 1.5 * reach, "a pulse from start position")
     dirs = {"both": (1.0, -1.0), "positive": (1.0,), "negative": (-1.0,)}[spec.directions]
-    return {"amplitude_N": amp, "widths_s": widths, "starts_m": starts, "directions": dirs,
-            "pulses": len(widths) * spec.repeats * len(dirs),
-            "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
-            "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")}
+    return Plan(spec, profile, {
+        "amplitude_N": amp, "widths_s": widths, "starts_m": starts, "directions": dirs,
+        "pulses": len(widths) * spec.repeats * len(dirs),
+        "settle_window_s": resolved(spec.settle_window, "time", profile, "settle_window"),
+        "settle_tol_m": resolved(spec.settle_tol, "length", profile, "settle_tol")})
 
 
 def _repeats_for(spec: SweepSpec, index: int) -> list[int]:
@@ -63,13 +64,14 @@ def _repeats_for(spec: SweepSpec, index: int) -> list[int]:
 
 
 def _sweep_worker(args, tick=None) -> list[dict]:
-    spec, profile, plan, index, old = args
+    stages, plan, index, old = args
+    spec, profile = plan.spec, plan.profile
     repeats = _repeats_for(spec, index)
     rows: list[dict] = []
     if not repeats or len(old) == len(repeats) * len(plan["widths_s"]) * len(plan["directions"]):
         return list(old)                       # nothing to do, or all journaled already
     start = plan["starts_m"][index]
-    with open_stage(profile, spec.backend, spec.seed + index, start_m=start) as stage:
+    with stages.open(start_m=start, seed_offset=index) as stage:
         _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick, old)
     return rows
 
@@ -127,25 +129,25 @@ def rows_of_journal(df) -> list[dict]:
     return rows
 
 
-def run_sweep(spec: SweepSpec, profile: StageProfile, plan: dict, sink=None, progress=None,
-              workers: int | None = None, done: list[dict] | None = None) -> dict:
-    """Every start position's pulses (in parallel on the simulator, where each start position is
-    its own simulated stage), each row journaled to ``sink`` as it is measured, then the
-    analysis.  ``done`` (resume): rows already journaled; the sweep goes on after them."""
+def run_sweep(plan: Plan, stages: StageSource, sink=noop, progress=noop,
+              done: list[dict] | None = None) -> dict:
+    """Every start position's pulses, each start position on its own stage of ``stages``
+    (seed + index; in parallel processes on the simulator), each row journaled to ``sink`` as
+    it is measured, then the analysis.  ``done`` (resume): rows already journaled; the sweep
+    goes on after them."""
+    spec, profile = plan.spec, plan.profile
     done = done or []
     total, count = plan["pulses"], len(done)
-    jobs = [(spec, profile, plan, i, [r for r in done if r["start_index"] == i])
+    jobs = [(stages, plan, i, [r for r in done if r["start_index"] == i])
             for i in range(spec.start_positions) if _repeats_for(spec, i)]
 
     def tick(row):
         nonlocal count
         count += 1
-        if sink:
-            sink(_frame([row]))
-        if progress:
-            progress({"done": count, "total": total})
+        sink(_frame([row]))
+        progress({"done": count, "total": total})
 
-    results = parallel_map(_sweep_worker, jobs, workers if spec.backend == "sim" else 1,
+    results = parallel_map(_sweep_worker, jobs, stages.workers if stages.backend == "sim" else 1,
                            on_tick=tick)
     return analyse([r for rows in results for r in rows], spec, profile, plan)
 
@@ -155,6 +157,8 @@ def _frame(rows: list[dict]) -> dict:
 
 
 def analyse(rows: list[dict], spec: SweepSpec, profile: StageProfile, plan: dict) -> dict:
+    """The sweep's statistics per width, the fits of eqs. (2) and (3) and the departure widths.
+    Long by design: one result built in the order of the report."""
     w = np.array([r["width_s"] for r in rows])
     d = np.array([r["displacement_m"] for r in rows])
     dirs = np.array([r["direction"] for r in rows])
@@ -222,3 +226,7 @@ def analyse(rows: list[dict], spec: SweepSpec, profile: StageProfile, plan: dict
             "amplitude": f"{amp:.6g} N", "fit_max_width": f"{spec.fit_max_width * 1e3:g} ms"}}
     out["rows"] = rows
     return out
+
+
+SWEEP = Experiment("sweep", plan_sweep, run_sweep, opens="stages",
+                   work=lambda plan: ("pulses", plan["pulses"]), resume=rows_of_journal)

@@ -15,6 +15,7 @@ from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
 from nanopos_cli.physics.excitation import emps_reference
+from nanopos_cli.procedures.experiment import Experiment, Plan
 from nanopos_cli.procedures.frames import Sink, approach, frame_of, noop
 
 AUTO_SPAN_TRAVEL = 0.775   # "span: auto": this much of the travel (0.24 m on emps-like) ...
@@ -46,7 +47,7 @@ def reference_of(excitation, rate_Hz: float) -> np.ndarray:
                                     e.repeats, e.hold)
 
 
-def plan_track(spec, profile: StageProfile) -> dict:
+def plan_track(spec, profile: StageProfile) -> Plan:
     """The excitation of a TrackSpec, resolved and refused before anything moves: travel and
     force."""
     exc = excitation_of(spec, profile)
@@ -57,10 +58,11 @@ def plan_track(spec, profile: StageProfile) -> dict:
     lim.check_position(float(ref.max()), "excitation maximum")
     lim.check_force(max_force, "max_force")
     kp_auto, kv_auto = derived.track_gains(profile, spec.rate)
-    return {"reference_m": ref, "max_force_N": max_force, "start_m": float(ref[0]),
-            "duration_s": len(ref) / spec.rate, "excitation": exc,
-            "kp_per_s": resolved(spec.kp, "rate", profile, "kp", auto=lambda: kp_auto),
-            "kv_N_s_per_m": resolved(spec.kv, "damping", profile, "kv", auto=lambda: kv_auto)}
+    return Plan(spec, profile, {
+        "reference_m": ref, "max_force_N": max_force, "start_m": float(ref[0]),
+        "duration_s": len(ref) / spec.rate, "excitation": exc,
+        "kp_per_s": resolved(spec.kp, "rate", profile, "kp", auto=lambda: kp_auto),
+        "kv_N_s_per_m": resolved(spec.kv, "damping", profile, "kv", auto=lambda: kv_auto)})
 
 
 def track(stage, reference: np.ndarray, rate_Hz: float, kp_per_s: float,
@@ -88,11 +90,10 @@ def _summary(op, reference: np.ndarray, max_force_N: float, sink: Sink) -> dict:
                                         "reference_m": reference[:n]}}
 
 
-def run_track(spec, profile: StageProfile, plan: dict, stage=None, sink: Sink = noop) -> dict:
-    """The track experiment of a TrackSpec: its excitation on ``stage`` (opened at the
-    excitation's start when not given; a real stage is first moved there), described to the
-    device by its parameters."""
-    stage = stage or open_stage(profile, spec.backend, spec.seed, start_m=plan["start_m"])
+def run_track(plan: Plan, stage, sink: Sink = noop, progress=noop, done=None) -> dict:
+    """The track experiment of a TrackSpec: its excitation on ``stage`` (a real stage is
+    first moved to its start), described to the device by its parameters."""
+    spec, profile = plan.spec, plan.profile
     kp, kv = plan["kp_per_s"], plan["kv_N_s_per_m"]
     if not stage.is_simulated:
         approach(stage, profile, plan["start_m"], gain_N_per_m=kp * kv,
@@ -109,3 +110,6 @@ def record_motion(profile: StageProfile, reference: np.ndarray, seed: int = 0,
     stage = open_stage(profile, backend, seed, start_m=float(reference[0]))
     return track(stage, reference, rate_Hz, kp_per_s, kv_N_per_m_per_s,
                  max_force_N if max_force_N is not None else profile.limits.max_force)["log"]
+
+
+TRACK = Experiment("track", plan_track, run_track, start_m=lambda plan: plan["start_m"])

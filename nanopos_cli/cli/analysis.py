@@ -106,7 +106,8 @@ def plot(run_dir: Path = typer.Argument(..., help="A run directory."), json_out:
         render.err.print(f"wrote {p}")
 
 
-@app.command(help="Reproduce the paper: Fig. 3, 7, 10 and 11 on the simulated stages, and a table "
+@app.command(short_help="Reproduce the paper's figures and claims on the simulator.",
+             help="Reproduce the paper: Fig. 3, 7, 10 and 11 on the simulated stages, and a table "
                   "of each claim beside nanopos's number (claims.md, claims.json).\n\n"
                   "Example: `nanopos paper --out data/paper`")
 def paper(out: str = typer.Option("data/paper", "--out", help="Directory for the runs, "

@@ -15,8 +15,10 @@ from nanopos_cli.errors import BackendError, NanoposError
 ROOT_OPTIONS = {"--version": "print the version and exit",
                 "--debug": "on an error, print the traceback too (nanopos --debug sweep ...)"}
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  rich_markup_mode=None,
+# the root has no option typer parses (its --help is answered in _root_options): a parsed
+# root option makes typer import pydantic to coerce it, for every command's --help too
+app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
+                  rich_markup_mode=None, context_settings={"help_option_names": []},
                   help="nanopos: nanometre positioning of friction-limited stages.\n\n"
                        "Example: `nanopos position --target 10um`\n\n"
                        "Before the command: " + "; ".join(f"{k}: {v}" for k, v in
@@ -34,12 +36,21 @@ def _root_options(argv: list[str]) -> list[str]:
     """Take --version and --debug from before the command.  They are read here, not declared
     to typer: a root option typer parses makes every command's --help import pydantic."""
     rest = list(argv)
+    if rest in ([], ["--help"]):
+        _root_help()
     while rest and rest[0] in ROOT_OPTIONS:
         if rest.pop(0) == "--version":
             sys.stdout.write(f"nanopos {__version__}\n")
             sys.exit(0)
         DEBUG["on"] = True
     return rest
+
+
+def _root_help() -> None:
+    command = typer.main.get_command(app)
+    with command.context_class(command, info_name="nanopos") as ctx:
+        sys.stdout.write(command.get_help(ctx) + "\n")
+    sys.exit(0)
 
 
 class Interrupted(Exception):
@@ -82,6 +93,7 @@ for group in (experiments.app, campaign.app, commission.app, analysis.app, emula
     for command in group.registered_commands:
         command.callback = _interruptible(command.callback,
                                           command.name or command.callback.__name__)
+        command.context_settings = {"help_option_names": ["--help"]}
         app.registered_commands.append(command)
 
 

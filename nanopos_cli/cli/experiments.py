@@ -45,7 +45,8 @@ def _prepare(kind, resume, spec_path, stage, *common, **options):
     return o.prepare(kind, spec_path, stage, *common, **options)
 
 
-@app.command(help="One force pulse from rest; the displacement beside eqs. (2) and (3).\n\n"
+@app.command(short_help="One force pulse from rest, beside the closed forms of the paper.",
+             help="One force pulse from rest; the displacement beside eqs. (2) and (3).\n\n"
                   "Example: `nanopos pulse --width 200ms --stage paper-macro`")
 def pulse(width: Optional[str] = typer.Option(None, help='Pulse width, e.g. "200ms".'),
           amplitude: Optional[str] = typer.Option(
@@ -158,7 +159,8 @@ def widths_option(text: str | None) -> dict | None:
     return out
 
 
-@app.command(help="Pulse-width sweep: displacement vs width, fits of eqs. (2) and (3), and the "
+@app.command(short_help="Pulse-width sweep: displacement against width, and its fits.",
+             help="Pulse-width sweep: displacement vs width, fits of eqs. (2) and (3), and the "
                   "width up to which the quadratic law holds.\n\n"
                   "Example: `nanopos sweep --stage paper-macro --widths 1ms:1000ms:50 "
                   "--repeats 15 --plot`")

@@ -249,7 +249,7 @@ class TrackSpec(Common):
 
 
 class BreakawaySpec(Common):
-    """Slide-hold-slide breakaway tests (diagnosis.md 1.1): slide with a pulse, stop, rest for a
+    """Slide-hold-slide breakaway tests (docs/diagnosis.md 1.1): slide with a pulse, stop, rest for a
     dwell with no drive, then ramp the force until the stage moves; every dwell, after a slide
     the same way and the opposite way, in both directions, in a random order (seeded)."""
     kind: Literal["breakaway"] = "breakaway"

@@ -1,4 +1,4 @@
-"""Adaptive pulse-width control (Yang and Tomizuka 1988, reconstructed; physics.md 4).
+"""Adaptive pulse-width control (Yang and Tomizuka 1988, reconstructed; docs/physics.md 4).
 
 The stage is at rest before each pulse k, with error e_k.  The single-pulse model is the
 paper's law generalised to  d = b t^p  (the paper: p = 2, X = b t^2).  Width:

@@ -1,5 +1,5 @@
 """Breakaway force against the dwell at rest (slide-hold-slide trials): the laws of
-diagnosis.md 1.1, chosen held out.
+docs/diagnosis.md 1.1, chosen held out.
 
 Model of trial i (|F_i| the breakaway force's magnitude):
 

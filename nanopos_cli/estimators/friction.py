@@ -1,4 +1,4 @@
-"""Friction from motor current and voltage at steady speed (physics.md 5, the paper's 2.2).
+"""Friction from motor current and voltage at steady speed (docs/physics.md 5, the paper's 2.2).
 
 At constant speed the motor torque balances friction: M_f(w) = K_t i, w = (V - R i) / K_e
 (or w = G v from the position).  Referred to the slide: F_f = eta K_t G i, v = w / G.

@@ -1,4 +1,4 @@
-"""Effects a stage may have that identification models are not told about (physics.md 6).
+"""Effects a stage may have that identification models are not told about (docs/physics.md 6).
 
 A stage profile switches them on under ``undeclared:``; ``diagnose`` must find them.
 Each is a small pure function of state; the plant asks them for forces, friction factors,
@@ -122,7 +122,7 @@ class StribeckRise:
 
 @dataclass(frozen=True)
 class DwellStiction:
-    """Static friction that rises with the time at rest before a start (diagnosis.md 1.1).
+    """Static friction that rises with the time at rest before a start (docs/diagnosis.md 1.1).
 
     saturating (Armstrong-Helouvry's t / (t + gamma)): F_s + extra t_d / (t_d + tau);
     log (Dieterich, with a short-time cutoff): F_s + extra log10(1 + t_d / tau), ``extra`` per

@@ -1,4 +1,4 @@
-"""Macro friction of the drive train, referred to the slide axis (paper eq. 1, physics.md 2, 5).
+"""Macro friction of the drive train, referred to the slide axis (paper eq. 1, docs/physics.md 2, 5).
 
 Static friction F_s holds the stage at rest; while sliding the friction is Coulomb F_c plus
 viscous c v, with an optional Stribeck term that makes sliding friction rise from F_c towards

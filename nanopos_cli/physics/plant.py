@@ -1,6 +1,6 @@
 """The integrated model of eq. (4): macro stick-slip of the drive plus pre-sliding of the slide.
 
-Rigid coupling (physics.md 3: with k large, X ~ x): one position x, velocity v, mass M, and
+Rigid coupling (docs/physics.md 3: with k large, X ~ x): one position x, velocity v, mass M, and
 two friction states.
 
 * slip:  M v' = F + F_ext(x) - sgn(v) F_a(v, x, t) - c v - Q

@@ -1,6 +1,6 @@
 """Pre-sliding of the ball slide: a RECONSTRUCTION of the Hsieh-Pan model's reported features.
 
-The Hsieh-Pan equations (Wear 242, 2000) could not be found in public material (physics.md 3).
+The Hsieh-Pan equations (Wear 242, 2000) could not be found in public material (docs/physics.md 3).
 What the paper reports they reproduce, and what this model is built and tested to reproduce:
 
 1. non-linear loading curve;
@@ -24,7 +24,7 @@ Construction (Generalized Maxwell-slip family plus a plastic element in series):
   hardening, irreversible within a load excursion); this is the creep under a constant load.
 * Damping: c_s v on the slide.
 
-Units assumed (physics.md 1): k1, k2 in N/um (printed "N/m"), beta in 1/um, lambda in um/N^n,
+Units assumed (docs/physics.md 1): k1, k2 in N/um (printed "N/m"), beta in 1/um, lambda in um/N^n,
 alpha in 1/s, c_s in N s/mm (printed "kg/s").  Profiles give them with units; this module is SI.
 """
 

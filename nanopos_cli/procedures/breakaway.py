@@ -1,5 +1,5 @@
 """Slide-hold-slide breakaway tests: the breakaway force against the dwell at rest and the
-previous slide's direction (diagnosis.md 1.1), and the fit of estimators/breakaway_fit.py.
+previous slide's direction (docs/diagnosis.md 1.1), and the fit of estimators/breakaway_fit.py.
 
 Each trial: a pulse slides the stage (the same way as the coming ramp, or the opposite way);
 the stage coasts with no drive and its stop is found in the readings (the last 10 ms in which
@@ -10,7 +10,7 @@ first moved by more than the motion tolerance within 10 ms: sliding, not the slo
 the contact that a short dwell after a slide the other way still shows (a displacement from the
 ramp's start would take that creep for a breakaway).  The contact goes on ageing during the
 ramp, so the law is fitted against the age at breakaway: from the stop to the slip.  A zero-force dwell, not a servo hold: a held
-shear load changes ageing (diagnosis.md).  The trials come in pairs of one dwell and ramp
+shear load changes ageing (docs/diagnosis.md).  The trials come in pairs of one dwell and ramp
 direction, after a slide each way (in a random order within the pair), the pairs in a random
 order (seeded): a drift of the friction during the experiment is no dwell law, and it cancels
 from the contrast of the previous directions within a pair.

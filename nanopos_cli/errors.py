@@ -60,3 +60,7 @@ class ProtocolError(BackendError):
 
 class StageFault(BackendError):
     pass
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, taken as an interrupt: the stage is stopped and the run kept, as on Ctrl-C."""

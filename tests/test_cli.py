@@ -1,5 +1,6 @@
 """Every command: --help with an example, --json for scripts, records on disk."""
 import json
+from pathlib import Path
 
 import pytest
 
@@ -111,7 +112,8 @@ def test_paper_reproduction_smoke(tmp_path):
     for key in ("fig3", "fig7", "fig10_paper", "fig10_paper-macro", "fig11"):
         assert all((tmp_path / p).exists() or __import__("os").path.exists(p)
                    for p in s["figures"][key])
-    assert (tmp_path / "claims.md").read_text().startswith("| the paper |")
+    own = Path(s["run_dir"])
+    assert own.parent == tmp_path and (own / "claims.md").read_text().startswith("| the paper |")
 
 
 @pytest.mark.parametrize("command", ["pulse", "position", "sweep", "identify", "presliding",

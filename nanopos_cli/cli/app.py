@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 
 import typer
 
 from nanopos_cli import __version__
 from nanopos_cli.cli import analysis, campaign, commission, emulate, experiments
-from nanopos_cli.errors import BackendError, NanoposError
+from nanopos_cli.errors import BackendError, NanoposError, Terminated
 
 ROOT_OPTIONS = {"--version": "print the version and exit",
                 "--debug": "on an error, print the traceback too (nanopos --debug sweep ...)"}
@@ -27,6 +28,7 @@ app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
 EXIT_RUNTIME = 1        # the stage failed: a fault, a lost connection (stopped first)
 EXIT_INPUT = 2          # usage and input errors: nothing moved, nothing written
 EXIT_INTERRUPTED = 130  # Ctrl-C: the run directory keeps what was measured
+EXIT_TERMINATED = 143   # SIGTERM: the same
 
 
 DEBUG = {"on": False}
@@ -54,7 +56,26 @@ def _root_help() -> None:
 
 
 class Interrupted(Exception):
-    """Ctrl-C inside a command, taken before typer turns it into an exit code of its own."""
+    """Ctrl-C or SIGTERM inside a command, taken before typer turns it into an exit code of
+    its own."""
+
+    def __init__(self, terminated: bool = False):
+        super().__init__()
+        self.terminated = terminated
+
+
+def _on_signal(signum, _frame) -> None:
+    """The first SIGINT or SIGTERM interrupts the command (the stage is stopped, the run
+    kept); any later one is ignored while that happens: one signal is always enough."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _take_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:    # left ignored by a parent: keep
+            signal.signal(sig, _on_signal)
 
 
 # the commands that run the simulator (on the host, or behind the emulator)
@@ -84,8 +105,8 @@ def _interruptible(fn, name: str):
             if name in SIMULATING:
                 _compile_notice()
             return fn(*args, **kwargs)
-        except KeyboardInterrupt:
-            raise Interrupted() from None
+        except KeyboardInterrupt as exc:
+            raise Interrupted(isinstance(exc, Terminated)) from None
     return command
 
 
@@ -99,14 +120,20 @@ for group in (experiments.app, campaign.app, commission.app, analysis.app, emula
 
 def main() -> None:
     """Run the CLI: exit 0 on success, 2 for bad input (one line on stderr, nothing written),
-    1 when the stage fails (one line; the stage was stopped), 130 on Ctrl-C (the stage
-    stopped, the run directory keeps what was measured, marked interrupted)."""
+    1 when the stage fails (one line; the stage was stopped), 130 on Ctrl-C and 143 on
+    SIGTERM (the stage stopped, the run directory keeps what was measured, marked
+    interrupted)."""
     from nanopos_cli.cli.render import error_line
     try:
+        _take_signals()
         app(args=_root_options(sys.argv[1:]), prog_name="nanopos")
-    except (Interrupted, KeyboardInterrupt):
-        sys.stderr.write("nanopos: interrupted; the run directory keeps what was measured\n")
-        sys.exit(EXIT_INTERRUPTED)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        terminated = isinstance(exc, Terminated) or getattr(exc, "terminated", False)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        sys.stderr.write(f"nanopos: {'terminated' if terminated else 'interrupted'}; the run "
+                         f"directory keeps what was measured\n")
+        sys.exit(EXIT_TERMINATED if terminated else EXIT_INTERRUPTED)
     except NanoposError as exc:
         _traceback()
         error_line(str(exc))

@@ -60,12 +60,14 @@ def execute(command: Command, prep, dry_run: bool, json_out: bool, resume=None,
     done = None
     if resume is not None and exp.resume is not None:
         from nanopos_cli.io.records import read_journal
-        done = exp.resume(read_journal(resume), **(resume_options or {}))
+        done = exp.resume(read_journal(resume), plan=plan, **(resume_options or {}))
     with opened(exp, plan, profile, spec.backend, spec.seed, workers) as target, \
             recording(exp.kind, prep, target.identity, resume, plan=plain_plan(plan),
                       **resolved) as rw:
         if command.one_operation:
             rw.restart_journal()
+        elif getattr(done, "journal_rows", None) is not None:
+            rw.keep_rows(done.journal_rows)      # a cut operation's rows: measured again
         t0 = time.perf_counter()
         with _progress(command, plan, json_out) as progress:
             result = exp.run(plan, target, rw.append, progress, done)

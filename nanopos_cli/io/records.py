@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.errors import DataError, NanoposError
+from nanopos_cli.errors import DataError
+from nanopos_cli.io.files import check_output_dir, unique_dir, write_atomic  # noqa: F401
 
 
 def _jsonable(x):
@@ -51,29 +52,9 @@ def dumps(obj) -> str:
     return json.dumps(_jsonable(obj), indent=2, sort_keys=False)
 
 
-FSYNC_INTERVAL_S = 1.0      # the journal reaches the disk at least this often (and at the end)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all (a temporary file, then a rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 _write_atomic = write_atomic
 
-
-def check_output_dir(out_dir: str | Path) -> None:
-    """Refuse, before anything moves, an output directory that could not be created."""
-    base = Path(out_dir)
-    p = base
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    if not p.is_dir():
-        raise NanoposError(f"{base}: cannot create the run directory: {p} is not a directory")
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise NanoposError(f"{base}: cannot create the run directory: {p} is not writable")
+FSYNC_INTERVAL_S = 1.0      # the journal reaches the disk at least this often (and at the end)
 
 
 class RunWriter:
@@ -83,13 +64,7 @@ class RunWriter:
         now = datetime.now(timezone.utc)
         digest = hashlib.sha256((spec_text or dumps(resolved)).encode()).hexdigest()
         base = Path(out_dir)
-        name = f"{now:%Y%m%dT%H%M%S.%f}Z-{command}-{digest[:8]}"
-        try:
-            base.mkdir(parents=True, exist_ok=True)
-            self.dir = base / name
-            self.dir.mkdir()
-        except OSError as exc:
-            raise NanoposError(f"{base}: cannot create the run directory: {exc}") from exc
+        self.dir = unique_dir(base, f"{now:%Y%m%dT%H%M%S.%f}Z-{command}-{digest[:8]}")
         self.formats = formats
         self.meta = {
             "command": command, "nanopos_version": __version__, "python": platform.python_version(),
@@ -144,6 +119,21 @@ class RunWriter:
             self._journal.close()
             self._journal = open(self.dir / "samples.csv", "w", newline="", encoding="utf-8")
             self._csv, self._cols, self.rows = None, None, 0
+
+    def keep_rows(self, rows: int) -> None:
+        """Keep the journal's first ``rows`` rows (a resumed run drops the rows of the
+        operation its interruption cut, to measure it again)."""
+        if rows >= self.rows:
+            return
+        self._journal.close()
+        path = self.dir / "samples.csv"
+        lines = path.read_bytes().splitlines(keepends=True)
+        path.write_bytes(b"".join(lines[:rows + 1] if rows else []))
+        self._journal = open(path, "a", newline="", encoding="utf-8")
+        self._csv = csv.writer(self._journal) if rows else None
+        if not rows:
+            self._cols = None
+        self.rows = rows
 
     def append(self, frame: dict) -> None:
         """Append the rows of a frame (dict of equal-length arrays) and flush them to disk."""
@@ -219,7 +209,8 @@ class RunWriter:
         if etype is None:
             return False
         if issubclass(etype, KeyboardInterrupt):
-            self.abort("interrupted", "interrupted by the user")
+            self.abort("interrupted", "terminated (SIGTERM)" if etype.__name__ == "Terminated"
+                       else "interrupted by the user")
         elif self.meta["status"] == "running":
             self.abort("error", str(exc))
         return False

@@ -273,6 +273,19 @@ class Plant:
         twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
         return twin
 
+    def __deepcopy__(self, memo) -> "Plant":
+        """A deep copy whose record view is its own copy's (copied alone, the view would
+        be a detached record: the kernels would advance a state nothing reads)."""
+        import copy
+        twin = object.__new__(Plant)
+        memo[id(self)] = twin
+        for k, v in self.__dict__.items():
+            if k not in ("_S", "_f", "_P"):
+                setattr(twin, k, copy.deepcopy(v, memo))
+        twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
+        twin._P = twin._Pa[0]
+        return twin
+
     def kernel_arrays(self) -> tuple:
         """``kernel_state`` with the state and the parameters as arrays of one record: the
         simulator's hot loops take them so (numba takes an array from Python in 0.4 us, a

@@ -88,8 +88,9 @@ def run_one(base: str, spec, prof: StageProfile, seed: int, plan=None) -> dict:
     return {k: (float("nan") if v is None else v) for k, v in out.items()}
 
 
-def chunk_task(job, _tick=None) -> list[dict]:
-    """A task: the runs of one chunk, each as one row (point, seed, varied fields, figures).
+def chunk_task(job, tick=None) -> list[dict]:
+    """A task: the runs of one chunk, each as one row (point, seed, varied fields, figures),
+    each handed to ``tick`` as it ends (where given: the parent journals it then).
     A chunk carries each of its points' models once, however many seeds it runs of them."""
     base, points, runs = job
     rows = []
@@ -101,6 +102,8 @@ def chunk_task(job, _tick=None) -> list[dict]:
         plan = plans[point]
         rows.append({"point": point, "seed": seed, **varied,
                      **run_one(base, spec, prof, seed, plan)})
+        if tick is not None:
+            tick(rows[-1])
     return rows
 
 
@@ -141,7 +144,7 @@ def run_campaign(campaign: CampaignSpec, plan: dict, sink: Sink = noop,
     rows = list(done)
     count = len(rows)
 
-    def finished(_i, chunk_rows):
+    def journal(chunk_rows):
         nonlocal count
         chunk_rows = [_typed(r) for r in chunk_rows]
         count += len(chunk_rows)
@@ -151,10 +154,10 @@ def run_campaign(campaign: CampaignSpec, plan: dict, sink: Sink = noop,
         progress({"done": count, "total": len(plan["runs"])})
 
     t0 = time.perf_counter()
-    if scheduler:
-        _on_dask(scheduler, chunks, finished, task)
-    else:
-        parallel_map(task, chunks, n_workers, on_result=finished)
+    if scheduler:                       # a Dask task's rows come back when it ends
+        _on_dask(scheduler, chunks, lambda _i, chunk_rows: journal(chunk_rows), task)
+    else:                               # each run journaled as it ends, wherever it runs
+        parallel_map(task, chunks, n_workers, on_tick=lambda row: journal([row]))
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: (int(r["point"]), int(r["seed"])))
     new = len(rows) - len(done)

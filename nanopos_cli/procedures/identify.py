@@ -28,8 +28,9 @@ JOURNAL_COLUMNS = ("row_kind",) + STEP_COLUMNS     # row_kind: "breakaway" or "s
 PROBE_FRACTION = 0.2        # the probe after a breakaway, in step times
 
 
-def _segment(stage, spec, plan, d, pi, x_p, direction):
-    """One position and direction: rest, the breakaway ramp, the voltage steps, rest."""
+def _segment(stage, spec, plan, d, pi, x_p, direction, journal: Sink = noop):
+    """One position and direction: rest, the breakaway ramp, the voltage steps, rest.  The
+    breakaway and each step go to ``journal`` as they are measured."""
     G, kf = d.G_rad_per_m, d.force_per_amp_N_per_A
     stage.settle(Settle(plan["settle_window_s"], plan["settle_tol_m"], spec.settle_timeout))
     tr = stage.truth()
@@ -41,6 +42,7 @@ def _segment(stage, spec, plan, d, pi, x_p, direction):
                          f"{x_p * 1e3:g} mm: raise ramp_max_force")
     brk = {"position_index": pi, "position_m": x_p, "force_N": fb,
            "friction_factor_true": tr.get("friction_factor", float("nan"))}
+    journal(segment_frame(brk, []))
     rows = []
     # a short probe at the breakaway current: on a stage with little damping the breakaway
     # force is far above the sliding friction, and a full step at it would race along the
@@ -77,25 +79,36 @@ def _segment(stage, spec, plan, d, pi, x_p, direction):
                      "speed_m_per_s": float(vm), "omega_rad_per_s": float(vm * G),
                      "force_N": kf * im, "steady": steady,
                      "friction_factor_true": tr.get("friction_factor", float("nan"))})
+        journal(segment_frame(None, rows[-1:]))
     # settle: no drive, until rest (the device removes the step's voltage)
     stage.settle(Settle(plan["approach_settle_window_s"], plan["approach_settle_tol_m"], 20.0))
     return brk, rows
 
 
-def segment_frame(brk: dict, rows: list[dict]) -> dict:
-    """A segment as journal rows: the breakaway first, then the steps."""
-    out = {"row_kind": np.asarray(["breakaway"] + ["step"] * len(rows), dtype=object)}
+def segment_frame(brk: dict | None, rows: list[dict]) -> dict:
+    """Journal rows: the breakaway first (where given), then the steps."""
+    head = [] if brk is None else [brk]
+    out = {"row_kind": np.asarray(["breakaway"] * len(head) + ["step"] * len(rows),
+                                  dtype=object)}
     for c in STEP_COLUMNS:
-        vals = [brk.get(c, float("nan"))] + [r[c] for r in rows]
+        vals = [b.get(c, float("nan")) for b in head] + [r[c] for r in rows]
         out[c] = np.asarray(vals, dtype=float)
     return out
 
 
-def segments_of_journal(df) -> dict:
-    """Journaled segments, by (position index, direction): (breakaway row, step rows)."""
-    out: dict = {}
+class Journaled(dict):
+    """The complete segments of a journal, by (position index, direction): (breakaway row,
+    step rows); ``journal_rows``: the journal's rows up to the last of them (the rows of a
+    segment the interruption cut come after, and are dropped: it is measured again)."""
+    journal_rows: int = 0
+
+
+def segments_of_journal(df, plan: Plan | None = None) -> Journaled:
+    """Journaled segments (each complete: all its steps, when ``plan`` says how many)."""
+    out = Journaled()
     if df is None or not len(df):
         return out
+    n_steps = None if plan is None else len(plan["speeds_m_per_s"])
     rows = df.to_dict("records")
     for i, r in enumerate(rows):
         if r["row_kind"] != "breakaway":
@@ -110,8 +123,11 @@ def segments_of_journal(df) -> dict:
                 break
             steps.append({c: s[c] for c in STEP_COLUMNS} | {"position_index": pi,
                                                              "steady": bool(s["steady"])})
-        if steps:
+        if steps and (n_steps is None or len(steps) == n_steps):
             out[(pi, float(steps[0]["direction"]))] = (brk, steps)
+            out.journal_rows = i + 1 + len(steps)
+        else:
+            break                       # the segment the interruption cut: the rest is later
     return out
 
 
@@ -175,7 +191,7 @@ def plan_identify(spec: IdentifySpec, profile: StageProfile) -> Plan:
 def run_identify(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progress = noop,
                  done: dict | None = None) -> dict:
     """The experiment: at each position and direction a breakaway ramp and the voltage steps
-    (one journal frame per segment).  ``done`` (resume): segments already journaled, by
+    (each journaled as it is measured).  ``done`` (resume): segments already journaled, by
     (position index, direction), as (breakaway row, step rows); a real stage skips them, a
     simulated one replays them (its world has a history) without journaling them again."""
     spec, profile = plan.spec, plan.profile
@@ -200,11 +216,10 @@ def run_identify(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progress
             if old is not None and not stage.is_simulated:
                 brk, rows = old                   # a real stage: the journal has it, go on
             else:
-                brk, rows = _segment(stage, spec, plan, d, pi, x_p, direction)
+                brk, rows = _segment(stage, spec, plan, d, pi, x_p, direction,
+                                     sink if old is None else noop)
                 if old is not None:               # a simulated world replays its history
                     _same_as_journal(brk, old[0], pi, direction)
-                else:
-                    sink(segment_frame(brk, rows))
             breaks.append(brk)
             steps += rows
             count += 1

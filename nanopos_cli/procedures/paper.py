@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from nanopos_cli.config.loading import load_spec, packaged_experiments, stage_of
-from nanopos_cli.io.records import RunWriter, dumps
+from nanopos_cli.io.records import RunWriter, dumps, write_atomic
 
 
 def _spec(name: str, kind: str):
@@ -25,14 +25,17 @@ def _writer(out, command, loaded, profile, identity, seed):
 def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     """Every figure of the paper on the simulated stages, then the claims table.  Long by
     design: one block per figure, in the paper's order."""
+    from datetime import datetime, timezone
+
     from nanopos_cli.io import plots
+    from nanopos_cli.io.records import unique_dir
     from nanopos_cli.procedures.experiment import run_on
     from nanopos_cli.procedures.identify import IDENTIFY
     from nanopos_cli.procedures.montecarlo import mc_statistics, monte_carlo, position_once
     from nanopos_cli.procedures.presliding import PRESLIDING
     from nanopos_cli.procedures.sweep import SWEEP
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    # a folder of its own: two reproductions into one --out never share a file
+    out = unique_dir(out_dir, f"{datetime.now(timezone.utc):%Y%m%dT%H%M%S}Z-paper")
     figs: dict[str, list[str]] = {}
     res: dict = {}
     t0 = time.perf_counter()
@@ -98,9 +101,9 @@ def reproduce(out_dir: str | Path, runs: int = 200, progress=None) -> dict:
     figs["fig11"] = [str(p) for p in plots.plot_fig11(fig11, out)]
     claims = claims_table(res)
     summary = {"figures": figs, "claims": claims, "runs": runs,
-               "wall_s": time.perf_counter() - t0}
-    (out / "claims.json").write_text(dumps(summary))
-    (out / "claims.md").write_text(claims_markdown(claims))
+               "wall_s": time.perf_counter() - t0, "run_dir": str(out)}
+    write_atomic(out / "claims.json", dumps(summary))
+    write_atomic(out / "claims.md", claims_markdown(claims))
     return summary
 
 

@@ -7,6 +7,10 @@ the ``tick`` it is handed (a callable taking a value); results come back in job 
 order they finish in.  No worker outlives the process that started it, even one killed with
 SIGKILL.
 
+The parent owns Ctrl-C: workers are started with SIGINT ignored (a terminal sends it to the
+whole process group), and a map that ends in an exception, KeyboardInterrupt included,
+terminates its workers at once instead of waiting for their jobs.
+
 The pool of a given size is kept for the next ``parallel_map`` of this process (a worker's
 start imports numpy, scipy and the kernels: about 1.5 s; ``nanopos paper`` maps four times).
 With the default number of workers and many jobs, the first jobs run in this process while a
@@ -18,8 +22,11 @@ that fails shuts its pool down.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
+import signal
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Callable, Sequence
@@ -42,7 +49,7 @@ def _init_worker(queue, parent_pid: int) -> None:
     (killed with SIGKILL, it cannot shut the pool down: no worker outlives it)."""
     global _TICKS
     _TICKS = queue
-    import threading
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch():
         while os.getppid() == parent_pid:
@@ -74,8 +81,37 @@ def _pool(workers: int):
 
 
 def _discard(workers: int) -> None:
+    """Let a pool go now: its queued jobs cancelled, its workers terminated (a running job is
+    not waited for), so an interrupt ends the command at once."""
     pool, _queue = _POOLS.pop(workers)
+    # the jobs' queue to dead workers may hold a pipe no one reads: its feeder thread is not
+    # to be waited for (at exit it would wait for ever)
+    calls = getattr(pool, "_call_queue", None)
+    if calls is not None:
+        calls.cancel_join_thread()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        p.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(1.0)
+
+
+@contextlib.contextmanager
+def _children_ignore_sigint():
+    """While workers are spawned, SIGINT is ignored here (blocked, so one that arrives is kept
+    and taken afterwards): a spawned process inherits the ignored disposition from its first
+    instruction, before the initializer could set it.  Outside the main thread, nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: Sequence,
@@ -98,10 +134,11 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
                       POOL_START_S * workers / (workers - 1))
     if start == n:
         return results
-    pool, queue = _pool(workers)
     call = next(_CALLS) if on_tick else None
     try:
-        futures = {pool.submit(_call, fn, jobs[i], call): i for i in range(start, n)}
+        with _children_ignore_sigint():          # the queue's tracker and submit spawn
+            pool, queue = _pool(workers)
+            futures = {pool.submit(_call, fn, jobs[i], call): i for i in range(start, n)}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
@@ -112,7 +149,8 @@ def parallel_map(fn: Callable[[Any, Callable[[Any], None] | None], Any], jobs: S
                 if on_result:
                     on_result(i, results[i])
     except BaseException:
-        _discard(workers)               # its other jobs cancelled, its workers let go
+        if workers in _POOLS:
+            _discard(workers)               # its other jobs cancelled, its workers let go
         raise
     _drain(queue, on_tick, call)
     return results

@@ -47,10 +47,17 @@ class Resumed:
     restart the test the interruption cut."""
     rows: list
     restart_segment: bool = False
+    journal_rows: int = 0          # the journal's rows to keep
+    cut: bool = False              # a test was cut: its rows follow journal_rows
 
 
-def resumed(journal, restart_segment: bool = False) -> Resumed:
-    return Resumed([] if journal is None else journal.to_dict("records"), restart_segment)
+def resumed(journal, restart_segment: bool = False, plan=None) -> Resumed:
+    """The journal's rows up to the end of its last complete test (the rows of a test the
+    interruption cut are dropped: it is measured again)."""
+    rows = [] if journal is None else journal.to_dict("records")
+    ends = [i for i, r in enumerate(rows) if r["test"] == "segment_end"]
+    keep = ends[-1] + 1 if ends else 0
+    return Resumed(rows[:keep], restart_segment, keep, cut=len(rows) > keep)
 
 
 JOURNAL_COLUMNS = ("test", "level", "load_N", "position_m", "time_s")
@@ -59,14 +66,16 @@ SEGMENTS = (("loading", "breakaway"), ("unload_loading", "unloading"), ("creep",
 
 def run_presliding(plan: Plan, rig: LoadRig, sink=noop, progress=noop,
                    done: Resumed | None = None) -> dict:
-    """The four load tests on ``rig``, then the fit.  Each test is journaled when it ends,
-    after a marker row when it starts.  ``done`` (resume): the journal's rows; a simulated rig
+    """The four load tests on ``rig``, then the fit.  Each load step (each record of a held
+    load) is journaled as it ends, between a marker row when its test starts and one when it
+    ends.  ``done`` (resume): the journal's rows; a simulated rig
     replays the tests done (its contact has a history), a real one skips them; a test cut in
     the middle is restarted on a real rig only with ``done.restart_segment`` (its slide must
     be re-seated first: the contact remembers)."""
     spec, profile = plan.spec, plan.profile
     slide = rig
-    done, restart_segment = (done.rows, done.restart_segment) if done else ([], False)
+    done, restart_segment, was_cut = ((done.rows, done.restart_segment, done.cut) if done
+                                      else ([], False, False))
     dF = spec.load_step
     truth = slide.truth()
     if truth is not None and truth["slide_friction_N"] / dF < MIN_LOAD_STEPS:
@@ -75,11 +84,10 @@ def run_presliding(plan: Plan, rig: LoadRig, sink=noop, progress=noop,
                         f"steps)", field="load_step")
     old = _segments_of(done or [])
     simulated = truth is not None
-    started = {int(r["level"]) for r in (done or []) if r["test"] == "segment"}
-    cut = [k for k in started if k not in old]
-    if cut and not simulated and not restart_segment:
-        raise SpecError(f"the run was interrupted inside load test {cut[0] + 1} ("
-                        f"{SEGMENTS[cut[0]][0]}), whose contact has a history: re-seat the "
+    cut = len(old) if was_cut else None
+    if cut is not None and not simulated and not restart_segment:
+        raise SpecError(f"the run was interrupted inside load test {cut + 1} ("
+                        f"{SEGMENTS[cut][0]}), whose contact has a history: re-seat the "
                         f"slide and resume with --restart-segment", field="--resume")
     rows: list[dict] = []
     tests = (_loading, _unloading, _creep, _release)
@@ -89,16 +97,39 @@ def run_presliding(plan: Plan, rig: LoadRig, sink=noop, progress=noop,
             seg = old[k]
             state.update(_state_of(k, seg, spec))
         else:
-            if k not in old:
-                sink(_frame([{"test": "segment", "level": k, "load_N": float("nan"),
-                              "position_m": float("nan"), "time_s": float("nan")}]))
-            seg = test(slide, spec, state)
-            if k not in old:
-                sink(_frame(seg))
+            new = k not in old
+            if new:
+                sink(_frame([_marker("segment", k)]))
+            seg = test(slide, spec, state, _Rows(sink if new else noop))
+            if new:
+                sink(_frame([_marker("segment_end", k)]))
         rows += seg
         progress({"done": k + 1, "total": len(tests)})
     return analyse([r for r in rows if r["test"] != "breakaway"], state["creep"],
                    state["breakaway"], state["release"], spec, profile, slide)
+
+
+class _Rows(list):
+    """A test's rows, each journaled as it is added."""
+
+    def __init__(self, sink):
+        super().__init__()
+        self._sink = sink
+
+    def append(self, row: dict) -> None:
+        super().append(row)
+        self._sink(_frame([row]))
+
+    def extend(self, rows) -> None:
+        rows = list(rows)
+        super().extend(rows)
+        if rows:
+            self._sink(_frame(rows))
+
+
+def _marker(kind: str, k: int) -> dict:
+    return {"test": kind, "level": k, "load_N": float("nan"), "position_m": float("nan"),
+            "time_s": float("nan")}
 
 
 def _frame(rows: list[dict]) -> dict:
@@ -110,9 +141,9 @@ def _row(test, level, F, x, t) -> dict:
     return {"test": test, "level": level, "load_N": F, "position_m": x, "time_s": t}
 
 
-def _loading(slide, spec, state) -> list[dict]:
+def _loading(slide, spec, state, rows) -> list[dict]:
     """1. Loading until breakaway, then the breakaway refined with steps ten times finer."""
-    dF, rows = spec.load_step, []
+    dF = spec.load_step
     slide.reset()
     F, t_clock, breakaway = 0.0, 0.0, None
     while F < spec.max_load:
@@ -142,9 +173,9 @@ def _loading(slide, spec, state) -> list[dict]:
     return rows
 
 
-def _unloading(slide, spec, state) -> list[dict]:
+def _unloading(slide, spec, state, rows) -> list[dict]:
     """2. Loading to several levels and unloading from each."""
-    dF, rows, breakaway = spec.load_step, [], state["breakaway"]
+    dF, breakaway = spec.load_step, state["breakaway"]
     for li, frac in enumerate(spec.unload_levels):
         slide.reset()
         top = frac * breakaway
@@ -161,14 +192,13 @@ def _unloading(slide, spec, state) -> list[dict]:
     return rows
 
 
-def _creep(slide, spec, state) -> list[dict]:
+def _creep(slide, spec, state, rows) -> list[dict]:
     """3. Creep under constant loads."""
-    rows = []
     for ci, frac in enumerate(spec.creep_levels):
         slide.reset()
         F = frac * state["breakaway"]
         t, xm = slide.load(F, spec.creep_time, dt_s=0.05)
-        rows += [_row("creep", ci, F, float(xi), float(ti)) for ti, xi in zip(t, xm)]
+        rows.extend(_row("creep", ci, F, float(xi), float(ti)) for ti, xi in zip(t, xm))
     state["creep"] = _creep_fits(rows)
     return rows
 
@@ -187,20 +217,23 @@ def _creep_fits(rows) -> list[dict]:
     return creep
 
 
-def _release(slide, spec, state) -> list[dict]:
+def _release(slide, spec, state, rows) -> list[dict]:
     """4. The release test: a held load dropped to zero, the free oscillation recorded."""
     slide.reset()
     tr, xr = slide.release(spec.release_level * state["breakaway"])
     state["release"] = (tr, xr)
-    return [_row("release", 0, 0.0, float(xi), float(ti)) for ti, xi in zip(tr[::10], xr[::10])]
+    rows.extend(_row("release", 0, 0.0, float(xi), float(ti))
+                for ti, xi in zip(tr[::10], xr[::10]))
+    return rows
 
 
 def _segments_of(rows: list[dict]) -> dict[int, list[dict]]:
-    """The journal's complete tests, by index."""
+    """The journal's complete tests (their end marker journaled), by index."""
+    ended = {int(r["level"]) for r in rows if r["test"] == "segment_end"}
     out: dict[int, list[dict]] = {}
     for k, names in enumerate(SEGMENTS):
         seg = [r for r in rows if r["test"] in names]
-        if seg:
+        if seg and k in ended:
             out[k] = seg
     return out
 

@@ -116,7 +116,7 @@ def _pulses(stage, spec, profile, plan, index, start, repeats, rows, tick, old) 
                 k += 1
 
 
-def rows_of_journal(df) -> list[dict]:
+def rows_of_journal(df, plan=None) -> list[dict]:
     """Pulse rows journaled by an earlier (interrupted) sweep, typed as the sweep makes them."""
     if df is None:
         return []

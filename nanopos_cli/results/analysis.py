@@ -81,6 +81,8 @@ class PaperResult(Result):
     claims: list[Claim]
     runs: int
     wall_s: float
+    run_dir: str = Field(description="The reproduction's own folder under --out: its runs, "
+                                     "figures, claims.md and claims.json")
 
 
 class BenchWorkload(Result):

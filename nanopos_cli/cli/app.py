@@ -133,7 +133,12 @@ def main() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         sys.stderr.write(f"nanopos: {'terminated' if terminated else 'interrupted'}; the run "
                          f"directory keeps what was measured\n")
-        sys.exit(EXIT_TERMINATED if terminated else EXIT_INTERRUPTED)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # the run is recorded and the stage stopped: leave now, without the interpreter's
+        # exit joining worker-pool threads that an interrupted pool can leave waiting
+        import os
+        os._exit(EXIT_TERMINATED if terminated else EXIT_INTERRUPTED)
     except NanoposError as exc:
         _traceback()
         error_line(str(exc))

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import signal
 import sys
 
@@ -137,7 +138,6 @@ def main() -> None:
         sys.stderr.flush()
         # the run is recorded and the stage stopped: leave now, without the interpreter's
         # exit joining worker-pool threads that an interrupted pool can leave waiting
-        import os
         os._exit(EXIT_TERMINATED if terminated else EXIT_INTERRUPTED)
     except NanoposError as exc:
         _traceback()

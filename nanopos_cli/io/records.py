@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.errors import DataError
+from nanopos_cli.errors import DataError, Terminated
 from nanopos_cli.io.files import check_output_dir, unique_dir, write_atomic  # noqa: F401
 
 
@@ -209,7 +209,7 @@ class RunWriter:
         if etype is None:
             return False
         if issubclass(etype, KeyboardInterrupt):
-            self.abort("interrupted", "terminated (SIGTERM)" if etype.__name__ == "Terminated"
+            self.abort("interrupted", "terminated (SIGTERM)" if issubclass(etype, Terminated)
                        else "interrupted by the user")
         elif self.meta["status"] == "running":
             self.abort("error", str(exc))

@@ -270,8 +270,14 @@ class Plant:
         twin = object.__new__(Plant)
         twin.__dict__.update(self.__dict__)
         twin._store, twin._z = self._store.copy(), self._z.copy()
-        twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
+        twin._bind()
         return twin
+
+    def _bind(self) -> None:
+        """The views of the state record and the parameters, onto this plant's own arrays
+        (the kernels change the record through ``_S``)."""
+        self._S, self._f = self._store[0], self._store.view(np.float64)
+        self._P = self._Pa[0]
 
     def __deepcopy__(self, memo) -> "Plant":
         """A deep copy whose record view is its own copy's (copied alone, the view would
@@ -282,8 +288,7 @@ class Plant:
         for k, v in self.__dict__.items():
             if k not in ("_S", "_f", "_P"):
                 setattr(twin, k, copy.deepcopy(v, memo))
-        twin._S, twin._f = twin._store[0], twin._store.view(np.float64)
-        twin._P = twin._Pa[0]
+        twin._bind()
         return twin
 
     def kernel_arrays(self) -> tuple:

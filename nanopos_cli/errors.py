@@ -8,9 +8,11 @@
     ├── LimitError               a target beyond travel or a force beyond limits,
     │                            refused before anything moves
     ├── DataError                a measured file that cannot be used (columns, NaN, units)
-    └── BackendError             the stage cannot be reached or does not answer as it must
-        ├── ProtocolError        a frame that does not parse (framing, checksum, fields)
-        └── StageFault           the device stopped on a fault (its flags say which)
+    ├── BackendError             the stage cannot be reached or does not answer as it must
+    │   ├── ProtocolError        a frame that does not parse (framing, checksum, fields)
+    │   └── StageFault           the device stopped on a fault (its flags say which)
+    └── StorageError             the run's files cannot be written mid-run (disk full, the
+                                 folder gone): exit 1, the stage stopped, the journal kept
 
 Foreign exceptions (yaml, pydantic, serial, OSError) are mapped at the boundary with
 ``raise ... from exc``.
@@ -60,6 +62,10 @@ class ProtocolError(BackendError):
 
 class StageFault(BackendError):
     pass
+
+
+class StorageError(NanoposError):
+    """A run's record cannot be written once the run has begun: a runtime failure (exit 1)."""
 
 
 class Terminated(KeyboardInterrupt):

@@ -3,48 +3,17 @@ corrupted frame, and every experiment end to end over a pseudo-terminal against 
 giving the in-process simulator's numbers for the same seed."""
 import json
 import math
-import threading
-from contextlib import contextmanager
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from clirun import nanopos
+from emulated import emulator, strip
 from nanopos_cli.backends.emulator import Device, Faults
-from nanopos_cli.backends.emulator_server import PtyEndpoint, serve
 from nanopos_cli.backends.protocol import Reply, Request, lrc, parse_reply, parse_request, reply
 from nanopos_cli.config.loading import load_profile, packaged_experiments
 from nanopos_cli.errors import ProtocolError
-
-VOLATILE = {"planning_s", "run_dir", "wall_s", "samples_file", "plots", "profile_fragment_file",
-            "augmented_model"}
-
-
-@contextmanager
-def emulator(stage="paper", **kw):
-    """An emulated device served on a pty from a thread of this process (so a test can look
-    at the device: what it executed, what force it applies)."""
-    faults = kw.pop("faults", None)
-    device = Device(load_profile(stage).model, faults=faults, **kw)
-    endpoint = PtyEndpoint()
-    stop = threading.Event()
-    thread = threading.Thread(target=serve, args=(device, endpoint, stop), daemon=True)
-    thread.start()
-    try:
-        yield endpoint.address, device
-    finally:
-        stop.set()
-        thread.join(5)
-        endpoint.close()
-
-
-def _strip(d):
-    if isinstance(d, dict):
-        return {k: _strip(v) for k, v in d.items() if k not in VOLATILE}
-    if isinstance(d, list):
-        return [_strip(v) for v in d]
-    return d
 
 
 def _run(*args):
@@ -163,7 +132,7 @@ def test_over_the_wire_equals_in_process(name, args, tmp_path):
         # the simulator; over the wire the host does not know the device's world
         assert "simulated" in local and "simulated" not in wire
         local.pop("simulated")
-    assert _strip(wire) == _strip(local)
+    assert strip(wire) == strip(local)
 
 
 @pytest.mark.slow
@@ -174,7 +143,7 @@ def test_track_diagnose_and_position_closed_over_the_wire(tmp_path):
     with emulator("paper-ripple") as (address, device):
         rec = _run("track", "--spec", spec, "--backend", address, "--out", tmp_path)
     local = _run("track", "--spec", spec, "--out", tmp_path / "local")
-    assert _strip(rec) == _strip(local)
+    assert strip(rec) == strip(local)
     diag = _run("diagnose", "--data", rec["samples_file"], "--stage", "paper",
                 "--out", tmp_path)
     assert [e["name"] for e in diag["effects"]][:1] == ["position_periodic"]
@@ -205,7 +174,7 @@ def test_lost_garbled_and_late_replies_change_nothing(fault, tmp_path):
                     address + "?reply_timeout=200ms", "--out", tmp_path / "wire")
         pulses_run = device.executed["pulse"]
     local = _run("position", "--target", "10um", "--out", tmp_path / "local")
-    assert _strip(wire) == _strip(local)
+    assert strip(wire) == strip(local)
     assert pulses_run == local["pulses"]
 
 

@@ -12,7 +12,7 @@ import typer
 
 from nanopos_cli import __version__
 from nanopos_cli.cli import analysis, campaign, commission, emulate, experiments
-from nanopos_cli.errors import BackendError, NanoposError, Terminated
+from nanopos_cli.errors import BackendError, NanoposError, StorageError, Terminated
 
 ROOT_OPTIONS = {"--version": "print the version and exit",
                 "--debug": "on an error, print the traceback too (nanopos --debug sweep ...)"}
@@ -142,7 +142,12 @@ def main() -> None:
     except NanoposError as exc:
         _traceback()
         error_line(str(exc))
-        sys.exit(EXIT_RUNTIME if isinstance(exc, BackendError) else EXIT_INPUT)
+        sys.exit(EXIT_RUNTIME if isinstance(exc, (BackendError, StorageError)) else EXIT_INPUT)
+    except OSError as exc:              # a file that cannot be written (disk full, gone)
+        _traceback()
+        where = f"{exc.filename}: " if exc.filename else ""
+        error_line(f"{where}{exc.strerror or exc}")
+        sys.exit(EXIT_RUNTIME)
     except Exception as exc:            # a bug: one line, the traceback with --debug
         _traceback()
         error_line(f"internal error: {type(exc).__name__}: {exc} (nanopos --debug ... shows "

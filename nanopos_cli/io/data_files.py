@@ -31,7 +31,7 @@ _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(
 
 
 def read_table(path: str):
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     df = read_samples(path)
     if "row_kind" in df.columns:       # identify's journal: the steps, not the breakaway rows
         df = df[df["row_kind"] == "step"].drop(columns="row_kind").reset_index(drop=True)

@@ -17,7 +17,7 @@ def _plt():
 
 def plot_position(run_dir: str | Path) -> list[Path]:
     """Position vs time with the target band (the paper's Fig. 11), pulses marked."""
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     summary = json.loads((d / "summary.json").read_text())
     df = read_samples(d)
@@ -55,7 +55,7 @@ def plot_position(run_dir: str | Path) -> list[Path]:
 
 
 def plot_pulse(run_dir: str | Path) -> list[Path]:
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     summary = json.loads((d / "summary.json").read_text())
     df = read_samples(d)
@@ -177,7 +177,7 @@ def plot_friction(run_dir: str | Path) -> list[Path]:
     """Friction vs speed with its scatter band across positions: the paper's Fig. 3."""
     import numpy as np
 
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     r = json.loads((d / "summary.json").read_text())
     df = read_samples(d)
@@ -212,7 +212,7 @@ def plot_friction(run_dir: str | Path) -> list[Path]:
 
 def plot_presliding(run_dir: str | Path) -> list[Path]:
     """Load vs displacement, loading and unloading branches (Fig. 7), and the creep tests."""
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     df = read_samples(d)
     plt = _plt()
@@ -285,7 +285,7 @@ def plot_diagnose(run_dir: str | Path) -> list[Path]:
     import numpy as np
 
     from nanopos_cli.diagnose.periodogram import lombscargle
-    from nanopos_cli.io.records import read_samples
+    from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     r = json.loads((d / "summary.json").read_text())
     df = read_samples(d)

@@ -21,14 +21,16 @@ import math
 import os
 import platform
 import time
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.errors import DataError, Terminated
+from nanopos_cli.errors import DataError, StorageError, Terminated
 from nanopos_cli.io.files import check_output_dir, unique_dir, write_atomic  # noqa: F401
+from nanopos_cli.io.reading import read_csv_exact, read_samples  # noqa: F401
 
 
 def _jsonable(x):
@@ -83,6 +85,7 @@ class RunWriter:
         self._csv = None
         self._cols: list[str] | None = None
         self.rows = 0
+        self._good = 0                     # bytes of the journal's complete rows
         self._synced = time.monotonic()
 
     @classmethod
@@ -106,6 +109,7 @@ class RunWriter:
         self._journal = open(journal, "a", newline="", encoding="utf-8")
         self._csv = csv.writer(self._journal) if self._cols else None
         self.rows = max(len(lines) - 1, 0)
+        self._good = len(data)
         self._synced = time.monotonic()
         self._write_meta()
         return self
@@ -118,7 +122,7 @@ class RunWriter:
         if self.rows:
             self._journal.close()
             self._journal = open(self.dir / "samples.csv", "w", newline="", encoding="utf-8")
-            self._csv, self._cols, self.rows = None, None, 0
+            self._csv, self._cols, self.rows, self._good = None, None, 0, 0
 
     def keep_rows(self, rows: int) -> None:
         """Keep the journal's first ``rows`` rows (a resumed run drops the rows of the
@@ -128,7 +132,9 @@ class RunWriter:
         self._journal.close()
         path = self.dir / "samples.csv"
         lines = path.read_bytes().splitlines(keepends=True)
-        path.write_bytes(b"".join(lines[:rows + 1] if rows else []))
+        kept = b"".join(lines[:rows + 1] if rows else [])
+        path.write_bytes(kept)
+        self._good = len(kept)
         self._journal = open(path, "a", newline="", encoding="utf-8")
         self._csv = csv.writer(self._journal) if rows else None
         if not rows:
@@ -141,21 +147,39 @@ class RunWriter:
             return
         cols = list(frame)
         n = len(next(iter(frame.values())))
-        if self._cols is None:
-            self._cols = cols
-            self._csv = csv.writer(self._journal)
-            self._csv.writerow(cols)
         for c in cols:
-            if c not in self._cols:
+            if self._cols is not None and c not in self._cols:
                 raise DataError(f"journal column {c!r} appeared mid-run")
-        arrays = [frame.get(c, np.full(n, np.nan)) for c in self._cols]
-        for i in range(n):
-            self._csv.writerow([_cell(a[i]) for a in arrays])
-        self._journal.flush()
+        try:
+            if self._cols is None:
+                self._cols = cols
+                self._csv = csv.writer(self._journal)
+                self._csv.writerow(cols)
+            arrays = [frame.get(c, np.full(n, np.nan)) for c in self._cols]
+            for i in range(n):
+                self._csv.writerow([_cell(a[i]) for a in arrays])
+            self._journal.flush()
+            if time.monotonic() - self._synced >= FSYNC_INTERVAL_S:
+                os.fsync(self._journal.fileno())
+                self._synced = time.monotonic()
+        except OSError as exc:
+            self._cut_journal()
+            raise StorageError(f"{self.dir / 'samples.csv'}: cannot write the journal: "
+                               f"{exc.strerror or exc}; it keeps the {self.rows} rows "
+                               f"measured before") from exc
         self.rows += n
-        if time.monotonic() - self._synced >= FSYNC_INTERVAL_S:
-            os.fsync(self._journal.fileno())
-            self._synced = time.monotonic()
+        self._good = self._journal.tell()
+
+    def _cut_journal(self) -> None:
+        """After a failed write: the journal closed, back to its last complete row."""
+        try:
+            self._journal.close()
+        except OSError:
+            pass                 # the buffer that could not be written is dropped with it
+        try:
+            os.truncate(self.dir / "samples.csv", self._good)
+        except OSError:
+            pass
 
     def table(self, name: str, rows: list[dict]) -> None:
         """A further table written whole (CSV and Parquet per the formats): a column per key,
@@ -165,14 +189,15 @@ class RunWriter:
         flat = [_flat(r) for r in rows]
         cols = list(dict.fromkeys(k for r in flat for k in r))
         path = self.dir / f"{name}.csv"
-        with open(path, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(cols)
-            w.writerows([_cell(r.get(c)) for c in cols] for r in flat)
-        if "parquet" in self.formats:
-            _csv_to_parquet(path, self.dir / f"{name}.parquet")
-        if "csv" not in self.formats:
-            path.unlink()
+        with self._writing(f"the table {name}"):
+            with open(path, "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(cols)
+                w.writerows([_cell(r.get(c)) for c in cols] for r in flat)
+            if "parquet" in self.formats:
+                _csv_to_parquet(path, self.dir / f"{name}.parquet")
+            if "csv" not in self.formats:
+                path.unlink()
 
     def fragment(self, name: str, comment: str, data: dict) -> Path:
         """A YAML file in the run directory (a stage-profile fragment or a whole profile),
@@ -180,27 +205,46 @@ class RunWriter:
         import yaml
         path = self.dir / name
         head = "".join(f"# {line}\n" for line in comment.splitlines())
-        _write_atomic(path, head + yaml.safe_dump(data, sort_keys=False))
+        with self._writing(name):
+            _write_atomic(path, head + yaml.safe_dump(data, sort_keys=False))
         return path
 
     def finish(self, summary: dict, status: str = "ok") -> None:
-        self._journal.flush()
-        os.fsync(self._journal.fileno())
-        self._journal.close()
-        _to_parquet(self.dir, self.formats)
-        _write_atomic(self.dir / "summary.json", dumps(summary))
-        self.meta.update(status=status, finished_utc=datetime.now(timezone.utc).isoformat(),
-                         rows=self.rows)
-        self._write_meta()
-
-    def abort(self, status: str, message: str) -> None:
-        if not self._journal.closed:
+        with self._writing("the run's record"):
             self._journal.flush()
             os.fsync(self._journal.fileno())
             self._journal.close()
+            _to_parquet(self.dir, self.formats)
+            _write_atomic(self.dir / "summary.json", dumps(summary))
+            self.meta.update(status=status, rows=self.rows,
+                             finished_utc=datetime.now(timezone.utc).isoformat())
+            self._write_meta()
+
+    def abort(self, status: str, message: str) -> None:
+        """Record how the run ended, as far as the disk lets it (after a failed write the
+        journal is kept as it was cut back to its last whole row)."""
+        if not self._journal.closed:
+            try:
+                self._journal.flush()
+                os.fsync(self._journal.fileno())
+                self._journal.close()
+            except OSError:
+                self._cut_journal()
         self.meta.update(status=status, error=message, rows=self.rows,
                          finished_utc=datetime.now(timezone.utc).isoformat())
-        self._write_meta()
+        try:
+            self._write_meta()
+        except OSError:
+            pass                          # the disk refuses even that: the journal is all
+
+    @contextmanager
+    def _writing(self, what: str):
+        try:
+            yield
+        except OSError as exc:
+            name = exc.filename or self.dir
+            raise StorageError(f"{name}: cannot write {what}: {exc.strerror or exc}; the "
+                               f"journal keeps the {self.rows} rows measured") from exc
 
     def __enter__(self):
         return self
@@ -229,15 +273,6 @@ def read_journal(run_dir: str | Path):
         return None
     import io
     return read_csv_exact(io.BytesIO(data))
-
-
-def read_csv_exact(source):
-    """pandas.read_csv with floats read back exactly as written (the default from pandas 3;
-    before it, the round-trip parser)."""
-    import pandas as pd
-    if int(pd.__version__.split(".")[0]) >= 3:
-        return pd.read_csv(source)
-    return pd.read_csv(source, float_precision="round_trip")
 
 
 def sha256_of(path: str | Path) -> str:
@@ -322,50 +357,3 @@ def recover(run_dir: str | Path) -> dict:
     meta.update(status="aborted", rows=rows, recovered_utc=datetime.now(timezone.utc).isoformat())
     _write_atomic(meta_path, dumps(meta))
     return summary
-
-
-def read_samples(path: str | Path):
-    """Read a samples table (CSV or Parquet) as a DataFrame, floats exactly as written; a run
-    directory reads its journal.  Every problem is one DataError naming the file."""
-    import pandas as pd
-    p = Path(path)
-    if p.is_dir():
-        runs = [p / "samples.parquet", p / "samples.csv"]
-        found = [f for f in runs if f.is_file()]
-        if not found:
-            raise DataError(f"{p}: a directory, not a data file (nor a run directory with "
-                            f"samples.csv)")
-        p = found[0]
-    if not p.exists():
-        raise DataError(f"{p}: no such file")
-    if not p.is_file():
-        raise DataError(f"{p}: not a regular file")
-    if p.stat().st_size == 0:
-        raise DataError(f"{p}: empty file")
-    try:
-        if p.suffix == ".parquet":
-            df = pd.read_parquet(p)
-        else:
-            _check_header(p)
-            df = read_csv_exact(p)
-    except DataError:
-        raise
-    except (OSError, ValueError) as exc:  # parser, Arrow (ArrowInvalid is a ValueError), I/O
-        kind = "Parquet" if p.suffix == ".parquet" else "CSV"
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DataError(f"{p}: cannot read as {kind}: {first}") from exc
-    dup = sorted({c for c in df.columns if list(df.columns).count(c) > 1})
-    if dup:
-        raise DataError(f"{p}: column {dup[0]!r} appears more than once")
-    return df
-
-
-def _check_header(p: Path) -> None:
-    """A CSV header with a name twice (pandas would silently rename the second one)."""
-    with open(p, newline="", encoding="utf-8", errors="replace") as fh:
-        header = next(csv.reader(fh), [])
-    seen = set()
-    for name in header:
-        if name in seen:
-            raise DataError(f"{p}: column {name!r} appears more than once")
-        seen.add(name)

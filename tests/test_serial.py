@@ -3,6 +3,9 @@ corrupted frame, and every experiment end to end over a pseudo-terminal against 
 giving the in-process simulator's numbers for the same seed."""
 import json
 import math
+import os
+import threading
+import time
 
 import pytest
 from hypothesis import given, settings
@@ -373,3 +376,29 @@ def test_the_reply_timeout_is_read_from_the_address():
                 "/dev/x?reply_timeout=1min"):
         with pytest.raises(SpecError, match="reply_timeout"):
             split_address(bad)
+
+
+def test_a_second_run_on_the_same_network_device_is_refused():
+    """Two runs would drive one device at a socket:// address: the second is refused in one
+    line while the first holds it, and goes once it is let go."""
+    from nanopos_cli.backends.emulator_server import serve_tcp
+    from nanopos_cli.backends.serial_stage import open_link
+    from nanopos_cli.errors import BackendError
+    ports, stop = [], threading.Event()
+    device = Device(load_profile("paper").model)
+    thread = threading.Thread(target=serve_tcp, args=(device, 0, stop, ports.append),
+                              daemon=True)
+    thread.start()
+    try:
+        while not ports:
+            time.sleep(0.01)
+        url = f"socket://127.0.0.1:{ports[0]}"
+        first = open_link(url)
+        with pytest.raises(BackendError, match=r"another nanopos run drives this device "
+                                               rf"\(pid {os.getpid()}\)"):
+            open_link(url + "?reply_timeout=200ms")
+        first.close()
+        open_link(url).close()
+    finally:
+        stop.set()
+        thread.join(5)

@@ -24,7 +24,15 @@ import time
 import numpy as np
 
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
-from nanopos_cli.backends.protocol import Reply, Request, number, parse_reply, split_lines, to_float
+from nanopos_cli.backends.protocol import (
+    MAX_LINE,
+    Reply,
+    Request,
+    number,
+    parse_reply,
+    split_lines,
+    to_float,
+)
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import (
     BackendError,
@@ -77,9 +85,49 @@ def split_address(url: str) -> tuple[str, float]:
 
 
 def open_link(url: str, port=None) -> "Link":
-    """The link to the device at ``url`` (its reply timeout from the address)."""
+    """The link to the device at ``url`` (its reply timeout from the address).  A network
+    address is locked on this host for the link's life (a device path is opened exclusively):
+    a second run that would drive the same device is refused."""
     address, timeout = split_address(url)
-    return Link(port if port is not None else open_port(address), url, timeout_s=timeout)
+    if port is not None:
+        return Link(port, url, timeout_s=timeout)
+    lock = device_lock(address) if "://" in address else None
+    try:
+        link = Link(open_port(address), url, timeout_s=timeout)
+    except BaseException:
+        if lock is not None:
+            lock.close()
+        raise
+    link.lock = lock
+    return link
+
+
+def device_lock(address: str):
+    """An exclusive lock (flock) on a file named for ``address`` in the temporary folder, held
+    while the returned file is open; BackendError when another process holds it."""
+    try:
+        import fcntl
+    except ImportError:                   # Windows: no flock; the device's session decides
+        return None
+    import tempfile
+    from urllib.parse import quote
+    folder = os.path.join(tempfile.gettempdir(), "nanopos-locks")
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, quote(address.partition("?")[0], safe="") + ".lock")
+    f = open(path, "a+", encoding="utf-8")
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise BackendError(f"{address}: another nanopos run drives this device ({holder}); "
+                           f"refused") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"pid {os.getpid()}")
+    f.flush()
+    return f
 
 
 def open_port(url: str, timeout_s: float = 0.05):
@@ -107,6 +155,7 @@ class Link:
         self._lines: list[bytes] = []
         self.round_trips = 0
         self.garbage = 0
+        self.lock = None
         self.session = os.urandom(4).hex()
         checked(self.transact("open", self.session), "open")    # ids are this session's
 
@@ -163,12 +212,18 @@ class Link:
                 raise BackendError(f"{self.url}: connection lost: {exc}") from exc
             lines, self._buf = split_lines(self._buf + chunk)
             self._lines += lines
+            if len(self._buf) > MAX_LINE:     # no line end in sight: dropped to the next one
+                self._buf = b"\0"
+                self.garbage += 1
 
     def close(self) -> None:
         try:
             self.port.close()
         except Exception:  # noqa: BLE001 - closing a port that is already gone
             pass
+        if self.lock is not None:
+            self.lock.close()
+            self.lock = None
 
 
 def checked(rep: Reply, what: str) -> Reply:

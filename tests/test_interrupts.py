@@ -33,7 +33,7 @@ def _campaign_spec(folder: Path) -> Path:
     import yaml
     spec = folder / "campaign.yaml"
     spec.write_text(yaml.safe_dump({
-        "kind": "campaign", "base": "position", "stage": "paper", "seeds": 400, "seed": 1,
+        "kind": "campaign", "base": "position", "stage": "paper", "seeds": 1500, "seed": 1,
         "spec": {"target": "10 um"},
         "design": {"kind": "grid", "factors": {"stage.sensor.noise_rms": ["3 nm", "6 nm"]}},
         "output": {"plot": False}}))
@@ -103,14 +103,16 @@ def test_an_interrupt_ends_the_command_at_once_and_keeps_the_journal(case, sig, 
     assert meta["rows"] == _journal_rows(run) > 0
 
 
-def test_a_parallel_sweep_journals_each_pulse_as_it_is_measured(tmp_path):
-    """The workers stream their pulses to the parent: the journal grows all the time, never
-    stalls for a second (what a SIGKILL at any moment may lose), and a kill leaves a journal
-    that `nanopos recover` reads."""
-    p = _start(CASES["sweep-parallel"], tmp_path)
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_journal_grows_all_the_time_and_a_kill_leaves_it_readable(case, tmp_path):
+    """Each operation (a parallel worker's pulses and runs too, streamed to the parent) is
+    journaled as it ends: the journal never stalls for a second (what a SIGKILL at any moment
+    may lose), and a SIGKILL at a random moment leaves a journal `nanopos recover` reads."""
+    args = [str(_campaign_spec(tmp_path)) if a == "CAMPAIGN" else a for a in CASES[case]]
+    p = _start(args, tmp_path)
     run = _wait_for_rows(p, tmp_path)
     seen, t_last, longest = _journal_rows(run), time.monotonic(), 0.0
-    t_end = time.monotonic() + 3.0
+    t_end = time.monotonic() + float(np.random.default_rng(len(case)).uniform(2.0, 3.5))
     while time.monotonic() < t_end and p.poll() is None:
         time.sleep(0.05)
         n = _journal_rows(run)
@@ -119,7 +121,8 @@ def test_a_parallel_sweep_journals_each_pulse_as_it_is_measured(tmp_path):
             longest, seen, t_last = max(longest, now - t_last), n, now
     os.killpg(p.pid, signal.SIGKILL)
     p.communicate(timeout=30)
-    assert seen > 100 and longest < 1.0, (seen, longest)
+    assert p.returncode == -signal.SIGKILL, f"{case} ended before the kill"
+    assert seen > 20 and longest < 1.0, (seen, longest)
     r = subprocess.run([NANOPOS, "recover", str(run), "--json"], capture_output=True,
                        text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]

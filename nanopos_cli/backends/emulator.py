@@ -75,6 +75,8 @@ class Device:
         self.last_rx = 0.0
         self.requests = 0
         self.executed: dict[str, int] = {k: 0 for k in OPS + ("rig_load",)}
+        self.history: list[tuple[str, tuple]] = []     # every operation run, in order
+        self.injected = {"dropped": 0, "corrupted": 0, "unanswered": 0}   # faults made
         self.motion_ops = 0
         self.op: _Op | None = None          # the operation running or last run
         self.samples: dict[str, np.ndarray] = {}
@@ -118,6 +120,7 @@ class Device:
         self.tick(wall_s)
         f = self.faults
         if f.disconnect_after and self.requests >= f.disconnect_after:
+            self.injected["unanswered"] += 1
             return None
         try:
             req = parse_request(line)
@@ -153,8 +156,10 @@ class Device:
     def _inject(self, out: bytes) -> bytes | None:
         f = self.faults
         if f.drop and f.rng.random() < f.drop:
+            self.injected["dropped"] += 1
             return None
         if f.corrupt and f.rng.random() < f.corrupt:
+            self.injected["corrupted"] += 1
             i = int(f.rng.integers(1, max(2, len(out) - 5)))
             out = out[:i] + bytes([(out[i] + 1 - 32) % 94 + 32 + (out[i] == 125)]) + out[i + 1:]
         return out
@@ -228,6 +233,7 @@ class Device:
         op.result = self._run(cmd, args)        # a refusal (LimitError) leaves no trace
         self.op = op
         self.executed[cmd] += 1
+        self.history.append((cmd, args))
         self.motion_ops += motion
         self.stage.deadline_s = math.inf
         if fault:

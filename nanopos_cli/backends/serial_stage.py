@@ -52,6 +52,8 @@ WATCHDOG_S = 2.0             # the device stops a running operation after this m
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 CHUNK_ROWS = 40              # sample rows per readback request
+STOP_TIMEOUT_S = 1.0         # the wait for a stop's reply, at least
+STOP_SPAN_S = 4.0            # ... and the tries of a stop give up after this long
 
 
 REPLY_TIMEOUT_KEY = "reply_timeout"
@@ -390,7 +392,12 @@ class SerialStage(Stage):
         return {c: a[:, i] for i, c in enumerate(cols)}
 
     def _stop_impl(self) -> StopResult:
-        r = checked(self.link.transact("stop", timeout_s=QUERY_TIMEOUT_S * 4), "stop")
+        # a stop waits longer for its reply than a query (the device may be ending an
+        # operation), in tries that give up within STOP_SPAN_S on a link that is gone
+        wait = max(self.link.timeout_s, STOP_TIMEOUT_S)
+        r = checked(self.link.transact("stop", timeout_s=wait,
+                                       retries=max(math.ceil(STOP_SPAN_S / wait) - 1, 1)),
+                    "stop")
         return StopResult(r.number("force"), r.get("rested") == "1", r.number("x"))
 
     def close(self) -> None:

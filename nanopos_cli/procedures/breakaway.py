@@ -125,12 +125,14 @@ def slip_onset(samples: dict, tol_m: float) -> tuple[float, float] | None:
 
 
 def _slide(stage: Stage, force_N: float, width_s: float, coast_s: float, tol_m: float,
-           i: int) -> tuple[list, float | None]:
+           i: int, sink: Sink) -> tuple[list, float | None]:
     """A slide pulse and the coast after it, until the readings show the stop (None: the stage
-    did not move)."""
+    did not move); each operation journaled as it ends."""
     ops = [stage.pulse(force_N, width_s, None)]
+    sink(frame_of(ops[0], phase="slide", trial=i))
     for _ in range(MAX_COASTS):
         ops.append(stage.hold_force(0.0, coast_s, record_dt_s=1e-3))
+        sink(frame_of(ops[-1], phase="coast", trial=i))
         t = np.concatenate([o.samples["time_s"] for o in ops])
         x = np.concatenate([o.samples["position_m"] for o in ops])
         t_stop = stop_time(t, x, tol_m)
@@ -175,9 +177,8 @@ def _trial(stage: Stage, spec, plan, i: int, tr: dict, sink: Sink) -> dict:
     x_before = stage.read_position()
     force = plan["slide_amplitude_N"]
     for attempt in range(SLIDE_ATTEMPTS):
-        ops, t_stop = _slide(stage, slide_dir * force, plan["slide_width_s"], spec.coast, tol, i)
-        for k, o in enumerate(ops):
-            sink(frame_of(o, phase="slide" if k == 0 else "coast", trial=i))
+        ops, t_stop = _slide(stage, slide_dir * force, plan["slide_width_s"], spec.coast, tol, i,
+                             sink)
         if t_stop is not None:
             break
         # the aged contact held against the slide: a stronger one (within the ramp's limit)

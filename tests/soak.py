@@ -52,6 +52,29 @@ class Reference:
     summary: dict
     journal: object
     history: list
+    rows_at: list          # journal rows when each operation of the history began
+
+
+def _count_rows(out: Path):
+    def count() -> int:
+        run = _run_dir(out)
+        f = run / "samples.csv" if run else None
+        return max(f.read_bytes().count(b"\n") - 1, 0) if f and f.exists() else 0
+    return count
+
+
+def _spy(device, count) -> list:
+    """The journal's rows as each operation of ``device`` begins."""
+    rows_at, start = [], device._start
+
+    def spied(cmd, a, wall):
+        n, before = count(), len(device.history)
+        out = start(cmd, a, wall)
+        if len(device.history) > before:
+            rows_at.append(n)
+        return out
+    device._start = spied
+    return rows_at
 
 
 @dataclass
@@ -80,13 +103,15 @@ def _run_dir(out: Path) -> Path | None:
 
 
 def reference(name: str, work: Path) -> Reference:
+    out = work / f"ref-{name}"
     with emulator() as (address, device):
+        rows_at = _spy(device, _count_rows(out))
         r = nanopos(*COMMANDS[name], "--backend", address + REPLY_TIMEOUT, "--json",
-                    "--out", work / f"ref-{name}")
+                    "--out", out)
         assert r.returncode == 0, r.stderr[-2000:]
         history = list(device.history)
     summary = json.loads(r.stdout)
-    return Reference(summary, read_journal(_run_dir(work / f"ref-{name}")), history)
+    return Reference(summary, read_journal(_run_dir(out)), history, rows_at)
 
 
 def draw_faults(rng: np.random.Generator, seed: int, ops: int) -> Faults:
@@ -109,7 +134,6 @@ def episode(k: int, name: str, faults: Faults, ref: Reference, work: Path, repor
         r = nanopos(*COMMANDS[name], "--backend", address + REPLY_TIMEOUT, "--json",
                     "--out", out)
         stopped = device.force_N == 0.0 and not device.busy(math.inf)
-        last_t0 = device.op.t0 if device.op is not None else 0.0
     history = list(device.history)
     report.episodes += 1
     report.operations += len(history)
@@ -124,7 +148,7 @@ def episode(k: int, name: str, faults: Faults, ref: Reference, work: Path, repor
     journal = read_journal(run) if run else None
     rows = 0 if journal is None else len(journal)
     report.journal_rows += rows
-    why = _judge(r, stopped, history, last_t0, journal, run, ref)
+    why = _judge(r, stopped, history, journal, run, ref)
     if why is None:
         report.outcomes["identical" if r.returncode == 0 else "clean_stop"] += 1
     else:
@@ -132,7 +156,7 @@ def episode(k: int, name: str, faults: Faults, ref: Reference, work: Path, repor
         report.violations.append(f"episode {k} ({name}, {faults!r}): {why}")
 
 
-def _judge(r, stopped, history, last_t0, journal, run, ref: Reference) -> str | None:
+def _judge(r, stopped, history, journal, run, ref: Reference) -> str | None:
     if not stopped:
         return "the stage was left moving or driven"
     if history != ref.history[:len(history)]:
@@ -152,16 +176,18 @@ def _judge(r, stopped, history, last_t0, journal, run, ref: Reference) -> str | 
     if run is None:
         return "no run directory"
     meta = json.loads((run / "metadata.json").read_text())
+    rows = 0 if journal is None else len(journal)
+    if meta["status"] == "ok":       # the run was measured whole; the end (a stop) failed
+        return None if history == ref.history and _same(journal, ref.journal) else \
+            "status 'ok' for a run cut short"
     if meta["status"] != "error":
         return f"status {meta['status']!r}"
-    rows = 0 if journal is None else len(journal)
     if rows and not _same(journal, ref.journal.iloc[:rows]):
         return "the journal is not a prefix of the fault-free run's"
-    # what the operations before the last one measured (in stage time) is all journaled
-    if ref.journal is not None and "time_s" in ref.journal.columns:
-        due = int((ref.journal["time_s"] < last_t0).sum())
-        if rows < due:
-            return f"journal rows lost: {rows} rows, {due} measured before the last operation"
+    # what the operations before the last one measured is all journaled
+    due = ref.rows_at[len(history) - 1] if history else 0
+    if rows < due:
+        return f"journal rows lost: {rows} rows, {due} measured before the last operation"
     return None
 
 
@@ -201,8 +227,12 @@ def main() -> int:
     a = ap.parse_args()
 
     def progress(k, rep):
+        if len(rep.violations) > progress.told:
+            print(f"\n{rep.violations[-1]}", file=sys.stderr)
+            progress.told = len(rep.violations)
         print(f"\r{k}/{a.episodes} episodes, {rep.operations} operations, "
               f"{rep.outcomes}", end="", file=sys.stderr, flush=True)
+    progress.told = 0
     report = soak(a.episodes, a.seed, progress=progress)
     print(file=sys.stderr)
     print(json.dumps(report.as_dict(), indent=2))

@@ -34,7 +34,7 @@ def test_checksum_matches_zabers_published_vectors():
 
 
 GOLDEN = [  # (request frame, reply frame), exactly as on the wire
-    (b"/00 open 5e55:AA\n", b"@00 OK IDLE --:2E\r\n"),
+    (b"/00 open 5e55:AA\n", b"@00 OK IDLE -- protocol=1 caps=track_ref session=5e55:14\r\n"),
     (b"/01 ping:D1\n", b"@01 OK IDLE --:2D\r\n"),
     (b"/02 limits -0.005 0.005 1000.0 24.0 0.001 2.0:B7\n", b"@02 OK IDLE --:2C\r\n"),
     (b"/03 frobnicate:60\n", b"@03 RJ IDLE -- BADCOMMAND:43\r\n"),
@@ -365,7 +365,7 @@ def test_damped_and_braked_p_moves_over_the_wire_equal_in_process():
 
 
 def test_the_reply_timeout_is_read_from_the_address():
-    from nanopos_cli.backends.serial_stage import QUERY_TIMEOUT_S, split_address
+    from nanopos_cli.backends.link import QUERY_TIMEOUT_S, split_address
     from nanopos_cli.errors import SpecError
     assert split_address("/dev/ttyUSB0") == ("/dev/ttyUSB0", QUERY_TIMEOUT_S)
     assert split_address("/dev/pts/3?reply_timeout=200ms") == ("/dev/pts/3", 0.2)
@@ -382,7 +382,7 @@ def test_a_second_run_on_the_same_network_device_is_refused():
     """Two runs would drive one device at a socket:// address: the second is refused in one
     line while the first holds it, and goes once it is let go."""
     from nanopos_cli.backends.emulator_server import serve_tcp
-    from nanopos_cli.backends.serial_stage import open_link
+    from nanopos_cli.backends.link import open_link
     from nanopos_cli.errors import BackendError
     ports, stop = [], threading.Event()
     device = Device(load_profile("paper").model)

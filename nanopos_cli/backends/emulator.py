@@ -33,6 +33,18 @@ PROTOCOL_VERSION = 1
 CACHE = 50                   # replies kept by id (ids cycle through 100)
 CHUNK_ROWS = 40              # sample rows per readback reply
 OPS = ("pulse", "pmove", "holdf", "holdv", "settle", "ramp", "track")
+CAPS = ("track_ref",)        # what this device does beyond protocol 1 (told at ``open``)
+CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V", "ref_m")
+
+# Readings of docs/protocol.md a device built from an ambiguous page could make; each makes
+# the emulator wrong in one way, so that `nanopos check-device` is seen to catch it.
+MISREADINGS = {
+    "time-base": "capture times in seconds from the operation's start, not the `now` clock",
+    "hold-off": "the drive switched off when a hold ends",
+    "track-reference": "the track reference without its first dwell",
+    "session-cache": "a new session answered from the previous session's replies",
+    "limits": "the host's soft limits accepted but not enforced",
+}
 
 
 @dataclass
@@ -65,8 +77,13 @@ class _Op:
 class Device:
     def __init__(self, profile: StageProfile, seed: int = 0, start_m: float = 0.0,
                  speed: float = math.inf, sim_channel: bool = True,
-                 faults: Faults | None = None):
+                 faults: Faults | None = None, misread: tuple[str, ...] = ()):
         self.profile, self.speed, self.sim_channel = profile, speed, sim_channel
+        unknown = set(misread) - set(MISREADINGS)
+        if unknown:
+            raise NanoposError(f"unknown misreading {sorted(unknown)[0]!r}: one of "
+                               f"{', '.join(MISREADINGS)}")
+        self.misread = frozenset(misread)
         self.faults = faults or Faults()
         self.cache: OrderedDict[int, bytes] = OrderedDict()    # this session's replies by id
         self.session = ""
@@ -131,7 +148,8 @@ class Device:
         self.last_rx = wall_s
         if req.command == "open" and req.args and req.args[0] != self.session:
             self.session = req.args[0]                 # a new host session: ids start anew
-            self.cache.clear()
+            if "session-cache" not in self.misread:
+                self.cache.clear()
         if req.id in self.cache:                      # a retry: answer, do not execute again
             return self._inject(self.cache[req.id])
         try:
@@ -148,10 +166,15 @@ class Device:
         return self._inject(out)
 
     def tick(self, wall_s: float) -> None:
-        """The device's own clock: the watchdog stops a running operation when the host has
-        been silent longer than watchdog_s."""
-        if self.watchdog_s and self.busy(wall_s) and wall_s - self.last_rx > self.watchdog_s:
+        """The device's own clock: when the host has been silent longer than watchdog_s, the
+        watchdog stops a running operation, or removes the drive a hold left on."""
+        if not self.watchdog_s or wall_s - self.last_rx <= self.watchdog_s:
+            return
+        if self.busy(wall_s):
             self._abort(wall_s, "FW")
+        elif self.stage._force != 0.0:        # a hold's drive left on: removed too
+            self.stage._drive_off()
+            self.flags.add("FW")
 
     def _inject(self, out: bytes) -> bytes | None:
         f = self.faults
@@ -172,8 +195,11 @@ class Device:
 
     # ---- commands -------------------------------------------------------------------
     def _dispatch(self, cmd: str, a: tuple, wall: float) -> Reply:
-        if cmd in ("ping", "open"):
+        if cmd == "ping":
             return self._ok(self.busy(wall))
+        if cmd == "open":
+            return self._ok(self.busy(wall), protocol=str(PROTOCOL_VERSION),
+                            caps=",".join(CAPS), session=self.session)
         if cmd == "id":
             return self._ok(False, name="nanopos-emulator", version=__version__,
                             protocol=str(PROTOCOL_VERSION), stage=self.profile.name,
@@ -194,8 +220,10 @@ class Device:
             self.flags.clear()
             return self._ok()
         if cmd == "limits":
-            self.host_limits = Limits(*[to_float(x) for x in a[:6]])
-            self._apply_limits()
+            limits = Limits(*[to_float(x) for x in a[:6]])
+            if "limits" not in self.misread:
+                self.host_limits = limits
+                self._apply_limits()
             return self._ok()
         if cmd == "pos":
             return self._ok(self.busy(wall), x=self.stage.read_position(int(a[0]) if a else 1))
@@ -209,8 +237,7 @@ class Device:
         if cmd == "result":
             return self._result()
         if cmd == "samples":
-            return self._samples(int(a[0]), int(a[1]), ("time_s", "position_m", "force_N",
-                                                          "current_A", "voltage_V"))
+            return self._samples(int(a[0]), int(a[1]), CAPTURE)
         if cmd == "sim":
             return self._sim(a)
         if cmd == "rig":
@@ -241,6 +268,11 @@ class Device:
             op.result.reason = "fault"
             self.flags.add("FF")
         op.duration_s = self.stage.now() - op.t0
+        if "hold-off" in self.misread and cmd in ("holdf", "holdv"):
+            self.stage._drive_off()
+        if "time-base" in self.misread and len(op.result.samples.get("time_s", ())):
+            op.result.samples = {**op.result.samples,
+                                 "time_s": op.result.samples["time_s"] - op.t0}
         self.samples = op.result.samples
         return self._ok(self.busy(wall), accepted=cmd)
 
@@ -269,7 +301,12 @@ class Device:
             rate, kp, kv, fmax, start, span, acc, dwell, repeats, hold = a[:10]
             ref = start + emps_reference(rate, span, tuple(a[10:]), acc, dwell, int(repeats),
                                          hold)
-            return st.track(ref, rate, kp, kv, fmax)
+            if "track-reference" in self.misread:         # the first dwell left out
+                k = int(round(dwell * rate))
+                ref = np.concatenate([ref[k:], np.full(k, ref[-1])])
+            op = st.track(ref, rate, kp, kv, fmax)
+            op.samples["ref_m"] = ref[:len(op.samples.get("time_s", ()))]
+            return op
         except LimitError as exc:
             if st.now() == t_before:        # refused before anything moved: a rejection
                 raise
@@ -357,8 +394,8 @@ class Device:
         return reply(0, False, False, self._flags(), "BADCOMMAND")
 
     def _rig(self, a: tuple) -> Reply:
-        if self.rig is None:
-            return reply(0, False, False, self._flags(), "NORESULT", msg="no_rig")
+        if self.rig is None:                      # no rig: the rig commands do not exist
+            return reply(0, False, False, self._flags(), "BADCOMMAND", msg="no_rig")
         sub, v = a[0], [to_float(x) for x in a[1:]]
         self.op = _Op("rig_" + sub, tuple(v), None, 0.0, 0.0)
         if sub == "reset":

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.backends.base import LoadRig
+from nanopos_cli.backends.link import checked, open_link
 from nanopos_cli.backends.protocol import number, to_float
-from nanopos_cli.backends.serial_stage import checked, open_link
-from nanopos_cli.errors import LimitError
+from nanopos_cli.errors import BackendError, LimitError
 
 LOAD_TIMEOUT_FACTOR = 1.5
 
@@ -28,10 +28,14 @@ class SerialLoadRig(LoadRig):
             if self.simulated:
                 r = checked(self.link.transact("sim", "rig", seed), "sim rig")
             else:
-                r = checked(self.link.transact("rig", "info"), "rig info")
+                r = self.link.transact("rig", "info")
+                if not r.ok and r.rejection == "BADCOMMAND":
+                    raise BackendError(f"{url}: the device has no load rig (it answers `rig` "
+                                       f"with BADCOMMAND): presliding needs one")
+                checked(r, "rig info")
             self.slide_friction_N = to_float(r.get("slide_friction_N", "nan"))
         except BaseException:
-            self.link.close()
+            self.close()
             raise
 
     def reset(self) -> None:
@@ -65,4 +69,8 @@ class SerialLoadRig(LoadRig):
         return {k: to_float(v) for k, v in r.values.items()}
 
     def close(self) -> None:
-        self.link.close()
+        """A confirmed stop of the stage's drive, as every run ends, then the port let go."""
+        try:
+            checked(self.link.transact("stop", timeout_s=1.0, retries=3), "stop")
+        finally:
+            self.link.close()

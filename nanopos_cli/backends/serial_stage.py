@@ -1,242 +1,37 @@
-"""The real stage over a serial line: a Stage that speaks docs/protocol.md through pyserial.
+"""The real stage over a serial line: a Stage that speaks docs/protocol.md through its link
+(backends/link.py).
 
-Opened by URL (pyserial's ``serial_for_url``): a device path (/dev/ttyUSB0, /dev/pts/3, COM3),
-``socket://127.0.0.1:PORT``, ``loop://`` or ``spy://PORT?file=trace.txt`` for a wire trace.
-Every request carries an id and a checksum; a reply that is lost, late or garbled is asked for
-again with the *same* id, which the device answers from its cache without executing the request
-a second time, so a retry never moves the stage twice.  Operations are accepted at once and
-polled until the device is idle; the polls are the heartbeat the device's watchdog waits for.
-Reads use finite timeouts in a loop, so Ctrl-C gets through: the first stops the stage (and
-confirms the stop) before the interrupt goes on.
-
-The wait for a reply (0.5 s) is the address's ``reply_timeout`` when it has one, with units
-(``/dev/ttyUSB0?reply_timeout=200ms``; stripped before pyserial sees the address): a lost reply
-costs that long (a garbled one is asked for again at once).  The tries of one request then cover at least 2 s, and the acceptance of an
-operation at least 5.5 s, whatever the timeout.
+Operations are accepted at once and polled until the device is idle; the polls are the
+heartbeat the device's watchdog waits for.  The first Ctrl-C stops the stage (and confirms the
+stop) before the interrupt goes on.  At open the host checks what it can of the device's
+reading of the page (its protocol version, the time base of a short capture) and refuses, in
+one line, a device that would give wrong results.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
 
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
-from nanopos_cli.backends.protocol import (
-    MAX_LINE,
-    Reply,
-    Request,
-    number,
-    parse_reply,
-    split_lines,
-    to_float,
-)
+from nanopos_cli.backends.link import QUERY_TIMEOUT_S, checked, open_link  # noqa: F401
+from nanopos_cli.backends.protocol import number, to_float
 from nanopos_cli.config.limits import Limits
-from nanopos_cli.errors import (
-    BackendError,
-    LimitError,
-    ProtocolError,
-    SpecError,
-    StageFault,
-    UnitError,
-)
-from nanopos_cli.units import parse
+from nanopos_cli.errors import BackendError, LimitError, StageFault
 
-BAUDRATE = 115200
-QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when accepted)
-RETRIES = 3                  # further tries of one request (same id) before giving up
 POLL_S = 0.02                # status polls while an operation runs (the heartbeat)
 WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 CHUNK_ROWS = 40              # sample rows per readback request
-STOP_TIMEOUT_S = 1.0         # the wait for a stop's reply, at least
+PROTOCOL = 1                 # the protocol version this host speaks (docs/protocol.md)
+PROBE_S, PROBE_DT_S = 0.02, 0.005   # the capture of no drive that checks the time base
+TRACK_REF_TOL_M = 1e-12      # the device's track reference against the page's (rms)
+HOLD_V_TOL = (0.02, 1e-3)    # a held voltage read back after the hold: relative, absolute (V)
+STOP_TIMEOUT_S = 2.0         # the wait for a stop's reply, at least (a device confirms in 2 s)
 STOP_SPAN_S = 4.0            # ... and the tries of a stop give up after this long
-
-
-REPLY_TIMEOUT_KEY = "reply_timeout"
-MIN_RETRY_SPAN_S = 2.0        # the tries of one request cover at least this long
-MIN_ACCEPT_SPAN_S = 5.5       # ... and of the reply that accepts an operation (the emulator
-                              # simulates the whole operation first: seconds on a loaded
-                              # machine; 10 retries at 0.5 s)
-
-
-def split_address(url: str) -> tuple[str, float]:
-    """(the address pyserial opens, the reply timeout in s): ``reply_timeout=...`` is taken
-    out of the address's query, the rest of it is left for pyserial."""
-    base, sep, query = url.partition("?")
-    if not sep:
-        return url, QUERY_TIMEOUT_S
-    timeout, rest = QUERY_TIMEOUT_S, []
-    for part in query.split("&"):
-        key, _eq, value = part.partition("=")
-        if key != REPLY_TIMEOUT_KEY:
-            rest.append(part)
-            continue
-        try:
-            timeout = parse(value, "time")
-        except UnitError as exc:
-            raise SpecError(f"{url}: {REPLY_TIMEOUT_KEY}={value!r} is not a time "
-                            f"(e.g. 200ms)", field="backend") from exc
-        if not 0 < timeout <= 10.0:
-            raise SpecError(f"{url}: {REPLY_TIMEOUT_KEY} must be above 0 and at most 10 s",
-                            field="backend")
-    return (base + "?" + "&".join(rest) if rest else base), timeout
-
-
-def open_link(url: str, port=None) -> "Link":
-    """The link to the device at ``url`` (its reply timeout from the address).  A network
-    address is locked on this host for the link's life (a device path is opened exclusively):
-    a second run that would drive the same device is refused."""
-    address, timeout = split_address(url)
-    if port is not None:
-        return Link(port, url, timeout_s=timeout)
-    lock = device_lock(address) if "://" in address else None
-    try:
-        link = Link(open_port(address), url, timeout_s=timeout)
-    except BaseException:
-        if lock is not None:
-            lock.close()
-        raise
-    link.lock = lock
-    return link
-
-
-def device_lock(address: str):
-    """An exclusive lock (flock) on a file named for ``address`` in the temporary folder, held
-    while the returned file is open; BackendError when another process holds it."""
-    try:
-        import fcntl
-    except ImportError:                   # Windows: no flock; the device's session decides
-        return None
-    import tempfile
-    from urllib.parse import quote
-    folder = os.path.join(tempfile.gettempdir(), "nanopos-locks")
-    os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, quote(address.partition("?")[0], safe="") + ".lock")
-    f = open(path, "a+", encoding="utf-8")
-    try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.seek(0)
-        holder = f.read().strip() or "another process"
-        f.close()
-        raise BackendError(f"{address}: another nanopos run drives this device ({holder}); "
-                           f"refused") from None
-    f.seek(0)
-    f.truncate()
-    f.write(f"pid {os.getpid()}")
-    f.flush()
-    return f
-
-
-def open_port(url: str, timeout_s: float = 0.05):
-    """A pyserial port for ``url``; device paths are opened exclusively (flock)."""
-    import serial
-    kwargs = {"baudrate": BAUDRATE, "timeout": timeout_s, "write_timeout": 2.0}
-    if "://" not in url:
-        kwargs["exclusive"] = True
-    try:
-        return serial.serial_for_url(url, **kwargs)
-    except (serial.SerialException, ValueError, OSError) as exc:
-        raise BackendError(f"{url}: cannot open the serial port: {exc}") from exc
-
-
-class Link:
-    """Requests and replies on one port: ids 00-99, checksums, timeouts, safe retries."""
-
-    def __init__(self, port, url: str, timeout_s: float = QUERY_TIMEOUT_S,
-                 retries: int = RETRIES):
-        self.port, self.url, self.timeout_s = port, url, timeout_s
-        self.retries = max(retries, math.ceil(MIN_RETRY_SPAN_S / timeout_s) - 1)
-        self.accept_retries = math.ceil(MIN_ACCEPT_SPAN_S / timeout_s) - 1
-        self._id = -1
-        self._buf = b""
-        self._lines: list[bytes] = []
-        self.round_trips = 0
-        self.garbage = 0
-        self.lock = None
-        self.session = os.urandom(4).hex()
-        checked(self.transact("open", self.session), "open")    # ids are this session's
-
-    def _next_id(self) -> int:
-        self._id = (self._id + 1) % 100
-        return self._id
-
-    def transact(self, command: str, *args, timeout_s: float | None = None,
-                 retries: int | None = None) -> Reply:
-        req = Request(self._next_id(), command, tuple(str(a) for a in args))
-        frame = req.encode()
-        tries = (self.retries if retries is None else retries) + 1
-        for _attempt in range(tries):
-            self._write(frame)
-            rep = self._read_reply(req.id, time.monotonic() + (timeout_s or self.timeout_s))
-            if rep is None or (rep.id is None and rep.rejection in ("BADCRC", "BADFRAME")):
-                self._buf, self._lines = b"", []  # resynchronise: forget what came so far
-                continue                         # the same id again: never executed twice
-            self.round_trips += 1
-            return rep
-        raise BackendError(f"{self.url}: no valid reply to {command!r} after "
-                           f"{tries} tries (is the stage connected and on?)")
-
-    def _write(self, data: bytes) -> None:
-        import serial
-        try:
-            self.port.write(data)
-        except (serial.SerialException, OSError) as exc:
-            raise BackendError(f"{self.url}: cannot write: {exc}") from exc
-
-    def _read_reply(self, rid: int, deadline: float) -> Reply | None:
-        """The reply with id ``rid`` (or one the device sent without an id), None by the
-        deadline or at once when a garbled line came instead (it was most likely this reply:
-        waiting on cannot mend it, and the request asked again with its id is never executed
-        twice).  Garbled lines are counted and never acted upon; replies to earlier requests
-        (late ones) are dropped."""
-        import serial
-        while True:
-            while self._lines:
-                try:
-                    rep = parse_reply(self._lines.pop(0))
-                except ProtocolError:
-                    self.garbage += 1
-                    if not self._lines:
-                        return None
-                    continue
-                if rep.id == rid or rep.id is None:
-                    return rep
-            if time.monotonic() >= deadline:
-                return None
-            try:
-                chunk = self.port.read(max(1, getattr(self.port, "in_waiting", 0) or 1))
-            except (serial.SerialException, OSError) as exc:
-                raise BackendError(f"{self.url}: connection lost: {exc}") from exc
-            lines, self._buf = split_lines(self._buf + chunk)
-            self._lines += lines
-            if len(self._buf) > MAX_LINE:     # no line end in sight: dropped to the next one
-                self._buf = b"\0"
-                self.garbage += 1
-
-    def close(self) -> None:
-        try:
-            self.port.close()
-        except Exception:  # noqa: BLE001 - closing a port that is already gone
-            pass
-        if self.lock is not None:
-            self.lock.close()
-            self.lock = None
-
-
-def checked(rep: Reply, what: str) -> Reply:
-    if rep.ok:
-        return rep
-    word, msg = rep.rejection, rep.get("msg", "").replace("_", " ")
-    if word == "LIMIT":
-        raise LimitError(msg or f"the stage refused {what}: beyond its limits")
-    if word == "FAULT":
-        raise StageFault(f"the stage reports a fault ({''.join(rep.flags) or '--'}): {what}")
-    raise ProtocolError(f"the stage rejected {what}: {word}{': ' + msg if msg else ''}")
 
 
 class SerialStage(Stage):
@@ -256,9 +51,36 @@ class SerialStage(Stage):
                                   limits.max_voltage_V, limits.min_width_s,
                                   limits.max_width_s)))):
                 checked(self.link.transact(cmd, *args), cmd)
+            self._check_protocol(ident.get("protocol", ""))
+            self._check_time_base()
         except BaseException:
             self.link.close()
             raise
+
+    def _check_protocol(self, version: str) -> None:
+        if version != str(PROTOCOL):
+            raise BackendError(f"{self.url}: the device speaks protocol {version or '?'}; this "
+                               f"nanopos speaks {PROTOCOL} (docs/protocol.md); refused")
+
+    def _check_time_base(self) -> None:
+        """A short capture with no drive: its times must lie on the device's ``now`` clock
+        (docs/protocol.md, Capture), which every rest rule of the host reads them against."""
+        for _ in range(2):      # twice: on a clock that starts at 0 with the first, times
+            t_a = self.now()    # from an operation's start would read as the clock's
+            op = self._op("holdf", (0.0, PROBE_S, PROBE_DT_S), PROBE_S)
+            t_b = self.now()
+            self._check_times(op.samples.get("time_s"), t_a, t_b)
+
+    def _check_times(self, t, t_a: float, t_b: float) -> None:
+        if t is None or len(t) < 2:
+            raise BackendError(f"{self.url}: a {PROBE_S * 1e3:g} ms hold captured no samples "
+                               f"(docs/protocol.md, Capture); refused")
+        eps = 1e-9 * max(1.0, abs(t_b))
+        if t[0] < t_a - eps or t[-1] > t_b + eps or np.any(np.diff(t) <= 0):
+            raise BackendError(f"{self.url}: the device's capture times ({t[0]:.6g} to "
+                               f"{t[-1]:.6g} s) are not on its `now` clock ({t_a:.6g} to "
+                               f"{t_b:.6g} s; docs/protocol.md, Capture): the host's rest "
+                               f"rules would read them wrong; refused")
 
     @property
     def identity(self) -> dict:
@@ -312,9 +134,19 @@ class SerialStage(Stage):
         return self._op("pmove", args, timeout_s)
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
-        if voltage_V is not None:
-            return self._op("holdv", (voltage_V, duration_s, record_dt_s), duration_s)
-        return self._op("holdf", (force_N, duration_s, record_dt_s), duration_s)
+        if voltage_V is None:
+            return self._op("holdf", (force_N, duration_s, record_dt_s), duration_s)
+        op = self._op("holdv", (voltage_V, duration_s, record_dt_s), duration_s)
+        # the held voltage stays on after the hold (docs/protocol.md, Drive state): the
+        # next step starts from it, and identify's steady states depend on that
+        _i, v = self._read_electrical_impl()
+        if abs(v - voltage_V) > HOLD_V_TOL[0] * abs(voltage_V) + HOLD_V_TOL[1]:
+            self.stop()
+            raise BackendError(f"{self.url}: after holding {voltage_V:.4g} V the device "
+                               f"applies {v:.4g} V: it must keep a hold's drive on until the "
+                               f"next operation or stop (docs/protocol.md, Drive state); "
+                               f"refused")
+        return op
 
     def _settle_impl(self, settle) -> OpResult:
         return self._op("settle", (settle.window_s, settle.tol_m, settle.timeout_s),
@@ -333,7 +165,19 @@ class SerialStage(Stage):
                 e.repeats, e.hold, *e.speeds)
         duration = 2 * e.repeats * sum(e.span / v + v / e.acceleration + e.dwell
                                        for v in e.speeds) + e.hold + e.dwell
-        return self._op("track", args, duration)
+        op = self._op("track", args, duration)
+        ref_dev = op.samples.pop("ref_m", None)     # a device with track_ref tells its own
+        if ref_dev is not None and len(ref_dev):
+            from nanopos_cli.physics.excitation import emps_reference
+            ref = e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration,
+                                           e.dwell, e.repeats, e.hold)[:len(ref_dev)]
+            off = float(np.sqrt(np.mean((ref_dev - ref[:len(ref_dev)]) ** 2))) \
+                if len(ref) == len(ref_dev) else math.inf
+            if not off <= TRACK_REF_TOL_M:
+                raise BackendError(f"{self.url}: the device's track reference differs from "
+                                   f"the page's by {off:.3g} m rms (docs/protocol.md, "
+                                   f"Track); refused")
+        return op
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:
         raise BackendError("a serial stage tracks an excitation given by its parameters "

@@ -11,7 +11,7 @@ import sys
 import typer
 
 from nanopos_cli import __version__
-from nanopos_cli.cli import analysis, campaign, commission, emulate, experiments
+from nanopos_cli.cli import analysis, campaign, commission, device, emulate, experiments
 from nanopos_cli.errors import BackendError, NanoposError, StorageError, Terminated
 
 ROOT_OPTIONS = {"--version": "print the version and exit",
@@ -111,7 +111,8 @@ def _interruptible(fn, name: str):
     return command
 
 
-for group in (experiments.app, campaign.app, commission.app, analysis.app, emulate.app):
+for group in (experiments.app, campaign.app, commission.app, analysis.app, emulate.app,
+              device.app):
     for command in group.registered_commands:
         command.callback = _interruptible(command.callback,
                                           command.name or command.callback.__name__)

@@ -36,6 +36,11 @@ def emulate(stage: Optional[str] = typer.Option("paper", help=o.STAGE_HELP),
             stuck: bool = typer.Option(False, "--stuck", help="The axis does not move."),
             disconnect_after: int = typer.Option(0, help="Stop answering after N requests."),
             fault_seed: int = typer.Option(0, help="Seed of the random faults."),
+            misread: list[str] = typer.Option([], help="Misread the protocol page one way, "
+                                                       "to see `nanopos check-device` catch it "
+                                                       "(repeatable): time-base, hold-off, "
+                                                       "track-reference, session-cache, "
+                                                       "limits."),
             json_out: bool = typer.Option(False, "--json", help="Print the address as a JSON "
                                                                 "line ({address, stage, seed, "
                                                                 "transport}).")):
@@ -49,7 +54,7 @@ def emulate(stage: Optional[str] = typer.Option("paper", help=o.STAGE_HELP),
     faults = Faults(drop, corrupt, o.quantity(delay, "time", "--delay") or 0.0, fault_after,
                     stuck, disconnect_after, fault_seed)
     device = Device(load_profile(stage).model, seed, speed=speed, sim_channel=sim_channel,
-                    faults=faults)
+                    faults=faults, misread=tuple(misread))
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -381,3 +381,15 @@ def commission_report(s: dict) -> None:
         table(f"Positioning check, target {si(chk['target_m'], 'm')}", rows,
               ("model", "runs", "<= 1 step", "p95 nm", "pulses p50", "settle p50 s"))
     err.print(f"profile: {s['profile_file']}")
+
+
+def check_device_report(s: dict) -> None:
+    for c in s["checks"]:
+        mark = "skip" if c["skipped"] else ("pass" if c["passed"] else "FAIL")
+        where = "" if c["passed"] else f"  (see {c['section']})"
+        err.print(f"{mark:4}  {c['name']:12} {c['detail']}{where}", markup=False,
+                  soft_wrap=True)
+    n = len(s["checks"])
+    verdict = "conforms" if s["passed"] else f"does not conform: {', '.join(s['failed'])}"
+    err.print(f"{s['device'].get('name', 'device')}: {n - len(s['failed'])} of {n} checks "
+              f"pass ({len(s['skipped'])} skipped); {verdict}", markup=False)

@@ -151,7 +151,7 @@ def serial_timing(round_trips: int = 1000, seed: int = 0) -> dict:
 
     from nanopos_cli.backends.emulator import Device
     from nanopos_cli.backends.emulator_server import PtyEndpoint, serve
-    from nanopos_cli.backends.serial_stage import Link, open_port
+    from nanopos_cli.backends.link import Link, open_port
     from nanopos_cli.procedures.montecarlo import position_once
     profile = load_profile("paper").model
     device, endpoint, stop = Device(profile, seed), PtyEndpoint(), threading.Event()

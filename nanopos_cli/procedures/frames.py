@@ -40,11 +40,19 @@ APPROACH_TIMEOUT_S = 60.0
 
 def approach(stage, profile, target_m: float, gain_N_per_m: float | None = None,
              max_force_N: float | None = None) -> OpResult:
-    """A P move of ``stage`` to ``target_m`` (checked against the limits), until it rests."""
+    """A P move of ``stage`` to ``target_m`` (checked against the limits), until it rests; a
+    move that does not come to rest there (a timeout, a limit cycle) is an error, never the
+    start of an experiment."""
     from nanopos_cli.backends.base import Settle
     from nanopos_cli.config import derived
     gain = gain_N_per_m or derived.approach_gain(profile)
     force = max_force_N or APPROACH_FORCE_FRACTION * profile.limits.max_force
     settle = Settle(APPROACH_SETTLE[0] * derived.settling_time_s(profile),
                     APPROACH_SETTLE[1] * derived.sensor_step_m(profile))
-    return stage.p_move(target_m, gain, force, settle, APPROACH_TIMEOUT_S)
+    op = stage.p_move(target_m, gain, force, settle, APPROACH_TIMEOUT_S)
+    if not op.rested:
+        from nanopos_cli.errors import BackendError
+        raise BackendError(f"the move to the start position {target_m:.6g} m did not come to "
+                           f"rest ({op.reason}; at {op.end_position_m:.6g} m); the stage is "
+                           f"stopped")
+    return op

@@ -22,7 +22,7 @@ from nanopos_cli.control.rest import (
     RestModel,
     history_spread,
 )
-from nanopos_cli.errors import LimitError, SpecError
+from nanopos_cli.errors import BackendError, LimitError, SpecError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment
 from nanopos_cli.procedures.frames import Progress, Sink, noop, record
@@ -202,6 +202,8 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
     and the hold.  The plan is not changed: the run adapts a fresh copy of its law."""
     plan = plan.fresh()
     target = plan.target_m
+    if not stage.is_simulated:
+        _to_start(plan, stage)
     out = _run_steps(plan, stage, sink, progress)
     if stage.is_simulated:
         out["final_error_true_m"] = target - stage.true_position()
@@ -211,11 +213,26 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             stage.hold_force(0.0, plan.hold_s, record_dt_s=min(1.0, plan.hold_s))
             out["held_error_true_m"] = target - stage.true_position()
             out["hold_s"] = plan.hold_s
-        out["sensor_step_m"] = plan.sensor_step_m
+    out["sensor_step_m"] = plan.sensor_step_m
     if plan.adaptive is not None:
         out["b_final"] = plan.adaptive.b_labelled
         out["b0"] = plan.adaptive.b0
     return out
+
+
+def _to_start(plan: PositionPlan, stage: Stage) -> None:
+    """A real stage is where the last run left it (a simulated world begins at the start):
+    the plan's P move to its start first, outside the run's time; refused when it does not
+    come to rest there."""
+    x = stage.read_position(plan.average_samples)
+    if abs(x - plan.start_m) <= plan.tolerance_m:
+        return
+    op = stage.p_move(plan.start_m, plan.p.gain_N_per_m, plan.p.max_force_N, plan.p_settle,
+                      plan.p.timeout_s, plan.p.rate_Hz, plan.p.damping_Ns_per_m,
+                      brake_of(plan.p))
+    if not op.rested:
+        raise BackendError(f"the move to the start position {plan.start_m:.6g} m did not come "
+                           f"to rest ({op.reason}); the stage is stopped")
 
 
 def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress) -> dict:

@@ -96,8 +96,7 @@ def run_track(plan: Plan, stage, sink: Sink = noop, progress=noop, done=None) ->
     spec, profile = plan.spec, plan.profile
     kp, kv = plan["kp_per_s"], plan["kv_N_s_per_m"]
     if not stage.is_simulated:
-        approach(stage, profile, plan["start_m"], gain_N_per_m=kp * kv,
-                 max_force_N=plan["max_force_N"])
+        approach(stage, profile, plan["start_m"])      # the approach's own gain, not track's
     op = stage.track_excitation(plan["excitation"], spec.rate, kp, kv, plan["max_force_N"])
     return _summary(op, plan["reference_m"], plan["max_force_N"], sink)["summary"]
 

@@ -7,6 +7,7 @@ from typing import Union
 
 from nanopos_cli.results.analysis import (
     BenchResult,
+    CheckDeviceResult,
     DiagnoseResult,
     EmulateResult,
     PaperResult,
@@ -45,6 +46,7 @@ RESULTS: dict[str, tuple[type[Result], ...]] = {
     "bench": (BenchResult,),
     "recover": (RecoverResult,),
     "emulate": (EmulateResult,),
+    "check-device": (CheckDeviceResult, DryRun),
     "schema": (SchemaResult,),
 }
 

@@ -148,3 +148,22 @@ class EmulateResult(Result):
     stage: str
     seed: int
     transport: str
+
+
+class DeviceCheck(Result):
+    name: str
+    passed: bool
+    detail: str
+    section: str = Field(description="The section of docs/protocol.md the check tests.")
+    skipped: bool = Field(False, description="The device could not show it here (passed).")
+
+
+class CheckDeviceResult(Result):
+    """The conformance suite of docs/protocol.md against a device: a verdict per check."""
+    passed: bool
+    checks: list[DeviceCheck]
+    device: dict[str, str] = Field(description="The device's `id` reply.")
+    stage: str
+    failed: list[str]
+    skipped: list[str]
+    wall_s: float

@@ -62,7 +62,8 @@ class PositionResult(Recorded):
     held_error_true_m: Optional[float] = Field(
         None, description="Simulated stage only: the true error after hold_s with no drive.")
     held_error_m: Optional[float] = None
-    hold_s: float
+    hold_s: Optional[float] = Field(None, description="Simulated stage only: the no-drive "
+                                                      "hold after the stop.")
     sensor_step_m: float
     b_final: Optional[dict[str, float]] = Field(None, description="The adaptive law's b "
                                                 "per direction at the end.")
@@ -73,12 +74,13 @@ class ControllerStatistics(Result):
     runs: int
     success_rate_10nm: float
     success_rate_20nm: float
-    success_rate_10nm_held: float
-    held_error_p95_m: float
-    held_error_max_m: float
+    success_rate_10nm_held: Optional[float] = Field(
+        None, description="Simulated stage only: the true error after the no-drive hold.")
+    held_error_p95_m: Optional[float] = Field(None, description="Simulated stage only.")
+    held_error_max_m: Optional[float] = Field(None, description="Simulated stage only.")
     success_rate_1step: float
     success_rate_2step: float
-    success_rate_1step_held: float
+    success_rate_1step_held: Optional[float] = Field(None, description="Simulated stage only.")
     error_p50_m: float
     error_p95_m: float
     error_max_m: float

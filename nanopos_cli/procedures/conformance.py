@@ -1,0 +1,465 @@
+"""`nanopos check-device`: the conformance suite of docs/protocol.md, run against a device.
+
+Each check exercises one part of the page at the protocol level (raw frames where the check is
+about frames) and gives a verdict with the section of the page it tests.  Every move is small
+and within the stage profile's limits: pulses of the profile's own pulse amplitude and
+shortest widths, a hold of a few per cent of the voltage limit, a short track over at most
+20 um; every check ends with a confirmed ``stop``.  Checks that need an operation to take
+time (BUSY, the watchdog) are skipped on a device whose operations end at once (an emulator at
+infinite speed).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from nanopos_cli.backends.link import Link, checked
+from nanopos_cli.backends.protocol import Reply, Request, lrc, number, parse_reply, to_float
+from nanopos_cli.config.profile import StageProfile
+from nanopos_cli.errors import BackendError, NanoposError
+from nanopos_cli.physics.excitation import emps_reference
+
+PAGE = "docs/protocol.md"
+CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V")
+POLL_S = 0.02
+DRIVE_OFF_A = 1e-3            # the motor current of a drive that is off
+OP_WAIT_S = 30.0              # the longest any operation of the suite may take (wall)
+
+
+class Skip(Exception):
+    """The device cannot show this behaviour here (e.g. its operations end at once)."""
+
+
+class Failed(Exception):
+    pass
+
+
+@dataclass
+class Check:
+    name: str
+    section: str
+    passed: bool
+    detail: str
+    skipped: bool = False
+
+
+@dataclass(frozen=True)
+class Moves:
+    """What the suite applies, from the profile (all within its limits)."""
+    force_N: float
+    width_s: float
+    voltage_V: float
+    span_m: float
+    speed_m_per_s: float
+    accel_m_per_s2: float
+    kp_per_s: float
+    kv_N_s_per_m: float
+    max_force_N: float
+    travel: tuple[float, float]
+    step_m: float
+    limits: tuple[float, ...]      # the profile's soft limits, as ``limits`` sends them
+
+
+PULSE_FACTOR = 1.25                # pulses at 1.25 F_s, as `nanopos pulse` by default
+
+
+def moves_of(profile: StageProfile) -> Moves:
+    from nanopos_cli.config import derived
+    from nanopos_cli.config.params import limits_of
+    lim = limits_of(profile)
+    force = min(PULSE_FACTOR * profile.friction.static, lim.max_force_N)
+    width = max(lim.min_width_s, 5e-3)
+    travel = (lim.travel_min_m, lim.travel_max_m)
+    span = min(20e-6, 0.1 * (travel[1] - travel[0]))
+    kp, kv = derived.track_gains(profile, 1000.0)
+    speed = min(0.05 * derived.top_speed(profile), span / 0.2)
+    return Moves(force, width, 0.05 * lim.max_voltage_V, span, speed,
+                 0.25 * derived.max_acceleration(profile), kp, kv, lim.max_force_N, travel,
+                 derived.sensor_step_m(profile),
+                 (lim.travel_min_m, lim.travel_max_m, lim.max_force_N, lim.max_voltage_V,
+                  lim.min_width_s, lim.max_width_s))
+
+
+def plan(profile: StageProfile) -> dict:
+    """What the suite will do (``--dry-run``): the checks, and every move it makes."""
+    m = moves_of(profile)
+    return {"checks": [{"name": n, "section": s, "does": d} for n, s, d, _f in CHECKS],
+            "moves": asdict(m)}
+
+
+class Session:
+    """Raw requests on a link: frames with chosen ids, replies read as they come."""
+
+    def __init__(self, link: Link, moves: Moves):
+        self.link, self.m = link, moves
+
+    def ask(self, command: str, *args, rid: int | None = None) -> Reply:
+        rep = self.raw(Request(self.link._next_id() if rid is None else rid, command,
+                               tuple(str(a) for a in args)).encode())
+        if rep is None:
+            raise Failed(f"no reply to {command!r}")
+        return rep
+
+    def raw(self, frame: bytes, rid: int | None = None, timeout_s: float = 1.0
+            ) -> Reply | None:
+        """Write ``frame`` once and read the reply with its id (or with no id)."""
+        if rid is None:
+            rid = int(frame[1:3]) if frame[1:3].isdigit() else None
+        self.link._buf, self.link._lines = b"", []
+        self.link._write(frame)
+        return self.link._read_reply(rid if rid is not None else -1,
+                                     time.monotonic() + timeout_s)
+
+    def op(self, command: str, *args) -> Reply:
+        """An operation: accepted, polled until idle, its result."""
+        rep = self.ask(command, *(number(float(a)) for a in args))
+        if not rep.ok:
+            raise Failed(f"{command} rejected: {rep.rejection}")
+        deadline = time.monotonic() + OP_WAIT_S
+        while rep.busy:
+            if time.monotonic() > deadline:
+                raise Failed(f"{command} still busy after {OP_WAIT_S:g} s")
+            time.sleep(POLL_S)
+            rep = self.ask("status")
+        return checked(self.ask("result"), "result")
+
+    def capture(self, rows: int) -> dict[str, np.ndarray]:
+        cols, vals = [], []
+        for off in range(0, rows, 40):
+            rep = checked(self.ask("samples", off, 40), "samples")
+            cols = [c for c in rep.get("cols", "").split(",") if c]
+            vals += [to_float(v) for v in rep.data if "=" not in v]
+        if not cols:
+            return {}
+        a = np.asarray(vals, float).reshape(-1, len(cols))
+        return {c: a[:, i] for i, c in enumerate(cols)}
+
+    def stop(self) -> Reply:
+        rep = checked(self.link.transact("stop", timeout_s=2.0, retries=1), "stop")
+        checked(self.ask("clear"), "clear")
+        return rep
+
+    def now(self) -> float:
+        return checked(self.ask("now"), "now").number("t")
+
+    def pulse(self, settled: bool = False) -> Reply:
+        """The suite's pulse; ``settled``: with the rest detection after it (window 0.2 s,
+        4 sensor steps, 5 s at most)."""
+        rest = (0.2, 4 * self.m.step_m, 5.0) if settled else (0, 0, 0)
+        return self.op("pulse", self.m.force_N, self.m.width_s, *rest)
+
+
+# ---- the checks ---------------------------------------------------------------------
+def check_identity(s: Session) -> str:
+    rep = checked(s.ask("id"), "id")
+    missing = [k for k in ("name", "version", "protocol") if k not in rep.values]
+    if missing:
+        raise Failed(f"id lacks {', '.join(missing)}")
+    if rep.get("protocol") != "1":
+        raise Failed(f"protocol={rep.get('protocol')}: this host speaks 1")
+    return f"{rep.get('name')} {rep.get('version')}, protocol 1"
+
+
+def check_framing(s: Session) -> str:
+    rid = s.link._next_id()
+    s.link._buf, s.link._lines = b"", []
+    s.link._write(Request(rid, "ping", ()).encode())
+    raw = _raw_line(s, 1.0)
+    if raw is None:
+        raise Failed("no reply to ping")
+    if not raw.endswith(b"\r\n"):
+        raise Failed(f"a reply ends in {raw[-2:]!r}, not CRLF")
+    try:
+        rep = parse_reply(raw.rstrip(b"\r\n"))
+    except NanoposError as exc:
+        raise Failed(f"the reply to ping does not parse: {exc}") from None
+    if rep.id != rid:
+        raise Failed(f"the reply carries id {rep.id}, the request {rid}")
+    before = s.ask("result")
+    body = f"{s.link._next_id():02d} pulse {number(s.m.force_N)} {number(s.m.width_s)} 0 0 0"
+    bad = f"/{body}:{(int(lrc(body), 16) + 1) % 256:02X}\n".encode()
+    rep = s.raw(bad, rid=-1)
+    if rep is None or rep.ok or rep.rejection != "BADCRC" or rep.id is not None:
+        raise Failed(f"a bad checksum was answered {_show(rep)}, not @-- RJ BADCRC")
+    after = s.ask("result")
+    if after.data != before.data:
+        raise Failed("a request with a bad checksum was executed")
+    return "CRLF replies, ids echoed, a bad checksum refused and not executed"
+
+
+def check_errors(s: Session) -> str:
+    for args, word in ((("frobnicate",), "BADCOMMAND"), (("pos", "x"), "BADDATA"),
+                       (("pulse", "1"), "BADDATA")):
+        rep = s.ask(*args)
+        if rep.ok or rep.rejection != word:
+            raise Failed(f"{' '.join(args)!r} answered {_show(rep)}, not RJ {word}")
+    return "BADCOMMAND and BADDATA as the page says"
+
+
+def check_reply_cache(s: Session) -> str:
+    rid = s.link._next_id()
+    frame = Request(rid, "pulse", (number(s.m.force_N), number(s.m.width_s), "0", "0",
+                                   "0")).encode()
+    first = s.raw(frame)
+    if first is None or not first.ok:
+        raise Failed(f"the pulse was answered {_show(first)}")
+    _wait_idle(s)
+    r1 = checked(s.ask("result"), "result")
+    again = s.raw(frame)                      # the same id: a host's retry
+    if again is None or again.encode() != first.encode():
+        raise Failed(f"a repeated id was answered {_show(again)}, not the first reply again")
+    _wait_idle(s)
+    r2 = checked(s.ask("result"), "result")
+    if r2.data != r1.data:
+        raise Failed("a repeated id executed the pulse again")
+    s.cached = (rid, frame)
+    return "a request repeated with its id answered from the cache, not executed again"
+
+
+def check_sessions(s: Session) -> str:
+    rid, _frame = getattr(s, "cached", (None, None))
+    if rid is None:
+        raise Skip("needs the reply cache check first")
+    checked(s.ask("open", os.urandom(4).hex()), "open")
+    rep = s.raw(Request(rid, "now", ()).encode())
+    if rep is None or "t" not in rep.values:
+        raise Failed(f"after a new open, id {rid:02d} was answered {_show(rep)} (the "
+                     f"previous session's reply), not the new request")
+    return "a new session's ids are its own"
+
+
+def check_flags(s: Session) -> str:
+    checked(s.ask("clear"), "clear")
+    rep = s.ask("ping")
+    if rep.flags:
+        raise Failed(f"flags {''.join(rep.flags)} after clear")
+    return "clear leaves no flag"
+
+
+def check_limits(s: Session) -> str:
+    m = s.m
+    before = s.ask("result")
+    narrow = (*m.limits[:4], min(m.limits[4], m.width_s / 2), m.width_s / 2 * 1.5)
+    checked(s.ask("limits", *(number(v) for v in narrow)), "limits")
+    try:
+        rep = s.ask("pulse", number(m.force_N), number(m.width_s), "0", "0", "0")
+        if rep.ok:
+            _wait_idle(s)
+            raise Failed("a pulse wider than the soft width limit was accepted")
+        if rep.rejection != "LIMIT":
+            raise Failed(f"a pulse beyond the limits was answered {_show(rep)}, not RJ LIMIT")
+        if s.ask("result").data != before.data:
+            raise Failed("a refused pulse left a result")
+    finally:
+        _restore_limits(s)
+    return "a pulse beyond the soft limits refused with LIMIT, nothing done"
+
+
+def check_busy(s: Session) -> str:
+    rep = s.ask("holdf", number(0.0), number(2.0), number(0.05))
+    if not rep.busy:
+        _wait_idle(s)
+        raise Skip("the device's operations end at once")
+    try:
+        other = s.ask("pulse", number(s.m.force_N), number(s.m.width_s), "0", "0", "0")
+        query = s.ask("pos", "1")
+        if other.ok or other.rejection != "BUSY":
+            raise Failed(f"an operation during another was answered {_show(other)}")
+        if not query.ok:
+            raise Failed(f"pos during an operation was answered {_show(query)}")
+    finally:
+        s.stop()
+    return "BUSY to an operation while one runs, queries answered"
+
+
+def check_watchdog(s: Session) -> str:
+    checked(s.ask("watchdog", number(0.3)), "watchdog")
+    try:
+        rep = s.ask("holdf", number(0.0), number(3.0), number(0.05))
+        if not rep.busy:
+            _wait_idle(s)
+            raise Skip("the device's operations end at once")
+        time.sleep(0.9)                        # silent: the watchdog must act
+        rep = s.ask("status")
+        if rep.busy or rep.get("reason") != "aborted" or "FW" not in rep.flags:
+            raise Failed(f"after 0.9 s of silence with a 0.3 s watchdog: {_show(rep)}")
+    finally:
+        s.stop()
+        checked(s.ask("watchdog", number(2.0)), "watchdog")
+    return "a silent host's operation aborted with FW"
+
+
+def check_stop(s: Session) -> str:
+    s.op("holdf", 0.3 * s.m.force_N, 0.05, 0.01)
+    rep = s.stop()
+    if rep.number("force") != 0.0 or rep.get("rested") not in ("0", "1") or \
+            not math.isfinite(rep.number("x")):
+        raise Failed(f"stop answered {_show(rep)}")
+    i, _v = _elec(s)
+    if abs(i) > DRIVE_OFF_A:
+        raise Failed(f"after stop the motor current is {i:.3g} A")
+    return "a confirmed stop: force 0, no motor current"
+
+
+def check_time_base(s: Session) -> str:
+    t_a = s.now()
+    res = s.pulse(settled=True)
+    t_b = s.now()
+    t = s.capture(int(res.number("rows"))).get("time_s")
+    if t is None or len(t) < 2:
+        raise Failed("the pulse captured no samples")
+    eps = 1e-9 * max(1.0, abs(t_b))
+    if t[0] < t_a - eps or t[-1] > t_b + eps:
+        raise Failed(f"capture times {t[0]:.6g} to {t[-1]:.6g} s; the now clock read "
+                     f"{t_a:.6g} before and {t_b:.6g} after")
+    if np.any(np.diff(t) <= 0):
+        raise Failed("capture times do not increase")
+    return f"capture times on the now clock ({len(t)} rows within {t_a:.6g}..{t_b:.6g} s)"
+
+
+def check_capture(s: Session) -> str:
+    dt, dur = 0.01, 0.1
+    res = s.op("holdf", 0.0, dur, dt)
+    cap = s.capture(int(res.number("rows")))
+    missing = [c for c in CAPTURE if c not in cap]
+    if missing:
+        raise Failed(f"the capture lacks {', '.join(missing)}")
+    steps = np.diff(cap["time_s"])
+    if len(steps) < 5 or np.max(np.abs(steps - dt)) > 1e-6 * dt + 1e-12:
+        raise Failed(f"a hold every {dt:g} s captured at steps {np.unique(steps.round(9))}")
+    s.stop()
+    return f"{len(cap['time_s'])} rows of the five columns every {dt:g} s"
+
+
+def check_drive_state(s: Session) -> str:
+    v_hold = s.m.voltage_V
+    s.op("holdv", v_hold, 0.05, 0.01)
+    _i, v = _elec(s)
+    if abs(v - v_hold) > 0.02 * abs(v_hold) + 1e-3:
+        s.stop()
+        raise Failed(f"after holding {v_hold:.3g} V the drive reads {v:.3g} V: a hold's "
+                     f"drive must stay on until the next operation or stop")
+    s.pulse()
+    i, _v = _elec(s)
+    s.stop()
+    if abs(i) > DRIVE_OFF_A:                   # (the voltage is the back-EMF of any motion)
+        raise Failed(f"after a pulse the motor current is {i:.3g} A: the drive is not off")
+    return "a hold's drive stays on after it; a pulse leaves the drive off"
+
+
+def check_track(s: Session) -> str:
+    m = s.m
+    x0 = checked(s.ask("pos", "20"), "pos").number("x")
+    lo, hi = m.travel
+    start = min(max(x0, lo + 0.1 * (hi - lo)), hi - m.span_m - 0.1 * (hi - lo))
+    dwell, rate = 0.2, 1000.0
+    if abs(start - x0) > 0.5 * m.span_m:
+        s.op("pmove", start, 10 * m.kp_per_s * m.kv_N_s_per_m, 0.6 * m.max_force_N, 0.2,
+             4 * m.step_m, 20.0, 1000.0)
+    ref = start + emps_reference(rate, m.span_m, (m.speed_m_per_s,), m.accel_m_per_s2, dwell,
+                                 1, 0.0)
+    res = s.op("track", rate, m.kp_per_s, m.kv_N_s_per_m, m.max_force_N, start, m.span_m,
+               m.accel_m_per_s2, dwell, 1, 0.0, m.speed_m_per_s)
+    cap = s.capture(int(res.number("rows")))
+    s.stop()
+    x = cap.get("position_m")
+    if x is None or len(x) != len(ref):
+        raise Failed(f"{0 if x is None else len(x)} capture rows, the reference has "
+                     f"{len(ref)} samples")
+    if "ref_m" in cap:
+        off = float(np.sqrt(np.mean((cap["ref_m"] - ref) ** 2)))
+        if off > 1e-12:
+            raise Failed(f"the device's reference differs from the page's by {off:.3g} m "
+                         f"rms")
+    err = float(np.sqrt(np.mean((x - ref) ** 2)))
+    if err > 0.1 * m.span_m:
+        raise Failed(f"the motion follows the page's reference to {err:.3g} m rms over a "
+                     f"{m.span_m:.3g} m span: not the page's reference")
+    return f"the page's reference followed to {err:.3g} m rms over {m.span_m:.3g} m"
+
+
+CHECKS = [
+    ("identity", "Identity and version", "id: name, version, protocol 1", check_identity),
+    ("framing", "Framing", "ping; a pulse with a wrong checksum (must not run)",
+     check_framing),
+    ("errors", "Replies and errors", "an unknown command, bad arguments", check_errors),
+    ("reply-cache", "Sessions and the reply cache", "one pulse, its id sent twice",
+     check_reply_cache),
+    ("sessions", "Sessions and the reply cache", "open anew, reuse an id", check_sessions),
+    ("flags", "Flags", "clear", check_flags),
+    ("limits", "Limits", "narrow the width limit; a pulse beyond it (must not run)",
+     check_limits),
+    ("busy", "Operations", "a 2 s hold with no force; requests during it", check_busy),
+    ("watchdog", "Watchdog", "a 3 s hold with no force, the host silent", check_watchdog),
+    ("stop", "Stop", "a hold at 0.3 of the pulse force, then stop", check_stop),
+    ("time-base", "Capture", "a pulse between two reads of the clock", check_time_base),
+    ("capture", "Capture", "a 0.1 s hold with no force, captured every 10 ms",
+     check_capture),
+    ("drive-state", "Drive state", "a 50 ms hold at 5 % of the voltage limit, a pulse",
+     check_drive_state),
+    ("track", "Track", "a short track over at most 20 um", check_track),
+]
+
+
+def run_checks(link: Link, profile: StageProfile, progress=lambda d: None) -> list[Check]:
+    s = Session(link, moves_of(profile))
+    for cmd, args in (("clear", ()), ("watchdog", (number(2.0),)),
+                      ("limits", tuple(number(v) for v in s.m.limits))):
+        checked(link.transact(cmd, *args), cmd)
+    out = []
+    for k, (name, section, _does, fn) in enumerate(CHECKS):
+        try:
+            detail, passed, skipped = fn(s), True, False
+        except Skip as exc:
+            detail, passed, skipped = f"skipped: {exc}", True, True
+        except (Failed, NanoposError) as exc:
+            detail, passed, skipped = str(exc), False, False
+            try:
+                s.stop()
+            except BackendError:
+                pass
+        out.append(Check(name, f"{PAGE}#{_anchor(section)}", passed, detail, skipped))
+        progress({"done": k + 1, "total": len(CHECKS)})
+    return out
+
+
+# ---- helpers ----------------------------------------------------------------------------
+def _anchor(section: str) -> str:
+    return "-".join(section.lower().split())
+
+
+def _raw_line(s: Session, timeout_s: float) -> bytes | None:
+    deadline, buf = time.monotonic() + timeout_s, b""
+    while time.monotonic() < deadline:
+        buf += s.link.port.read(max(1, getattr(s.link.port, "in_waiting", 0) or 1))
+        if b"\n" in buf:
+            return buf[:buf.index(b"\n") + 1]
+    return None
+
+
+def _wait_idle(s: Session) -> None:
+    deadline = time.monotonic() + OP_WAIT_S
+    while s.ask("status").busy:
+        if time.monotonic() > deadline:
+            raise Failed(f"still busy after {OP_WAIT_S:g} s")
+        time.sleep(POLL_S)
+
+
+def _elec(s: Session) -> tuple[float, float]:
+    rep = checked(s.ask("elec"), "elec")
+    return rep.number("i"), rep.number("v")
+
+
+def _restore_limits(s: Session) -> None:
+    checked(s.ask("limits", *(number(v) for v in s.m.limits)), "limits")
+
+
+def _show(rep: Reply | None) -> str:
+    if rep is None:
+        return "nothing"
+    return rep.encode().decode("ascii", "replace").strip()

@@ -17,12 +17,13 @@ from __future__ import annotations
 import copy
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from nanopos_cli import __version__
 from nanopos_cli.backends.base import Brake, OpResult, Settle
+from nanopos_cli.backends.emulator_faults import MISREADINGS, Faults  # noqa: F401
 from nanopos_cli.backends.protocol import Reply, number, parse_request, reply, to_float
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.config.profile import StageProfile
@@ -35,33 +36,6 @@ CHUNK_ROWS = 40              # sample rows per readback reply
 OPS = ("pulse", "pmove", "holdf", "holdv", "settle", "ramp", "track")
 CAPS = ("track_ref",)        # what this device does beyond protocol 1 (told at ``open``)
 CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V", "ref_m")
-
-# Readings of docs/protocol.md a device built from an ambiguous page could make; each makes
-# the emulator wrong in one way, so that `nanopos check-device` is seen to catch it.
-MISREADINGS = {
-    "time-base": "capture times in seconds from the operation's start, not the `now` clock",
-    "hold-off": "the drive switched off when a hold ends",
-    "track-reference": "the track reference without its first dwell",
-    "session-cache": "a new session answered from the previous session's replies",
-    "limits": "the host's soft limits accepted but not enforced",
-}
-
-
-@dataclass
-class Faults:
-    """Faults the emulator injects, for tests (all off by default; random ones seeded)."""
-    drop: float = 0.0             # probability that a reply is not sent
-    corrupt: float = 0.0          # probability that a reply has one character changed
-    delay_s: float = 0.0          # every reply sent this late (wall time)
-    fault_after: int = 0          # the Nth motion operation ends half-way on a device fault
-    stuck: bool = False           # the axis does not move whatever the drive
-    disconnect_after: int = 0     # stop answering after N requests (an unplugged cable)
-    seed: int = 0
-    rng: np.random.Generator = field(init=False, repr=False)
-
-    def __post_init__(self):
-        self.rng = np.random.default_rng([self.seed, 0xFA17])
-
 
 @dataclass
 class _Op:

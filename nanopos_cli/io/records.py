@@ -230,12 +230,26 @@ class RunWriter:
                 self._journal.close()
             except OSError:
                 self._cut_journal()
+        self._whole_rows()
         self.meta.update(status=status, error=message, rows=self.rows,
                          finished_utc=datetime.now(timezone.utc).isoformat())
         try:
             self._write_meta()
         except OSError:
             pass                          # the disk refuses even that: the journal is all
+
+    def _whole_rows(self) -> None:
+        """The journal as an interruption left it: a row cut by the signal dropped, and its
+        rows counted from the file (a signal between a write and the count is not lost)."""
+        path = self.dir / "samples.csv"
+        try:
+            data = path.read_bytes()
+            whole = data[:data.rfind(b"\n") + 1]
+            if len(whole) != len(data):
+                os.truncate(path, len(whole))
+            self.rows = max(whole.count(b"\n") - 1, 0)
+        except OSError:
+            pass
 
     @contextmanager
     def _writing(self, what: str):

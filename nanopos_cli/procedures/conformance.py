@@ -19,24 +19,25 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from nanopos_cli.backends.link import Link, checked
-from nanopos_cli.backends.protocol import Reply, Request, lrc, number, parse_reply, to_float
+from nanopos_cli.backends.protocol import Request, lrc, number, parse_reply
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import BackendError, NanoposError
 from nanopos_cli.physics.excitation import emps_reference
+from nanopos_cli.procedures.device_session import (
+    DRIVE_OFF_A,
+    Failed,
+    Session,
+    Skip,
+    elec,
+    moves_of,
+    raw_line,
+    restore_limits,
+    show,
+    wait_idle,
+)
 
 PAGE = "docs/protocol.md"
 CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V")
-POLL_S = 0.02
-DRIVE_OFF_A = 1e-3            # the motor current of a drive that is off
-OP_WAIT_S = 30.0              # the longest any operation of the suite may take (wall)
-
-
-class Skip(Exception):
-    """The device cannot show this behaviour here (e.g. its operations end at once)."""
-
-
-class Failed(Exception):
-    pass
 
 
 @dataclass
@@ -48,110 +49,11 @@ class Check:
     skipped: bool = False
 
 
-@dataclass(frozen=True)
-class Moves:
-    """What the suite applies, from the profile (all within its limits)."""
-    force_N: float
-    width_s: float
-    voltage_V: float
-    span_m: float
-    speed_m_per_s: float
-    accel_m_per_s2: float
-    kp_per_s: float
-    kv_N_s_per_m: float
-    max_force_N: float
-    travel: tuple[float, float]
-    step_m: float
-    limits: tuple[float, ...]      # the profile's soft limits, as ``limits`` sends them
-
-
-PULSE_FACTOR = 1.25                # pulses at 1.25 F_s, as `nanopos pulse` by default
-
-
-def moves_of(profile: StageProfile) -> Moves:
-    from nanopos_cli.config import derived
-    from nanopos_cli.config.params import limits_of
-    lim = limits_of(profile)
-    force = min(PULSE_FACTOR * profile.friction.static, lim.max_force_N)
-    width = max(lim.min_width_s, 5e-3)
-    travel = (lim.travel_min_m, lim.travel_max_m)
-    span = min(20e-6, 0.1 * (travel[1] - travel[0]))
-    kp, kv = derived.track_gains(profile, 1000.0)
-    speed = min(0.05 * derived.top_speed(profile), span / 0.2)
-    return Moves(force, width, 0.05 * lim.max_voltage_V, span, speed,
-                 0.25 * derived.max_acceleration(profile), kp, kv, lim.max_force_N, travel,
-                 derived.sensor_step_m(profile),
-                 (lim.travel_min_m, lim.travel_max_m, lim.max_force_N, lim.max_voltage_V,
-                  lim.min_width_s, lim.max_width_s))
-
-
 def plan(profile: StageProfile) -> dict:
     """What the suite will do (``--dry-run``): the checks, and every move it makes."""
     m = moves_of(profile)
     return {"checks": [{"name": n, "section": s, "does": d} for n, s, d, _f in CHECKS],
             "moves": asdict(m)}
-
-
-class Session:
-    """Raw requests on a link: frames with chosen ids, replies read as they come."""
-
-    def __init__(self, link: Link, moves: Moves):
-        self.link, self.m = link, moves
-
-    def ask(self, command: str, *args, rid: int | None = None) -> Reply:
-        rep = self.raw(Request(self.link._next_id() if rid is None else rid, command,
-                               tuple(str(a) for a in args)).encode())
-        if rep is None:
-            raise Failed(f"no reply to {command!r}")
-        return rep
-
-    def raw(self, frame: bytes, rid: int | None = None, timeout_s: float = 1.0
-            ) -> Reply | None:
-        """Write ``frame`` once and read the reply with its id (or with no id)."""
-        if rid is None:
-            rid = int(frame[1:3]) if frame[1:3].isdigit() else None
-        self.link._buf, self.link._lines = b"", []
-        self.link._write(frame)
-        return self.link._read_reply(rid if rid is not None else -1,
-                                     time.monotonic() + timeout_s)
-
-    def op(self, command: str, *args) -> Reply:
-        """An operation: accepted, polled until idle, its result."""
-        rep = self.ask(command, *(number(float(a)) for a in args))
-        if not rep.ok:
-            raise Failed(f"{command} rejected: {rep.rejection}")
-        deadline = time.monotonic() + OP_WAIT_S
-        while rep.busy:
-            if time.monotonic() > deadline:
-                raise Failed(f"{command} still busy after {OP_WAIT_S:g} s")
-            time.sleep(POLL_S)
-            rep = self.ask("status")
-        return checked(self.ask("result"), "result")
-
-    def capture(self, rows: int) -> dict[str, np.ndarray]:
-        cols, vals = [], []
-        for off in range(0, rows, 40):
-            rep = checked(self.ask("samples", off, 40), "samples")
-            cols = [c for c in rep.get("cols", "").split(",") if c]
-            vals += [to_float(v) for v in rep.data if "=" not in v]
-        if not cols:
-            return {}
-        a = np.asarray(vals, float).reshape(-1, len(cols))
-        return {c: a[:, i] for i, c in enumerate(cols)}
-
-    def stop(self) -> Reply:
-        rep = checked(self.link.transact("stop", timeout_s=2.0, retries=1), "stop")
-        checked(self.ask("clear"), "clear")
-        return rep
-
-    def now(self) -> float:
-        return checked(self.ask("now"), "now").number("t")
-
-    def pulse(self, settled: bool = False) -> Reply:
-        """The suite's pulse; ``settled``: with the rest detection after it (window 0.2 s,
-        4 sensor steps, 5 s at most)."""
-        rest = (0.2, 4 * self.m.step_m, 5.0) if settled else (0, 0, 0)
-        return self.op("pulse", self.m.force_N, self.m.width_s, *rest)
 
 
 # ---- the checks ---------------------------------------------------------------------
@@ -169,7 +71,7 @@ def check_framing(s: Session) -> str:
     rid = s.link._next_id()
     s.link._buf, s.link._lines = b"", []
     s.link._write(Request(rid, "ping", ()).encode())
-    raw = _raw_line(s, 1.0)
+    raw = raw_line(s, 1.0)
     if raw is None:
         raise Failed("no reply to ping")
     if not raw.endswith(b"\r\n"):
@@ -185,7 +87,7 @@ def check_framing(s: Session) -> str:
     bad = f"/{body}:{(int(lrc(body), 16) + 1) % 256:02X}\n".encode()
     rep = s.raw(bad, rid=-1)
     if rep is None or rep.ok or rep.rejection != "BADCRC" or rep.id is not None:
-        raise Failed(f"a bad checksum was answered {_show(rep)}, not @-- RJ BADCRC")
+        raise Failed(f"a bad checksum was answered {show(rep)}, not @-- RJ BADCRC")
     after = s.ask("result")
     if after.data != before.data:
         raise Failed("a request with a bad checksum was executed")
@@ -197,7 +99,7 @@ def check_errors(s: Session) -> str:
                        (("pulse", "1"), "BADDATA")):
         rep = s.ask(*args)
         if rep.ok or rep.rejection != word:
-            raise Failed(f"{' '.join(args)!r} answered {_show(rep)}, not RJ {word}")
+            raise Failed(f"{' '.join(args)!r} answered {show(rep)}, not RJ {word}")
     return "BADCOMMAND and BADDATA as the page says"
 
 
@@ -207,13 +109,13 @@ def check_reply_cache(s: Session) -> str:
                                    "0")).encode()
     first = s.raw(frame)
     if first is None or not first.ok:
-        raise Failed(f"the pulse was answered {_show(first)}")
-    _wait_idle(s)
+        raise Failed(f"the pulse was answered {show(first)}")
+    wait_idle(s)
     r1 = checked(s.ask("result"), "result")
     again = s.raw(frame)                      # the same id: a host's retry
     if again is None or again.encode() != first.encode():
-        raise Failed(f"a repeated id was answered {_show(again)}, not the first reply again")
-    _wait_idle(s)
+        raise Failed(f"a repeated id was answered {show(again)}, not the first reply again")
+    wait_idle(s)
     r2 = checked(s.ask("result"), "result")
     if r2.data != r1.data:
         raise Failed("a repeated id executed the pulse again")
@@ -228,7 +130,7 @@ def check_sessions(s: Session) -> str:
     checked(s.ask("open", os.urandom(4).hex()), "open")
     rep = s.raw(Request(rid, "now", ()).encode())
     if rep is None or "t" not in rep.values:
-        raise Failed(f"after a new open, id {rid:02d} was answered {_show(rep)} (the "
+        raise Failed(f"after a new open, id {rid:02d} was answered {show(rep)} (the "
                      f"previous session's reply), not the new request")
     return "a new session's ids are its own"
 
@@ -249,29 +151,29 @@ def check_limits(s: Session) -> str:
     try:
         rep = s.ask("pulse", number(m.force_N), number(m.width_s), "0", "0", "0")
         if rep.ok:
-            _wait_idle(s)
+            wait_idle(s)
             raise Failed("a pulse wider than the soft width limit was accepted")
         if rep.rejection != "LIMIT":
-            raise Failed(f"a pulse beyond the limits was answered {_show(rep)}, not RJ LIMIT")
+            raise Failed(f"a pulse beyond the limits was answered {show(rep)}, not RJ LIMIT")
         if s.ask("result").data != before.data:
             raise Failed("a refused pulse left a result")
     finally:
-        _restore_limits(s)
+        restore_limits(s)
     return "a pulse beyond the soft limits refused with LIMIT, nothing done"
 
 
 def check_busy(s: Session) -> str:
     rep = s.ask("holdf", number(0.0), number(2.0), number(0.05))
     if not rep.busy:
-        _wait_idle(s)
+        wait_idle(s)
         raise Skip("the device's operations end at once")
     try:
         other = s.ask("pulse", number(s.m.force_N), number(s.m.width_s), "0", "0", "0")
         query = s.ask("pos", "1")
         if other.ok or other.rejection != "BUSY":
-            raise Failed(f"an operation during another was answered {_show(other)}")
+            raise Failed(f"an operation during another was answered {show(other)}")
         if not query.ok:
-            raise Failed(f"pos during an operation was answered {_show(query)}")
+            raise Failed(f"pos during an operation was answered {show(query)}")
     finally:
         s.stop()
     return "BUSY to an operation while one runs, queries answered"
@@ -282,12 +184,12 @@ def check_watchdog(s: Session) -> str:
     try:
         rep = s.ask("holdf", number(0.0), number(3.0), number(0.05))
         if not rep.busy:
-            _wait_idle(s)
+            wait_idle(s)
             raise Skip("the device's operations end at once")
         time.sleep(0.9)                        # silent: the watchdog must act
         rep = s.ask("status")
         if rep.busy or rep.get("reason") != "aborted" or "FW" not in rep.flags:
-            raise Failed(f"after 0.9 s of silence with a 0.3 s watchdog: {_show(rep)}")
+            raise Failed(f"after 0.9 s of silence with a 0.3 s watchdog: {show(rep)}")
     finally:
         s.stop()
         checked(s.ask("watchdog", number(2.0)), "watchdog")
@@ -299,8 +201,8 @@ def check_stop(s: Session) -> str:
     rep = s.stop()
     if rep.number("force") != 0.0 or rep.get("rested") not in ("0", "1") or \
             not math.isfinite(rep.number("x")):
-        raise Failed(f"stop answered {_show(rep)}")
-    i, _v = _elec(s)
+        raise Failed(f"stop answered {show(rep)}")
+    i, _v = elec(s)
     if abs(i) > DRIVE_OFF_A:
         raise Failed(f"after stop the motor current is {i:.3g} A")
     return "a confirmed stop: force 0, no motor current"
@@ -339,13 +241,13 @@ def check_capture(s: Session) -> str:
 def check_drive_state(s: Session) -> str:
     v_hold = s.m.voltage_V
     s.op("holdv", v_hold, 0.05, 0.01)
-    _i, v = _elec(s)
+    _i, v = elec(s)
     if abs(v - v_hold) > 0.02 * abs(v_hold) + 1e-3:
         s.stop()
         raise Failed(f"after holding {v_hold:.3g} V the drive reads {v:.3g} V: a hold's "
                      f"drive must stay on until the next operation or stop")
     s.pulse()
-    i, _v = _elec(s)
+    i, _v = elec(s)
     s.stop()
     if abs(i) > DRIVE_OFF_A:                   # (the voltage is the back-EMF of any motion)
         raise Failed(f"after a pulse the motor current is {i:.3g} A: the drive is not off")
@@ -428,38 +330,6 @@ def run_checks(link: Link, profile: StageProfile, progress=lambda d: None) -> li
     return out
 
 
-# ---- helpers ----------------------------------------------------------------------------
+
 def _anchor(section: str) -> str:
     return "-".join(section.lower().split())
-
-
-def _raw_line(s: Session, timeout_s: float) -> bytes | None:
-    deadline, buf = time.monotonic() + timeout_s, b""
-    while time.monotonic() < deadline:
-        buf += s.link.port.read(max(1, getattr(s.link.port, "in_waiting", 0) or 1))
-        if b"\n" in buf:
-            return buf[:buf.index(b"\n") + 1]
-    return None
-
-
-def _wait_idle(s: Session) -> None:
-    deadline = time.monotonic() + OP_WAIT_S
-    while s.ask("status").busy:
-        if time.monotonic() > deadline:
-            raise Failed(f"still busy after {OP_WAIT_S:g} s")
-        time.sleep(POLL_S)
-
-
-def _elec(s: Session) -> tuple[float, float]:
-    rep = checked(s.ask("elec"), "elec")
-    return rep.number("i"), rep.number("v")
-
-
-def _restore_limits(s: Session) -> None:
-    checked(s.ask("limits", *(number(v) for v in s.m.limits)), "limits")
-
-
-def _show(rep: Reply | None) -> str:
-    if rep is None:
-        return "nothing"
-    return rep.encode().decode("ascii", "replace").strip()

@@ -173,8 +173,9 @@ def _judge(r, stopped, history, journal, run, ref: Reference) -> str | None:
     if r.returncode != 1 or "Traceback" in r.stderr or len(said) != 1 or \
             not said[0].startswith("nanopos: error:"):
         return f"exit {r.returncode}, stderr {r.stderr.splitlines()[-3:]}"
-    if run is None:
-        return "no run directory"
+    due = ref.rows_at[len(history) - 1] if history else 0
+    if run is None:      # refused at open, before the run began: nothing measured, no folder
+        return None if due == 0 else "no run directory"
     meta = json.loads((run / "metadata.json").read_text())
     rows = 0 if journal is None else len(journal)
     if meta["status"] == "ok":       # the run was measured whole; the end (a stop) failed
@@ -185,7 +186,6 @@ def _judge(r, stopped, history, journal, run, ref: Reference) -> str | None:
     if rows and not _same(journal, ref.journal.iloc[:rows]):
         return "the journal is not a prefix of the fault-free run's"
     # what the operations before the last one measured is all journaled
-    due = ref.rows_at[len(history) - 1] if history else 0
     if rows < due:
         return f"journal rows lost: {rows} rows, {due} measured before the last operation"
     return None

@@ -11,6 +11,7 @@
     ├── BackendError             the stage cannot be reached or does not answer as it must
     │   ├── ProtocolError        a frame that does not parse (framing, checksum, fields)
     │   └── StageFault           the device stopped on a fault (its flags say which)
+    ├── Cancelled                an operation cut by its owner (a Bluesky stop)
     └── StorageError             the run's files cannot be written mid-run (disk full, the
                                  folder gone): exit 1, the stage stopped, the journal kept
 
@@ -66,6 +67,10 @@ class StageFault(BackendError):
 
 class StorageError(NanoposError):
     """A run's record cannot be written once the run has begun: a runtime failure (exit 1)."""
+
+
+class Cancelled(NanoposError):
+    """An operation cut by its owner from another thread (a Bluesky device's stop)."""
 
 
 class Terminated(KeyboardInterrupt):

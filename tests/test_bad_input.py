@@ -205,3 +205,9 @@ def test_busy_port_and_garbage_device(tmp_path):
     finally:
         stop.set()
         endpoint.close()
+
+
+def test_too_few_breakaway_trials_for_the_fit_are_refused_before_anything_moves(tmp_path):
+    r = nanopos("breakaway", "--dwells", "0.5s,2s", "--repeats", "1", "--out", tmp_path)
+    assert r.returncode == 2 and "the dwell fit needs at least 14" in r.stderr, r.stderr
+    assert not any(tmp_path.iterdir())

@@ -19,7 +19,7 @@ from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.backends.link import QUERY_TIMEOUT_S, checked, open_link  # noqa: F401
 from nanopos_cli.backends.protocol import number, to_float
 from nanopos_cli.config.limits import Limits
-from nanopos_cli.errors import BackendError, LimitError, StageFault
+from nanopos_cli.errors import BackendError, Cancelled, LimitError, StageFault
 
 POLL_S = 0.02                # status polls while an operation runs (the heartbeat)
 WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
@@ -40,6 +40,7 @@ class SerialStage(Stage):
     def __init__(self, url: str, limits: Limits, resolution_m: float, port=None,
                  poll_s: float = POLL_S):
         self.url, self.limits, self.resolution_m, self.poll_s = url, limits, resolution_m, poll_s
+        self.cancel = None       # a threading.Event: set, a running operation is cut (stopped)
         self.link = open_link(url, port)
         try:
             ident = checked(self.link.transact("id"), "id")
@@ -192,6 +193,9 @@ class SerialStage(Stage):
         deadline = time.monotonic() + allowed
         try:
             while rep.busy:
+                if self.cancel is not None and self.cancel.is_set():
+                    self.stop()
+                    raise Cancelled(f"{self.url}: {command} cut by its owner; stage stopped")
                 if time.monotonic() > deadline:
                     self.stop()
                     raise BackendError(f"{self.url}: {command} did not end within "

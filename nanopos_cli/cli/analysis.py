@@ -168,6 +168,26 @@ def recover(run_dir: Path = typer.Argument(..., help="A run directory."),
                      f"({summary['was']}); marked aborted: {summary['run_dir']}")
 
 
+@app.command(help="One self-contained HTML page for a run directory (a campaign's too): what "
+                  "was run (plan, profile, versions), the result with units, the figures "
+                  "embedded, the journal summarised, warnings, links to the data files.  "
+                  "Written as report.html in the run directory; reads offline.\n\n"
+                  "Example: `nanopos report data/runs/<run> --open`")
+def report(run_dir: Path = typer.Argument(..., help="A run directory."),
+           open_page: bool = typer.Option(False, "--open", help="Open the page in the "
+                                                                "browser."),
+           json_out: o.Json = False):
+    from nanopos_cli.io.report import write_report
+    path = write_report(run_dir)
+    summary = {"report": str(path), "run_dir": str(run_dir), "bytes": path.stat().st_size}
+    if open_page:
+        import webbrowser
+        webbrowser.open(path.resolve().as_uri())
+    if json_out:
+        return render.emit_json(summary, "report")
+    render.err.print(f"report: {path}")
+
+
 @app.command(help="The JSON Schema of each command's --json output (generated from its typed "
                   "result): every command, or one.\n\n"
                   "Example: `nanopos schema position`")

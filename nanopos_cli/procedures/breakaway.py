@@ -26,7 +26,7 @@ from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
-from nanopos_cli.errors import BackendError, LimitError
+from nanopos_cli.errors import BackendError, LimitError, SpecError
 from nanopos_cli.estimators.breakaway_fit import BreakawayFit
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment, Plan
@@ -70,6 +70,10 @@ def plan_breakaway(spec: BreakawaySpec, profile: StageProfile) -> Plan:
         blocks = [[b[i] for i in rng.permutation(len(b))] for b in
                   (blocks[j] for j in rng.permutation(len(blocks)))]
     trials = [t for b in blocks for t in b]
+    need = 2 * BreakawayFit.folds + 4            # what the dwell fit needs, all breaking away
+    if len(trials) < need:
+        raise SpecError(f"{len(trials)} trials (dwells x repeats x 4); the dwell fit needs at "
+                        f"least {need}: more dwells or repeats", field="repeats")
     # each trial slides by about ``reach`` and breaks away by the motion tolerance; the
     # directions balance, but a run of same-way trials must not leave the travel either
     run = max(len(list(g)) for g in _runs([t["direction"] * (1 if t["previous"] == "same" else -1)

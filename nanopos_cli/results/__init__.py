@@ -13,6 +13,7 @@ from nanopos_cli.results.analysis import (
     PaperResult,
     PlotResult,
     RecoverResult,
+    ReportResult,
     ValidateResult,
 )
 from nanopos_cli.results.base import DryRun, Result, SchemaResult
@@ -45,6 +46,7 @@ RESULTS: dict[str, tuple[type[Result], ...]] = {
     "paper": (PaperResult,),
     "bench": (BenchResult,),
     "recover": (RecoverResult,),
+    "report": (ReportResult,),
     "emulate": (EmulateResult,),
     "check-device": (CheckDeviceResult, DryRun),
     "schema": (SchemaResult,),

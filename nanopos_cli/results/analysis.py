@@ -167,3 +167,10 @@ class CheckDeviceResult(Result):
     failed: list[str]
     skipped: list[str]
     wall_s: float
+
+
+class ReportResult(Result):
+    """The HTML page of a run directory."""
+    report: str
+    run_dir: str
+    bytes: int

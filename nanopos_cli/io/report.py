@@ -103,6 +103,7 @@ def _journal_glance(journal) -> bytes | None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from nanopos_cli.io.data_files import LABELS
     num = [c for c in journal.columns if journal[c].dtype.kind in "fi" and c != "time_s"
            and c not in LABELS and not str(c).endswith("_index")

@@ -79,8 +79,9 @@ CASES = {
                                       STAGE], "target", 2),
     "infinite": (lambda t: ["pulse", "--spec", _spec(t, "kind: pulse\nwidth: .inf\n"), STAGE],
                  "width", 2),
-    "tolerance below resolution": (lambda t: ["position", "--tolerance", "5nm", STAGE],
-                                   "below the sensor resolution", 2),
+    "tolerance below what the readings resolve": (
+        lambda t: ["position", "--tolerance", "1nm", STAGE],
+        "below what the mean of 50 readings resolves", 2),
     "amplitude below static friction": (lambda t: ["sweep", "--amplitude", "200N", STAGE],
                                         "does not exceed static friction", 2),
     "sweep with no widths": (lambda t: ["sweep", "--spec", _spec(

@@ -33,3 +33,21 @@ def test_finished_run_has_parquet_and_summary(tmp_path):
     assert list(df["phase"]) == ["a", "b", "c"]
     s = json.loads((run / "summary.json").read_text())
     assert s == {"x_m": 1.0, "nan": None}
+
+
+def test_positioning_below_the_sensor_step(tmp_path):
+    """5 nm on the paper stage's 10 nm interferometer: the mean of the readings at rest tells
+    the position below one step; every run ends within 5 nm true, and stays there after the
+    60 s hold with no drive."""
+    from clirun import nanopos
+    r = nanopos("position", "--target", "10um", "--tolerance", "5nm", "--runs", "20",
+                "--seed", "1000", "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    a = json.loads(r.stdout)["controllers"]["adaptive"]
+    assert a["success_rate_tolerance"] == 1.0 and a["success_rate_tolerance_held"] == 1.0
+    assert a["success_rate_5nm_held"] == 1.0 and a["held_error_p99_m"] <= 5e-9
+    one = nanopos("position", "--target", "10um", "--tolerance", "5nm", "--json",
+                  "--out", tmp_path)
+    s = json.loads(one.stdout)
+    assert abs(s["estimate_m"] - (s["target_m"] - s["final_error_m"])) < 1e-18
+    assert 0 < s["estimate_sd_m"] < 1e-9 and abs(s["held_error_true_m"]) <= 5e-9

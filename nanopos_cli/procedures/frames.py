@@ -56,3 +56,11 @@ def approach(stage, profile, target_m: float, gain_N_per_m: float | None = None,
                            f"rest ({op.reason}; at {op.end_position_m:.6g} m); the stage is "
                            f"stopped")
     return op
+
+
+def brake_of(p):
+    """The device's braking curve of a P phase (a PControl); None: the paper's law."""
+    if p.brake_m_per_s2 <= 0:
+        return None
+    from nanopos_cli.backends.base import Brake
+    return Brake(p.brake_m_per_s2, p.brake_gain_Ns_per_m, p.brake_standoff_m)

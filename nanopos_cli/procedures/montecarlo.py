@@ -37,7 +37,7 @@ def _mc_worker(args, _tick=None):
 # one journal row per run: what the statistics and the runs table need
 RUN_COLUMNS = ("controller", "seed", "final_error_m", "final_error_true_m", "held_error_true_m",
                "pulses", "settle_time_s", "stop_reason", "overshoot_m", "sensor_step_m",
-               "wall_s")
+               "tolerance_m", "wall_s")
 
 
 def run_row(result: dict) -> dict:
@@ -105,7 +105,10 @@ def mc_statistics(results: list[dict]) -> dict:
             "runs": len(rs),
             "success_rate_10nm": float(np.mean(err <= 10e-9)),
             "success_rate_20nm": float(np.mean(err <= 20e-9)),
+            "success_rate_5nm": float(np.mean(err <= 5e-9)),
             **_held_and_steps(err, held, step),
+            **_within_tolerance(err, held, np.array([_finite(r.get("tolerance_m"), np.nan)
+                                                     for r in rs])),
             "error_p50_m": float(np.percentile(err, 50)),
             "error_p95_m": float(np.percentile(err, 95)),
             "error_max_m": float(err.max()),
@@ -125,6 +128,20 @@ def _finite(value, default):
     except (TypeError, ValueError):
         return default
     return v if np.isfinite(v) else default
+
+
+def _within_tolerance(err, held, tol) -> dict:
+    """Success within each run's own tolerance and within 5 nm after the hold; the 99th
+    percentiles (sub-step positioning is judged on its tail)."""
+    out = {"error_p99_m": float(np.percentile(err, 99))}
+    if np.all(np.isfinite(tol)):
+        out["success_rate_tolerance"] = float(np.mean(err <= tol * (1 + 1e-9)))
+    if np.all(np.isfinite(held)):
+        out.update(success_rate_5nm_held=float(np.mean(held <= 5e-9)),
+                   held_error_p99_m=float(np.percentile(held, 99)))
+        if np.all(np.isfinite(tol)):
+            out["success_rate_tolerance_held"] = float(np.mean(held <= tol * (1 + 1e-9)))
+    return out
 
 
 def _held_and_steps(err, held, step) -> dict:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nanopos_cli.backends.base import Brake, OpResult, Settle, Stage
+from nanopos_cli.backends.base import OpResult, Settle, Stage
 from nanopos_cli.config import derived
 from nanopos_cli.config.experiments import PositionSpec
 from nanopos_cli.config.loading import force_value
@@ -22,10 +22,10 @@ from nanopos_cli.control.rest import (
     RestModel,
     history_spread,
 )
-from nanopos_cli.errors import BackendError, LimitError, SpecError
+from nanopos_cli.errors import BackendError, LimitError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment
-from nanopos_cli.procedures.frames import Progress, Sink, noop, record
+from nanopos_cli.procedures.frames import Progress, Sink, brake_of, noop, record
 from nanopos_cli.procedures.pulse_rest import pulse_to_rest, rest_known_after_p
 
 
@@ -107,10 +107,6 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     lim.check_position(spec.start, "start")
     lim.check_position(spec.target, "target")
     tolerance = resolved(spec.tolerance, "length", profile, "tolerance")
-    if tolerance < profile.sensor.resolution:
-        raise SpecError(f"{tolerance * 1e9:g} nm is below the sensor resolution "
-                        f"({profile.sensor.resolution * 1e9:g} nm): no reading could show it",
-                        field="tolerance")
     ctrl = controller or spec.controller
     a = spec.adaptive
     here = local_model(profile, spec.target)
@@ -150,8 +146,11 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
                                 spec.average_samples)
     if guard >= tolerance:
-        raise LimitError(f"tolerance {tolerance * 1e9:g} nm is below what the averaged "
-                         f"reading resolves ({guard * 1e9:.2g} nm): average more samples")
+        raise LimitError(f"tolerance {tolerance * 1e9:g} nm is below what the mean of "
+                         f"{spec.average_samples} readings resolves ({guard * 1e9:.2g} nm: "
+                         f"twice its standard error and the quantiser's dither bias): "
+                         f"average more samples (average_samples) or allow more")
+    q["estimate_sd_m"] = profile.sensor.noise_rms / math.sqrt(spec.average_samples)
     return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         settle, here.bias_N,
@@ -214,6 +213,8 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             out["held_error_true_m"] = target - stage.true_position()
             out["hold_s"] = plan.hold_s
     out["sensor_step_m"] = plan.sensor_step_m
+    out["estimate_m"] = target - out["final_error_m"]        # the mean of the last readings
+    out["estimate_sd_m"] = (plan.derived or {}).get("estimate_sd_m")
     if plan.adaptive is not None:
         out["b_final"] = plan.adaptive.b_labelled
         out["b0"] = plan.adaptive.b0
@@ -360,13 +361,6 @@ def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: flo
             "p_brake_standoff_m": rel(pc.brake_standoff, "length", "p_control.brake_standoff",
                                       positive=False,
                                       auto=lambda: derived.brake_standoff(q["p_threshold_m"]))}
-
-
-def brake_of(p: PControl) -> Brake | None:
-    """The device's braking curve of the P phase; None: the paper's law."""
-    if p.brake_m_per_s2 <= 0:
-        return None
-    return Brake(p.brake_m_per_s2, p.brake_gain_Ns_per_m, p.brake_standoff_m)
 
 
 def _after_reversal(asked, rest_rule: str) -> bool:

@@ -65,6 +65,10 @@ class PositionResult(Recorded):
     hold_s: Optional[float] = Field(None, description="Simulated stage only: the no-drive "
                                                       "hold after the stop.")
     sensor_step_m: float
+    estimate_m: Optional[float] = Field(None, description="The mean of the last readings: "
+                                                          "where the controller stopped.")
+    estimate_sd_m: Optional[float] = Field(None, description="Its standard error (noise rms "
+                                                             "over the root of the readings).")
     b_final: Optional[dict[str, float]] = Field(None, description="The adaptive law's b "
                                                 "per direction at the end.")
     b0: Optional[float] = None
@@ -80,6 +84,15 @@ class ControllerStatistics(Result):
     held_error_max_m: Optional[float] = Field(None, description="Simulated stage only.")
     success_rate_1step: float
     success_rate_2step: float
+    success_rate_5nm: float
+    success_rate_5nm_held: Optional[float] = Field(None, description="Simulated stage only.")
+    success_rate_tolerance: Optional[float] = Field(
+        None, description="Within each run's own stop tolerance (the true error on the "
+                          "simulator).")
+    success_rate_tolerance_held: Optional[float] = Field(None, description="Simulated stage "
+                                                                           "only.")
+    error_p99_m: float
+    held_error_p99_m: Optional[float] = Field(None, description="Simulated stage only.")
     success_rate_1step_held: Optional[float] = Field(None, description="Simulated stage only.")
     error_p50_m: float
     error_p95_m: float

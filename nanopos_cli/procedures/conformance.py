@@ -238,6 +238,31 @@ def check_capture(s: Session) -> str:
     return f"{len(cap['time_s'])} rows of the five columns every {dt:g} s"
 
 
+def check_capture_rates(s: Session) -> str:
+    """pulse: every 5 ms during the pulse, every 0.2 s while settling; pmove: every 10 ms."""
+    w = max(s.m.width_s, 0.02)
+    res = s.op("pulse", s.m.force_N, w, 0.2, 4 * s.m.step_m, 5.0)
+    t = s.capture(int(res.number("rows"))).get("time_s")
+    if t is None or len(t) < 4:
+        raise Failed("a pulse with its settling captured fewer than 4 rows")
+    t0 = t[0] - 5e-3                    # the pulse's start (the time base has its own check)
+    during, after = t[t <= t0 + w + 1e-9], t[t > t0 + w + 1e-9]
+    if len(during) < 2 or np.max(np.abs(np.diff(during) - 5e-3)) > 1e-6:
+        raise Failed(f"during a {w * 1e3:g} ms pulse the capture steps are "
+                     f"{np.unique(np.diff(during).round(6))} s, not 5 ms")
+    if len(after) > 2 and np.max(np.abs(np.diff(after)[:-1] - 0.2)) > 1e-6:
+        raise Failed(f"while settling the capture steps are {np.unique(np.diff(after).round(6))}"
+                     f" s, not 0.2 s")
+    x = checked(s.ask("pos", "20"), "pos").number("x")
+    res = s.op("pmove", x, 10 * s.m.kp_per_s * s.m.kv_N_s_per_m, 0.6 * s.m.max_force_N, 0.1,
+               4 * s.m.step_m, 2.0, 1000.0)
+    t = s.capture(int(res.number("rows"))).get("time_s")
+    s.stop()
+    if t is None or len(t) < 2 or np.max(np.abs(np.diff(t) - 0.01)) > 1e-6:
+        raise Failed("a pmove's capture is not every 10 ms")
+    return "pulse every 5 ms, then every 0.2 s settling; pmove every 10 ms"
+
+
 def check_drive_state(s: Session) -> str:
     v_hold = s.m.voltage_V
     s.op("holdv", v_hold, 0.05, 0.01)
@@ -302,6 +327,8 @@ CHECKS = [
     ("time-base", "Capture", "a pulse between two reads of the clock", check_time_base),
     ("capture", "Capture", "a 0.1 s hold with no force, captured every 10 ms",
      check_capture),
+    ("capture-rates", "Capture", "a 20 ms pulse with its settling; a pmove to where it is",
+     check_capture_rates),
     ("drive-state", "Drive state", "a 50 ms hold at 5 % of the voltage limit, a pulse",
      check_drive_state),
     ("track", "Track", "a short track over at most 20 um", check_track),

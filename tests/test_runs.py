@@ -51,3 +51,4 @@ def test_positioning_below_the_sensor_step(tmp_path):
     s = json.loads(one.stdout)
     assert abs(s["estimate_m"] - (s["target_m"] - s["final_error_m"])) < 1e-18
     assert 0 < s["estimate_sd_m"] < 1e-9 and abs(s["held_error_true_m"]) <= 5e-9
+    assert s["seed"] == 0

@@ -106,8 +106,13 @@ def position(target: Optional[str] = typer.Option(None, help='Target, e.g. "10um
     if resume or spec.runs > 1 or len(controllers) > 1:
         return _position_study(prep, dict(zip(controllers, plans)), planning_s, resolved,
                                workers, json_out, resume)
-    execute(Command(POSITION, render.position_report, "plot_position"), prep, False, json_out,
-            plan=plans[0], **resolved)
+    execute(Command(POSITION, render.position_report, "plot_position", after=_seed_of),
+            prep, False, json_out, plan=plans[0], **resolved)
+
+
+def _seed_of(_rw, result: dict, prep) -> None:
+    """A single run's result says its seed, as each run of a study does."""
+    result["seed"] = prep.spec.seed
 
 
 def _position_study(prep, plans, planning_s, resolved, workers, json_out, resume=None):

@@ -43,6 +43,29 @@ def error_line(message: str) -> None:
     err.print(f"[bold red]nanopos: error:[/] {message}", markup=True, soft_wrap=True)
 
 
+SPREAD_UNDETERMINED = 10.0    # a 95 % interval wider than 10x its value: not determined
+
+
+def determined(value, interval) -> bool:
+    """Whether a fitted value is determined: a finite value whose 95 % interval is finite and
+    no wider than SPREAD_UNDETERMINED times the value (a positive quantity whose interval
+    spans decades, [1e-140, 1e146] say, is not a measurement)."""
+    import math
+    if value is None or not math.isfinite(value):
+        return False
+    if interval is None:
+        return True
+    lo, hi = interval
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        return False
+    return hi - lo <= SPREAD_UNDETERMINED * abs(value)
+
+
+def shown(value, interval, text: str) -> str:
+    """``text`` for a determined value, else "not determined" (the interval says why)."""
+    return text if determined(value, interval) else "not determined"
+
+
 def si(v, unit, digits=4) -> str:
     return "-" if v is None else format_si(v, unit, digits)
 
@@ -167,9 +190,11 @@ def sweep_report(r: dict) -> None:
               f"{_win(r.get('agreement_3pct_window_s'))} / {_win(r.get('agreement_10pct_window_s'))}"),
              ("fits use widths moving at least", f"{r['fit_min_displacement_m'] * 1e9:g} nm")]
     if "mass_kg" in fit:
+        iv = fit.get("intervals", {})
+        parts = [shown(fit[k], iv.get(k), f"{fit[k]:.4g} {u}") for k, u in
+                 (("mass_kg", "kg"), ("coulomb_friction_N", "N"), ("viscous_Ns_per_m", "N s/m"))]
         lines.append(("eq. (3) fitted: M, F_c, c",
-                      f"{fit['mass_kg']:.4g} kg, {fit['coulomb_friction_N']:.4g} N, "
-                      f"{fit['viscous_Ns_per_m']:.4g} N s/m (rms {fit['rms_relative'] * 100:.2g} %)"))
+                      f"{', '.join(parts)} (rms {fit['rms_relative'] * 100:.2g} %)"))
     table("fits", lines, ("", "value"))
 
 
@@ -188,7 +213,8 @@ def identify_report(r: dict) -> None:
     for k, v in r["params"].items():
         iv = r.get("intervals", {}).get(k)
         sd = r.get("std", {}).get(k)
-        rows.append((k, f"{v:.6g}", "-" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]",
+        rows.append((k, shown(v, iv, f"{v:.6g}"),
+                     "-" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]",
                      "-" if sd is None else f"{sd:.4g}",
                      "POORLY DETERMINED" if k in r.get("poorly_determined", []) else ""))
     title = f"identify ({r['method']}" + (f", {r['model']}, {r['processing']['name']} processing"
@@ -221,7 +247,7 @@ def presliding_report(r: dict) -> None:
     for k, v in r["params"].items():
         f, u = units.get(k, (1.0, ""))
         iv = r.get("intervals", {}).get(k)
-        rows.append((k, "not determined" if v is None else f"{v * f:.5g} {u}",
+        rows.append((k, "not determined" if v is None else shown(v, iv, f"{v * f:.5g} {u}"),
                      "-" if iv is None else f"[{iv[0] * f:.4g}, {iv[1] * f:.4g}]"))
     table("pre-sliding model (fitted)", rows, ("parameter", "value", "95 % interval"))
     q = r["fit_quality"]

@@ -65,6 +65,7 @@ class PositionResult(Recorded):
     hold_s: Optional[float] = Field(None, description="Simulated stage only: the no-drive "
                                                       "hold after the stop.")
     sensor_step_m: float
+    seed: Optional[int] = Field(None, description="The simulated world's seed.")
     estimate_m: Optional[float] = Field(None, description="The mean of the last readings: "
                                                           "where the controller stopped.")
     estimate_sd_m: Optional[float] = Field(None, description="Its standard error (noise rms "

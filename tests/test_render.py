@@ -1,0 +1,19 @@
+"""What the human reports print for a fitted value: the value when its 95 % interval
+determines it, "not determined" when the interval spans decades or is unbounded."""
+import math
+
+from nanopos_cli.cli.render import determined, shown
+
+
+def test_a_value_with_an_interval_of_decades_is_not_determined():
+    assert not determined(3240.0, [1.6e-140, 6.6e146])          # a sweep's eq. (3) mass
+    assert not determined(2.0e5, [1.391e-10, 2.235e10])         # presliding's k2 on paper
+    assert not determined(1.0, [0.0, math.inf])
+    assert not determined(math.nan, [0.0, 1.0]) and not determined(None, None)
+    assert shown(3240.0, [1.6e-140, 6.6e146], "3240 kg") == "not determined"
+
+
+def test_a_measured_value_is_printed():
+    assert determined(274.9, [270.1, 279.8]) and determined(1.0, None)
+    assert determined(-5.0, [-6.0, -4.0])
+    assert shown(274.9, [270.1, 279.8], "274.9 N") == "274.9 N"

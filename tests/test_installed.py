@@ -274,3 +274,17 @@ def test_in_process_calls_are_the_console_script():
     bad = [f("position", "--target", "10 parsecs") for f in (console, nanopos)]
     assert bad[0].returncode == bad[1].returncode == 2
     assert bad[0].stderr == bad[1].stderr and bad[0].stdout == bad[1].stdout == ""
+
+
+def test_shipped_examples_are_reached_by_name_from_any_folder(tmp_path):
+    """The README's example paths (experiments/...) and bare names work from an empty folder,
+    as the shipped stage profiles do; a missing spec names the shipped ones."""
+    for args in (["campaign", "campaign-scatter-noise", "--dry-run"],
+                 ["campaign", "experiments/campaign-scatter-noise.yaml", "--dry-run"],
+                 ["position", "--spec", "experiments/paper/fig11-10um.yaml", "--dry-run"],
+                 ["validate", "experiments/position.yaml"]):
+        r = console(*args, cwd=tmp_path)
+        assert r.returncode == 0, (args, r.stderr[-1000:])
+    r = console("position", "--spec", "nosuch.yaml", cwd=tmp_path)
+    assert r.returncode == 2 and "the shipped examples" in r.stderr
+    assert "campaign-scatter-noise" in r.stderr and not any(tmp_path.iterdir())

@@ -86,12 +86,30 @@ def _validate(model_cls, data: dict, node, path: str, prefix: tuple = ()):
         raise SpecError(msg, file=path, line=_line_of(node, loc), field=field) from None
 
 
+def shipped_spec(path: str | Path) -> Path:
+    """``path`` when it exists; else the shipped example it names, from any folder: a bare
+    name (``campaign-scatter-noise``), or a path of the checkout's experiments/ folder
+    (``experiments/paper/fig11-10um.yaml``); else ``path`` (its reading says what is missing)."""
+    p = Path(path)
+    if p.exists():
+        return p
+    shipped = packaged_experiments()
+    parts = p.parts[1:] if p.parts[:1] == ("experiments",) else p.parts
+    for cand in (shipped.joinpath(*parts), shipped.joinpath(*parts).with_suffix(".yaml")):
+        if parts and cand.is_file():
+            return cand
+    return p
+
+
 def _read(path: str | Path) -> str:
     p = Path(path)
     try:
         return p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise SpecError("no such file", file=str(path)) from None
+        examples = sorted(f.stem for f in packaged_experiments().glob("*.yaml"))
+        raise SpecError(f"no such file (the shipped examples, by name from any folder: "
+                        f"{', '.join(examples)}; they are in {packaged_experiments()})",
+                        file=str(path)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SpecError(f"cannot read: {exc}", file=str(path)) from exc
 
@@ -177,8 +195,7 @@ def _check_profile(m: StageProfile, path: str, node) -> None:
 
 def load_spec(path: str | Path | None, kind: str) -> Loaded:
     """Read and validate an experiment spec of ``kind``; None means the shipped example."""
-    if path is None:
-        path = packaged_experiments() / f"{kind}.yaml"
+    path = packaged_experiments() / f"{kind}.yaml" if path is None else shipped_spec(path)
     text = _read(path)
     node, data = _parse_yaml(text, str(path))
     got = data.get("kind", kind)
@@ -199,6 +216,7 @@ def load_spec(path: str | Path | None, kind: str) -> Loaded:
 
 def validate_file(path: str | Path) -> Loaded:
     """Validate a spec of whatever kind it declares, or a stage profile (no ``kind``)."""
+    path = shipped_spec(path)
     text = _read(path)
     node, data = _parse_yaml(text, str(path))
     kind = data.get("kind")

@@ -45,3 +45,14 @@ def test_coupled_paper_stage_reports_what_it_cannot_see():
     assert r["within_twice_noise"]
     assert {"n", "lambda_m", "alpha_per_s"} <= set(r["not_determined"])
     assert r["params"]["lambda_m"] is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_readme_presliding_example_runs_on_the_seeds_around_it(seed, tmp_path):
+    """`nanopos presliding --stage paper-slide --plot`: an unloading step within one reading
+    step reads its slope as not measured (a division by zero ended seed 0 once)."""
+    from clirun import nanopos
+    r = nanopos("presliding", "--stage", "paper-slide", "--seed", str(seed), "--plot",
+                "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]

@@ -8,6 +8,7 @@ stiction holds such a force, so the simulator supports weights only)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -281,8 +282,10 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
         up = [r for r in rows if r["test"] == "unload_loading" and r["level"] == li]
         dn = [r for r in rows if r["test"] == "unloading" and r["level"] == li]
         if up and dn:
-            slopes.append((up[-1]["load_N"] - dn[0]["load_N"]) /
-                          (up[-1]["position_m"] - dn[0]["position_m"]))
+            dx = up[-1]["position_m"] - dn[0]["position_m"]
+            # within one reading step the slope is not measured (a quantised sensor can read
+            # the two ends the same)
+            slopes.append((up[-1]["load_N"] - dn[0]["load_N"]) / dx if dx != 0 else math.nan)
     # damping from the release test
     tr, xr = release
     m = declared.slide_mass if declared else 1.0

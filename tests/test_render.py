@@ -2,7 +2,7 @@
 determines it, "not determined" when the interval spans decades or is unbounded."""
 import math
 
-from nanopos_cli.cli.render import determined, shown
+from nanopos_cli.cli.values import determined, shown
 
 
 def test_a_value_with_an_interval_of_decades_is_not_determined():

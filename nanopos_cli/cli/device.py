@@ -59,6 +59,18 @@ def check_device(backend: str = typer.Option(..., help="The device's serial addr
     if json_out:
         render.emit_json(summary, "check-device")
     else:
-        render.check_device_report(summary)
+        _report(render, summary)
     if not summary["passed"]:
         raise typer.Exit(1)
+
+
+def _report(render, s: dict) -> None:
+    for c in s["checks"]:
+        mark = "skip" if c["skipped"] else ("pass" if c["passed"] else "FAIL")
+        where = "" if c["passed"] else f"  (see {c['section']})"
+        render.err.print(f"{mark:4}  {c['name']:13} {c['detail']}{where}", markup=False,
+                         soft_wrap=True)
+    n = len(s["checks"])
+    verdict = "conforms" if s["passed"] else f"does not conform: {', '.join(s['failed'])}"
+    render.err.print(f"{s['device'].get('name', 'device')}: {n - len(s['failed'])} of {n} "
+                     f"checks pass ({len(s['skipped'])} skipped); {verdict}", markup=False)

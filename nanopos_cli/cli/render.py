@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 
+from nanopos_cli.cli.values import shown
 from nanopos_cli.units import format_si
 
 
@@ -41,29 +42,6 @@ def emit_json(obj, command: str) -> None:
 
 def error_line(message: str) -> None:
     err.print(f"[bold red]nanopos: error:[/] {message}", markup=True, soft_wrap=True)
-
-
-SPREAD_UNDETERMINED = 10.0    # a 95 % interval wider than 10x its value: not determined
-
-
-def determined(value, interval) -> bool:
-    """Whether a fitted value is determined: a finite value whose 95 % interval is finite and
-    no wider than SPREAD_UNDETERMINED times the value (a positive quantity whose interval
-    spans decades, [1e-140, 1e146] say, is not a measurement)."""
-    import math
-    if value is None or not math.isfinite(value):
-        return False
-    if interval is None:
-        return True
-    lo, hi = interval
-    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
-        return False
-    return hi - lo <= SPREAD_UNDETERMINED * abs(value)
-
-
-def shown(value, interval, text: str) -> str:
-    """``text`` for a determined value, else "not determined" (the interval says why)."""
-    return text if determined(value, interval) else "not determined"
 
 
 def si(v, unit, digits=4) -> str:
@@ -407,15 +385,3 @@ def commission_report(s: dict) -> None:
         table(f"Positioning check, target {si(chk['target_m'], 'm')}", rows,
               ("model", "runs", "<= 1 step", "p95 nm", "pulses p50", "settle p50 s"))
     err.print(f"profile: {s['profile_file']}")
-
-
-def check_device_report(s: dict) -> None:
-    for c in s["checks"]:
-        mark = "skip" if c["skipped"] else ("pass" if c["passed"] else "FAIL")
-        where = "" if c["passed"] else f"  (see {c['section']})"
-        err.print(f"{mark:4}  {c['name']:12} {c['detail']}{where}", markup=False,
-                  soft_wrap=True)
-    n = len(s["checks"])
-    verdict = "conforms" if s["passed"] else f"does not conform: {', '.join(s['failed'])}"
-    err.print(f"{s['device'].get('name', 'device')}: {n - len(s['failed'])} of {n} checks "
-              f"pass ({len(s['skipped'])} skipped); {verdict}", markup=False)

@@ -27,6 +27,7 @@ from nanopos_cli.backends.protocol import (
     Request,
     parse_reply,
     split_lines,
+    to_float,
 )
 from nanopos_cli.errors import (
     BackendError,
@@ -41,6 +42,7 @@ from nanopos_cli.units import parse
 BAUDRATE = 115200
 QUERY_TIMEOUT_S = 0.5        # a reply to any request (operations reply when accepted)
 RETRIES = 3                  # further tries of one request (same id) before giving up
+CHUNK_ROWS = 40              # sample rows per readback request
 REPLY_TIMEOUT_KEY = "reply_timeout"
 MIN_RETRY_SPAN_S = 2.0        # the tries of one request cover at least this long
 MIN_ACCEPT_SPAN_S = 5.5       # ... and of the reply that accepts an operation (the emulator
@@ -232,3 +234,19 @@ def checked(rep: Reply, what: str) -> Reply:
     raise ProtocolError(f"the stage rejected {what}: {word}{': ' + msg if msg else ''}")
 
 
+
+
+def read_capture(link: "Link", rows: int, request: tuple = ("samples",)) -> dict:
+    """The capture of the last operation, ``rows`` rows read back in chunks (``samples`` or
+    ``sim samples``): a column per name the device's ``cols=`` gives; {} when it has none."""
+    import numpy as np
+    cols: list[str] = []
+    values: list[float] = []
+    for offset in range(0, rows, CHUNK_ROWS):
+        rep = checked(link.transact(*request, offset, CHUNK_ROWS), "samples")
+        cols = [c for c in rep.get("cols", "").split(",") if c]
+        values += [to_float(v) for v in rep.data if "=" not in v]
+    if not cols:
+        return {}
+    a = np.asarray(values, float).reshape(-1, len(cols))
+    return {c: a[:, i] for i, c in enumerate(cols)}

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from nanopos_cli.backends.base import LoadRig
-from nanopos_cli.backends.link import checked, open_link
+from nanopos_cli.backends.link import checked, open_link, read_capture
 from nanopos_cli.backends.protocol import number, to_float
 from nanopos_cli.errors import BackendError, LimitError
 
@@ -42,12 +42,10 @@ class SerialLoadRig(LoadRig):
         checked(self.link.transact("rig", "reset"), "rig reset")
 
     def _samples(self, rows: int):
-        vals: list[float] = []
-        for off in range(0, rows, 40):
-            rep = checked(self.link.transact("samples", off, 40), "samples")
-            vals += [to_float(v) for v in rep.data if "=" not in v]
-        a = np.asarray(vals, float).reshape(-1, 2) if vals else np.zeros((0, 2))
-        return a[:, 0], a[:, 1]
+        cap = read_capture(self.link, rows)
+        if not cap:
+            return np.zeros(0), np.zeros(0)
+        return cap["time_s"], cap["position_m"]
 
     def load(self, force_N: float, hold_s: float, dt_s: float = 0.05):
         r = checked(self.link.transact("rig", "load", number(force_N), number(hold_s),

@@ -16,7 +16,12 @@ import time
 import numpy as np
 
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
-from nanopos_cli.backends.link import QUERY_TIMEOUT_S, checked, open_link  # noqa: F401
+from nanopos_cli.backends.link import (  # noqa: F401
+    QUERY_TIMEOUT_S,
+    checked,
+    open_link,
+    read_capture,
+)
 from nanopos_cli.backends.protocol import number, to_float
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.errors import BackendError, Cancelled, LimitError, StageFault
@@ -25,7 +30,6 @@ POLL_S = 0.02                # status polls while an operation runs (the heartbe
 WATCHDOG_S = 2.0             # the device stops a running operation after this much silence
 OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bound times this
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
-CHUNK_ROWS = 40              # sample rows per readback request
 PROTOCOL = 1                 # the protocol version this host speaks (docs/protocol.md)
 PROBE_S, PROBE_DT_S = 0.02, 0.005   # the capture of no drive that checks the time base
 TRACK_REF_TOL_M = 1e-12      # the device's track reference against the page's (rms)
@@ -209,9 +213,9 @@ class SerialStage(Stage):
 
     def _result(self, command: str) -> OpResult:
         r = checked(self.link.transact("result"), "result")
-        samples = self._samples(("samples",), int(r.number("rows")))
+        samples = read_capture(self.link, int(r.number("rows")))
         if self.simulated and samples:
-            samples.update(self._samples(("sim", "samples"), int(r.number("rows"))))
+            samples.update(read_capture(self.link, int(r.number("rows")), ("sim", "samples")))
         info = {k[5:]: (None if v == "nan" else _value(v)) for k, v in r.values.items()
                 if k.startswith("info.")}
         if command == "ramp":
@@ -226,18 +230,6 @@ class SerialStage(Stage):
             raise StageFault(f"{self.url}: {command} ended on a device fault (flags "
                              f"{''.join(r.flags)}); the stage is stopped")
         return op
-
-    def _samples(self, request: tuple, rows: int) -> dict[str, np.ndarray]:
-        cols: list[str] = []
-        values: list[float] = []
-        for offset in range(0, rows, CHUNK_ROWS):
-            rep = checked(self.link.transact(*request, offset, CHUNK_ROWS), "samples")
-            cols = [c for c in rep.get("cols", "").split(",") if c]
-            values += [to_float(v) for v in rep.data if "=" not in v]
-        if not cols:
-            return {}
-        a = np.asarray(values, float).reshape(-1, len(cols))
-        return {c: a[:, i] for i, c in enumerate(cols)}
 
     def _stop_impl(self) -> StopResult:
         # a stop waits longer for its reply than a query (the device may be ending an

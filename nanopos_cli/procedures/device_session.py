@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nanopos_cli.backends.link import Link, checked
-from nanopos_cli.backends.protocol import Reply, Request, number, to_float
+from nanopos_cli.backends.link import Link, checked, read_capture
+from nanopos_cli.backends.protocol import Reply, Request, number
 from nanopos_cli.config.profile import StageProfile
 
 POLL_S = 0.02
@@ -99,15 +99,7 @@ class Session:
         return checked(self.ask("result"), "result")
 
     def capture(self, rows: int) -> dict[str, np.ndarray]:
-        cols, vals = [], []
-        for off in range(0, rows, 40):
-            rep = checked(self.ask("samples", off, 40), "samples")
-            cols = [c for c in rep.get("cols", "").split(",") if c]
-            vals += [to_float(v) for v in rep.data if "=" not in v]
-        if not cols:
-            return {}
-        a = np.asarray(vals, float).reshape(-1, len(cols))
-        return {c: a[:, i] for i, c in enumerate(cols)}
+        return read_capture(self.link, rows)
 
     def stop(self) -> Reply:
         rep = checked(self.link.transact("stop", timeout_s=2.0, retries=1), "stop")

@@ -85,7 +85,6 @@ class RunWriter:
         self._csv = None
         self._cols: list[str] | None = None
         self.rows = 0
-        self._good = 0                     # bytes of the journal's complete rows
         self._synced = time.monotonic()
 
     @classmethod
@@ -109,7 +108,6 @@ class RunWriter:
         self._journal = open(journal, "a", newline="", encoding="utf-8")
         self._csv = csv.writer(self._journal) if self._cols else None
         self.rows = max(len(lines) - 1, 0)
-        self._good = len(data)
         self._synced = time.monotonic()
         self._write_meta()
         return self
@@ -122,7 +120,7 @@ class RunWriter:
         if self.rows:
             self._journal.close()
             self._journal = open(self.dir / "samples.csv", "w", newline="", encoding="utf-8")
-            self._csv, self._cols, self.rows, self._good = None, None, 0, 0
+            self._csv, self._cols, self.rows = None, None, 0
 
     def keep_rows(self, rows: int) -> None:
         """Keep the journal's first ``rows`` rows (a resumed run drops the rows of the
@@ -132,9 +130,7 @@ class RunWriter:
         self._journal.close()
         path = self.dir / "samples.csv"
         lines = path.read_bytes().splitlines(keepends=True)
-        kept = b"".join(lines[:rows + 1] if rows else [])
-        path.write_bytes(kept)
-        self._good = len(kept)
+        path.write_bytes(b"".join(lines[:rows + 1] if rows else []))
         self._journal = open(path, "a", newline="", encoding="utf-8")
         self._csv = csv.writer(self._journal) if rows else None
         if not rows:
@@ -168,18 +164,14 @@ class RunWriter:
                                f"{exc.strerror or exc}; it keeps the {self.rows} rows "
                                f"measured before") from exc
         self.rows += n
-        self._good = self._journal.tell()
 
     def _cut_journal(self) -> None:
-        """After a failed write: the journal closed, back to its last complete row."""
+        """After a failed write: the journal closed, back to its last whole row."""
         try:
             self._journal.close()
         except OSError:
             pass                 # the buffer that could not be written is dropped with it
-        try:
-            os.truncate(self.dir / "samples.csv", self._good)
-        except OSError:
-            pass
+        self._whole_rows()
 
     def table(self, name: str, rows: list[dict]) -> None:
         """A further table written whole (CSV and Parquet per the formats): a column per key,
@@ -239,8 +231,9 @@ class RunWriter:
             pass                          # the disk refuses even that: the journal is all
 
     def _whole_rows(self) -> None:
-        """The journal as an interruption left it: a row cut by the signal dropped, and its
-        rows counted from the file (a signal between a write and the count is not lost)."""
+        """The journal as a failed write or an interruption left it: a row cut short dropped,
+        and its rows counted from the file (a signal between a write and the count, or the
+        whole rows a failed write got out, are not lost)."""
         path = self.dir / "samples.csv"
         try:
             data = path.read_bytes()

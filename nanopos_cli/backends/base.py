@@ -205,10 +205,8 @@ class Stage(ABC):
                          kv_N_per_m_per_s: float, max_force_N: float) -> OpResult:
         """Follow an excitation given by its parameters (start, span, speeds, acceleration,
         dwell, repeats, hold: config ExcitationSpec); a device generates the samples itself."""
-        from nanopos_cli.physics.excitation import emps_reference
-        e = excitation
-        ref = e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration,
-                                       e.dwell, e.repeats, e.hold)
+        from nanopos_cli.physics.excitation import sampled
+        ref = sampled(excitation, rate_Hz)
         return self.track(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:

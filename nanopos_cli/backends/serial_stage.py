@@ -13,8 +13,7 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-
+from nanopos_cli.backends import readings
 from nanopos_cli.backends.base import OpResult, Settle, Stage, StopResult
 from nanopos_cli.backends.link import (  # noqa: F401
     QUERY_TIMEOUT_S,
@@ -32,8 +31,6 @@ OP_TIMEOUT_FACTOR = 1.5      # wall deadline of an operation: its stage-time bou
 OP_TIMEOUT_MARGIN_S = 5.0    # ... plus this
 PROTOCOL = 1                 # the protocol version this host speaks (docs/protocol.md)
 PROBE_S, PROBE_DT_S = 0.02, 0.005   # the capture of no drive that checks the time base
-TRACK_REF_TOL_M = 1e-12      # the device's track reference against the page's (rms)
-HOLD_V_TOL = (0.02, 1e-3)    # a held voltage read back after the hold: relative, absolute (V)
 STOP_TIMEOUT_S = 2.0         # the wait for a stop's reply, at least (a device confirms in 2 s)
 STOP_SPAN_S = 4.0            # ... and the tries of a stop give up after this long
 
@@ -77,15 +74,10 @@ class SerialStage(Stage):
             self._check_times(op.samples.get("time_s"), t_a, t_b)
 
     def _check_times(self, t, t_a: float, t_b: float) -> None:
-        if t is None or len(t) < 2:
-            raise BackendError(f"{self.url}: a {PROBE_S * 1e3:g} ms hold captured no samples "
-                               f"(docs/protocol.md, Capture); refused")
-        eps = 1e-9 * max(1.0, abs(t_b))
-        if t[0] < t_a - eps or t[-1] > t_b + eps or np.any(np.diff(t) <= 0):
-            raise BackendError(f"{self.url}: the device's capture times ({t[0]:.6g} to "
-                               f"{t[-1]:.6g} s) are not on its `now` clock ({t_a:.6g} to "
-                               f"{t_b:.6g} s; docs/protocol.md, Capture): the host's rest "
-                               f"rules would read them wrong; refused")
+        problem = readings.time_base_problem(t, t_a, t_b)
+        if problem:
+            raise BackendError(f"{self.url}: {problem} (docs/protocol.md, Capture): the host's "
+                               f"rest rules would read them wrong; refused")
 
     @property
     def identity(self) -> dict:
@@ -144,12 +136,10 @@ class SerialStage(Stage):
         op = self._op("holdv", (voltage_V, duration_s, record_dt_s), duration_s)
         # the held voltage stays on after the hold (docs/protocol.md, Drive state): the
         # next step starts from it, and identify's steady states depend on that
-        _i, v = self._read_electrical_impl()
-        if abs(v - voltage_V) > HOLD_V_TOL[0] * abs(voltage_V) + HOLD_V_TOL[1]:
+        problem = readings.held_voltage_problem(voltage_V, self._read_electrical_impl()[1])
+        if problem:
             self.stop()
-            raise BackendError(f"{self.url}: after holding {voltage_V:.4g} V the device "
-                               f"applies {v:.4g} V: it must keep a hold's drive on until the "
-                               f"next operation or stop (docs/protocol.md, Drive state); "
+            raise BackendError(f"{self.url}: {problem} (docs/protocol.md, Drive state); "
                                f"refused")
         return op
 
@@ -173,15 +163,10 @@ class SerialStage(Stage):
         op = self._op("track", args, duration)
         ref_dev = op.samples.pop("ref_m", None)     # a device with track_ref tells its own
         if ref_dev is not None and len(ref_dev):
-            from nanopos_cli.physics.excitation import emps_reference
-            ref = e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration,
-                                           e.dwell, e.repeats, e.hold)[:len(ref_dev)]
-            off = float(np.sqrt(np.mean((ref_dev - ref[:len(ref_dev)]) ** 2))) \
-                if len(ref) == len(ref_dev) else math.inf
-            if not off <= TRACK_REF_TOL_M:
-                raise BackendError(f"{self.url}: the device's track reference differs from "
-                                   f"the page's by {off:.3g} m rms (docs/protocol.md, "
-                                   f"Track); refused")
+            from nanopos_cli.physics.excitation import sampled
+            problem = readings.track_reference_problem(ref_dev, sampled(e, rate_Hz))
+            if problem:
+                raise BackendError(f"{self.url}: {problem} (docs/protocol.md, Track); refused")
         return op
 
     def _track_impl(self, ref, rate_Hz, kp, kv, max_force) -> OpResult:

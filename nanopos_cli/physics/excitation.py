@@ -33,3 +33,11 @@ def emps_reference(rate_Hz: float = 1000.0, span_m: float = 0.24,
     # correct the small drift of the discrete integration so every cycle returns to zero
     x = x - np.linspace(0, x[-1], len(x))
     return np.concatenate([x, np.full(int(round(hold_s / dt)), x[-1])])
+
+
+def sampled(excitation, rate_Hz: float) -> np.ndarray:
+    """The reference of a resolved excitation (config ExcitationSpec: start, span, speeds,
+    acceleration, dwell, repeats, hold) sampled at ``rate_Hz``: docs/protocol.md, Track."""
+    e = excitation
+    return e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration, e.dwell,
+                                    e.repeats, e.hold)

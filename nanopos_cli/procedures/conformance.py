@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from nanopos_cli.backends import readings
 from nanopos_cli.backends.link import Link, checked
 from nanopos_cli.backends.protocol import Request, lrc, number, parse_reply
 from nanopos_cli.config.profile import StageProfile
@@ -213,14 +214,9 @@ def check_time_base(s: Session) -> str:
     res = s.pulse(settled=True)
     t_b = s.now()
     t = s.capture(int(res.number("rows"))).get("time_s")
-    if t is None or len(t) < 2:
-        raise Failed("the pulse captured no samples")
-    eps = 1e-9 * max(1.0, abs(t_b))
-    if t[0] < t_a - eps or t[-1] > t_b + eps:
-        raise Failed(f"capture times {t[0]:.6g} to {t[-1]:.6g} s; the now clock read "
-                     f"{t_a:.6g} before and {t_b:.6g} after")
-    if np.any(np.diff(t) <= 0):
-        raise Failed("capture times do not increase")
+    problem = readings.time_base_problem(t, t_a, t_b)
+    if problem:
+        raise Failed(problem)
     return f"capture times on the now clock ({len(t)} rows within {t_a:.6g}..{t_b:.6g} s)"
 
 
@@ -266,11 +262,10 @@ def check_capture_rates(s: Session) -> str:
 def check_drive_state(s: Session) -> str:
     v_hold = s.m.voltage_V
     s.op("holdv", v_hold, 0.05, 0.01)
-    _i, v = elec(s)
-    if abs(v - v_hold) > 0.02 * abs(v_hold) + 1e-3:
+    problem = readings.held_voltage_problem(v_hold, elec(s)[1])
+    if problem:
         s.stop()
-        raise Failed(f"after holding {v_hold:.3g} V the drive reads {v:.3g} V: a hold's "
-                     f"drive must stay on until the next operation or stop")
+        raise Failed(problem)
     s.pulse()
     i, _v = elec(s)
     s.stop()
@@ -299,10 +294,9 @@ def check_track(s: Session) -> str:
         raise Failed(f"{0 if x is None else len(x)} capture rows, the reference has "
                      f"{len(ref)} samples")
     if "ref_m" in cap:
-        off = float(np.sqrt(np.mean((cap["ref_m"] - ref) ** 2)))
-        if off > 1e-12:
-            raise Failed(f"the device's reference differs from the page's by {off:.3g} m "
-                         f"rms")
+        problem = readings.track_reference_problem(cap["ref_m"], ref)
+        if problem:
+            raise Failed(problem)
     err = float(np.sqrt(np.mean((x - ref) ** 2)))
     if err > 0.1 * m.span_m:
         raise Failed(f"the motion follows the page's reference to {err:.3g} m rms over a "

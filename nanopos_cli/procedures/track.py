@@ -14,7 +14,7 @@ from nanopos_cli.config import derived
 from nanopos_cli.config.params import limits_of
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
-from nanopos_cli.physics.excitation import emps_reference
+from nanopos_cli.physics.excitation import emps_reference, sampled  # noqa: F401
 from nanopos_cli.procedures.experiment import Experiment, Plan
 from nanopos_cli.procedures.frames import Sink, approach, frame_of, noop
 
@@ -42,9 +42,7 @@ def excitation_of(spec, profile: StageProfile):
 
 def reference_of(excitation, rate_Hz: float) -> np.ndarray:
     """The sampled reference of a resolved excitation."""
-    e = excitation
-    return e.start + emps_reference(rate_Hz, e.span, tuple(e.speeds), e.acceleration, e.dwell,
-                                    e.repeats, e.hold)
+    return sampled(excitation, rate_Hz)
 
 
 def plan_track(spec, profile: StageProfile) -> Plan:

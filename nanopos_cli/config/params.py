@@ -30,6 +30,11 @@ def effects_of(profile: StageProfile, declared_only: bool = False) -> fx.Effects
         friction_drift=(fx.FrictionDrift(tuple(u.friction_drift.times),
                                          tuple(u.friction_drift.factors))
                         if u.friction_drift else None),
+        viscous_map=(fx.ViscousMap(tuple(u.viscous_map.positions),
+                                   tuple(u.viscous_map.factors)) if u.viscous_map else None),
+        viscous_drift=(fx.ViscousDrift(tuple(u.viscous_drift.times),
+                                       tuple(u.viscous_drift.factors))
+                       if u.viscous_drift else None),
         force_map=(fx.ForceMap(tuple(u.force_map.positions), tuple(u.force_map.forces))
                    if u.force_map else None),
         cogging=(fx.Cogging(u.cogging.amplitude, u.cogging.period, u.cogging.phase)

@@ -132,6 +132,19 @@ class FrictionDriftSpec(Closed):
         return self
 
 
+class ViscousMapSpec(FrictionMapSpec):
+    """Viscous friction factor against position (a natural cubic spline through knots): the
+    viscous coefficient times the factor where the stage is (a lubricant's film along the
+    guide, a screw's drag along the nut's travel).  What diagnose writes as a data-driven
+    viscous effect, or a test world's."""
+
+
+class ViscousDriftSpec(FrictionDriftSpec):
+    """Viscous friction factor against time (a natural cubic spline through knots, seconds on
+    the stage's clock): a lubricant warming up.  What diagnose writes when the viscous
+    friction changed during a record (bound to that record's clock)."""
+
+
 class ForceMapSpec(Closed):
     """The force on the stage against position (a natural cubic spline through knots, N;
     positive pushes towards larger positions): what diagnose writes as a data-driven
@@ -184,6 +197,8 @@ class UndeclaredSpec(Closed):
     position_periodic: PositionPeriodicSpec | None = None
     friction_map: FrictionMapSpec | None = None
     friction_drift: FrictionDriftSpec | None = None
+    viscous_map: ViscousMapSpec | None = None
+    viscous_drift: ViscousDriftSpec | None = None
     force_map: ForceMapSpec | None = None
     cogging: CoggingSpec | None = None
     preload_spring: PreloadSpringSpec | None = None

@@ -66,6 +66,16 @@ class FrictionDrift(_Knotted):
         return self.knots
 
 
+class ViscousMap(FrictionMap):
+    """Viscous friction that varies along the travel: F_v times a factor through knots in
+    position (m), a natural cubic spline."""
+
+
+class ViscousDrift(FrictionDrift):
+    """Viscous friction that changes with time: F_v times a factor through knots in time (s on
+    the stage's clock), a natural cubic spline."""
+
+
 @dataclass(frozen=True)
 class ForceMap:
     """A conservative force along the travel with no named form (a cable's drag, gravity on a
@@ -161,6 +171,8 @@ class Effects:
     position_periodic: PositionPeriodic | None = None
     friction_map: FrictionMap | None = None
     friction_drift: FrictionDrift | None = None
+    viscous_map: ViscousMap | None = None
+    viscous_drift: ViscousDrift | None = None
     force_map: ForceMap | None = None
     cogging: Cogging | None = None
     preload_spring: PreloadSpring | None = None

@@ -40,9 +40,10 @@ PARAMS = np.dtype([(name, np.float64) for name in (
     "pp", "pp_a", "pp_period", "pp_phase", "cog", "cog_a", "cog_period", "cog_phase",
     "spring", "spring_k", "spring_x0", "rise", "rise_extra", "rise_v",
     "dwell", "dwell_extra", "dwell_tau", "dwell_log", "dwell_rev",
-    "fmap", "fmap_n", "fdrift", "fdrift_n", "force", "force_n", "backlash", "gap")])
-# the knot table KN, three rows per map (knots, values, the spline's second derivatives):
-# friction map, friction drift, force map; row lengths in PARAMS' *_n
+    "fmap", "fmap_n", "fdrift", "fdrift_n", "force", "force_n", "backlash", "gap",
+    "vmap", "vmap_n", "vdrift", "vdrift_n")])
+# KN: three rows per map (knots, values, second derivatives): friction map and drift, force
+# map, viscous map and drift; row lengths in PARAMS' *_n
 
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
@@ -116,6 +117,16 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
     if P.fdrift != 0:
         f *= _spline(KN, 3, P.fdrift_n, t)
     return f
+
+
+@njit(cache=True, refcounts=False)
+def viscous(P, KN, x, t):   # the viscous coefficient times the viscous map at x, drift at t
+    c = P.viscous
+    if P.vmap != 0:
+        c *= _spline(KN, 9, P.vmap_n, x)
+    if P.vdrift != 0:
+        c *= _spline(KN, 12, P.vdrift_n, t)
+    return c
 
 
 @njit(cache=True, refcounts=False)
@@ -309,7 +320,7 @@ def _stop_time(S, A, K, c, M, dt):
 def step(S, z, P, k, d, d_in, W, FR, PH, KN, force, dt_max, extra_damping):
     """Plant.step (every effect but backlash); returns the time advanced."""
     S.v_last = S.v
-    M, c = P.mass, P.viscous + extra_damping
+    M, c = P.mass, viscous(P, KN, S.x, S.t) + extra_damping
     drive = force + _external_force(P, KN, S.x)
     has_ps = P.has_ps != 0
     if S.mode == 0:

@@ -88,7 +88,7 @@ class PlantParams:
         return (self.presliding is None and self.macro_scatter == 0 and e.position_periodic is None
                 and e.friction_map is None and e.friction_drift is None
                 and e.cogging is None and e.preload_spring is None and e.stribeck_rise is None
-                and e.force_map is None
+                and e.force_map is None and e.viscous_map is None and e.viscous_drift is None
                 and self.friction.stribeck_velocity_m_per_s is None)
 
 
@@ -139,12 +139,15 @@ def _parameters(params: PlantParams, k_sum: float) -> tuple[np.ndarray, np.ndarr
         P["dwell_log"], P["dwell_rev"] = float(ds.law == "log"), ds.reversal_N
     if e.backlash is not None:
         P["backlash"], P["gap"] = 1.0, e.backlash.gap_m
+    vm, vd = e.viscous_map, e.viscous_drift
     tables = [(fm.knots, fm.factors) if fm else None, (fd.knots, fd.factors) if fd else None,
-              (e.force_map.positions_m, e.force_map.forces_N) if e.force_map else None]
+              (e.force_map.positions_m, e.force_map.forces_N) if e.force_map else None,
+              (vm.knots, vm.factors) if vm else None, (vd.knots, vd.factors) if vd else None]
     width = max([len(t[0]) for t in tables if t] + [1])
-    KN = np.zeros((9, width))       # per map: knots, values, the spline's second derivatives
+    KN = np.zeros((15, width))      # per map: knots, values, the spline's second derivatives
     for i, (flag, count) in enumerate((("fmap", "fmap_n"), ("fdrift", "fdrift_n"),
-                                        ("force", "force_n"))):
+                                        ("force", "force_n"), ("vmap", "vmap_n"),
+                                        ("vdrift", "vdrift_n"))):
         if tables[i] is not None:
             xs, ys = tables[i]
             P[flag], P[count] = 1.0, len(xs)

@@ -151,7 +151,12 @@ def test_emps_record_diagnosis(tmp_path):
     # excitation), a once-per-revolution force: cogging at the screw's 2.5 mm lead (README)
     assert {e["name"] for e in s["effects"]} <= {"direction_asymmetry", "friction_map",
                                                    "force_map", "stribeck", "time_drift",
-                                                   "friction_drift", "cogging"}
+                                                   "friction_drift", "cogging", "viscous_map"}
+    # a drift over the record's own clock is the record's, not the stage's
+    bound = {e["name"] for e in s["effects"] if e["transfer"] == "record"}
+    assert bound <= {"friction_drift", "time_drift", "viscous_drift"}
+    assert set(s["transferable_model"]["effects"]).isdisjoint(bound)
+    assert not bound & set(s["profile_fragment"].get("effects", {}))
     for e in s["effects"]:
         if e["name"] == "cogging":
             assert e["params"]["period_m"] == pytest.approx(2.5e-3, rel=0.01)
@@ -178,3 +183,17 @@ def test_validate_on_second_record(tmp_path):
     s = json.loads(r.stdout)
     v = s["validation"]
     assert v["rms_after"] < 0.6 * v["rms_before"]
+
+
+def test_emps_fit_on_two_cycles_validates_on_the_other_two(tmp_path):
+    """--split: the first two of the record's four cycles fitted, the last two validated with
+    the transferable model; the validation figure is the headline."""
+    r = nanopos("diagnose", "--data", EMPS, "--split", "0.5", "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    v = s["validation"]
+    assert v["model"] == "transferable"
+    assert v["rms_after"] < 0.4 * v["rms_before"]
+    assert s["headline"] == {"record": "validation", "rms_before": v["rms_before"],
+                             "rms_after": v["rms_after"]}
+    assert 10000 < v["samples"] < 11000

@@ -49,6 +49,11 @@ def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (
              validate: Optional[Path] = typer.Option(None, "--validate",
                                                      help="A second record: error before and "
                                                           "after with the parameters fixed."),
+             split: Optional[float] = typer.Option(None, "--split",
+                                                   help="Fit the record up to this fraction "
+                                                        "of its duration (at the nearest "
+                                                        "change of motion) and validate on "
+                                                        "the rest, e.g. 0.5."),
              stage: Optional[str] = typer.Option(None, help="Stage profile: its screw lead and "
                                                             "motor revolution are tried as "
                                                             "periods; the declared model of a "
@@ -62,12 +67,13 @@ def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (
     from nanopos_cli.procedures.diagnose_file import plan_diagnosis, run_diagnosis
     cutoff_Hz = o.quantity(cutoff, "frequency", "--cutoff")
     profile = load_profile(stage).model if stage is not None else None
-    plan = plan_diagnosis(data, validate, profile)      # refused here, before anything is written
+    plan = plan_diagnosis(data, validate, profile, split)   # refused before anything is written
     journal = []
     with render.err.status("diagnosing"):
         summary = run_diagnosis(plan, cutoff_Hz, journal.append)
     record_file_analysis("diagnose", out, summary, plan.resolved(), journal=journal, plan=plan)
-    report = render.diagnose_report if plan.kind == "motion" else render.diagnose_table_report
+    from nanopos_cli.cli import render_diagnose as rd
+    report = rd.diagnose_report if plan.kind == "motion" else rd.diagnose_table_report
     plot_fn = None
     if plot and plan.kind == "motion":
         from nanopos_cli.io.plots import plot_diagnose as plot_fn

@@ -10,7 +10,14 @@ variable's quantiles), times the direction of motion where the term says so:
 * time since the start of the record x direction (friction that changes with time) and time;
 * dwell x direction: the time at rest before the present motion started (rising static
   friction, frictional memory);
-* acceleration (a mass error or a compliant coupling).
+* acceleration (a mass error or a compliant coupling);
+* the motion's history: the travel since the last reversal x direction (friction that builds up
+  over the first millimetres of a slide) and the speed 100 ms earlier x direction (friction
+  that follows the speed late);
+* pairs, x direction: position x speed, time x speed, position x time, and speed x the speed
+  100 ms earlier: a tensor product of the two variables' hat functions (4 or 6 knots each),
+  so that an effect of two variables at once (friction along the travel that changes with the
+  speed or with time) is placed where it lives, not spread over the one-variable terms.
 
 Non-linear functions of the motion are computed at full rate and pass through the force's
 filter, like every regressor of the diagnosis.  A term's score is its held-out explained
@@ -31,8 +38,12 @@ from nanopos_cli.diagnose.selection import fold_blocks
 from nanopos_cli.physics.interpolation import hats
 
 TERMS = (("position", "direction"), ("position",), ("speed", "direction"), ("speed",),
-         ("time", "direction"), ("time",), ("dwell", "direction"), ("acceleration",))
+         ("time", "direction"), ("time",), ("dwell", "direction"), ("acceleration",),
+         ("travel_since_reversal", "direction"), ("speed_100ms_before", "direction"))
+PAIRS = (("position", "speed", "direction"), ("time", "speed", "direction"),
+         ("position", "time", "direction"), ("speed", "speed_100ms_before", "direction"))
 KNOTS = (4, 8, 16, 32)
+PAIR_KNOTS = (4, 6)
 # a mass error is linear in the acceleration; a flexible function of it would stand in for any
 # effect the tracking loop answers with an acceleration (a friction ripple makes one)
 TERM_KNOTS = {"acceleration": (2,)}
@@ -61,22 +72,39 @@ def dwell_full(t: np.ndarray, sgn: np.ndarray) -> np.ndarray:
     return np.where(moving, per_segment[segment], 0.0)
 
 
+def history(t: np.ndarray, q: np.ndarray, sgn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample: the travel since the last change of the friction state (a reversal, a
+    start from rest) and the time since then."""
+    n = len(t)
+    change = np.concatenate([[True], sgn[1:] != sgn[:-1]])
+    start = np.maximum.accumulate(np.where(change, np.arange(n), 0))
+    return np.abs(q - q[start]), t - t[start]
+
+
 def variables_full(s) -> dict:
     """The variables at full rate (the raw position, as the effects use it), over the
     stretch the columns are filtered on (``Signals.win``)."""
-    return {"position": s.win(s.q_raw_full), "speed": np.abs(s.win(s.v_full)),
-            "time": s.win(s.t_full), "dwell": s.win(dwell_full(s.t_full, s.sgn_full)),
-            "acceleration": s.win(s.a_full)}
+    t, v = s.t_full, s.v_full
+    travel, _in_motion = history(t, s.q_raw_full, s.sgn_full)
+    return {"position": s.win(s.q_raw_full), "speed": np.abs(s.win(v)),
+            "time": s.win(t), "dwell": s.win(dwell_full(t, s.sgn_full)),
+            "acceleration": s.win(s.a_full), "travel_since_reversal": s.win(travel),
+            "speed_100ms_before": s.win(np.abs(np.interp(t - 0.1, t, v)))}
+
+
+def _hats_of(s, x, k):
+    knots = np.unique(np.quantile(x[s.idx - s.lo], np.linspace(0, 1, k)))
+    return hats(x, knots) if len(knots) >= 2 else None
 
 
 def term_columns(s, term: tuple, k: int, full: dict) -> np.ndarray:
-    var = term[0]
-    x = full[var]
-    sample = x[s.idx - s.lo]
-    knots = np.unique(np.quantile(sample, np.linspace(0, 1, k)))
-    if len(knots) < 2:
+    names = [v for v in term if v != "direction"]
+    bases = [_hats_of(s, full[v], k) for v in names]
+    if any(b is None for b in bases):
         return np.zeros((len(s.idx), 0))
-    cols = hats(x, knots)
+    cols = bases[0]
+    if len(bases) == 2:           # a tensor product: every pair of the two bases' functions
+        cols = (bases[0][:, :, None] * bases[1][:, None, :]).reshape(len(cols), -1)
     if "direction" in term:
         cols = cols * s.win(s.sgn_full)[:, None]
     return s.project(cols)
@@ -109,7 +137,7 @@ def _cv_fractions(X: np.ndarray, rs: list, folds: list) -> list[tuple[float, lis
     return out
 
 
-def attribute(s, rs: list, folds: int = 5, terms=TERMS, knots=KNOTS,
+def attribute(s, rs: list, folds: int = 5, terms=TERMS + PAIRS, knots=KNOTS,
               reference: np.ndarray | None = None, full: dict | None = None) -> list[list]:
     """The ranked attribution tables (best first) of the residuals ``rs`` of one record, each
     term's basis built and filtered once for all.  Fractions are of the variance of
@@ -119,7 +147,8 @@ def attribute(s, rs: list, folds: int = 5, terms=TERMS, knots=KNOTS,
     blocks = fold_blocks(len(rs[0]), folds)
     best: list[dict] = [{} for _ in rs]
     for term in terms:
-        for k in TERM_KNOTS.get(term[0], knots):
+        sizes = PAIR_KNOTS if term in PAIRS else TERM_KNOTS.get(term[0], knots)
+        for k in sizes:
             X = term_columns(s, term, k, full)
             if X.shape[1] == 0:
                 continue

@@ -9,19 +9,28 @@ fold held out in turn, the held-out RMS pooled.  The best candidate is accepted 
 improve held-out error is never reported.  Remaining structure: after selection, a significant
 periodogram peak of the residual (or residual x sign(v)) against position, or a significant
 dependence of the residual on speed (one-way ANOVA over speed bins), each at p < 1e-6.
+
+``structured`` (structure left that no effect describes): a flexible learner on every variable
+the residual could depend on explains, held out, more than it explains in coloured noise of the
+residual's own spectrum (learner.py), or a smooth function of one or two of the motion's
+variables explains a share in every fold (attribution.py).
+
+Transfer: an effect of position, speed, dwell or direction is the stage's own and holds on any
+record; an effect of the time since the record's start (a drift) is bound to that record.  The
+transferable model, the declared form with the stage's effects refitted without the record's
+drift, is the one written to the augmented profile and the one a second record validates.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
 from nanopos_cli.diagnose.effects import LIBRARY
-from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, param_count
+from nanopos_cli.diagnose.final import final_fit, named_model
+from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
 from nanopos_cli.diagnose.signals import (
     BASE_NAMES,
     Signals,
@@ -29,31 +38,27 @@ from nanopos_cli.diagnose.signals import (
     diagnosis_processing,
     prepare,
 )
+from nanopos_cli.diagnose.structure import residual_structure
 from nanopos_cli.estimators.inverse_dynamics import Processing
 
 BACKLASH_GUARD_SUPPORTS = 4   # beside a rest with backlash, 4 filter supports (200 ms) not fitted
+LEARNER_FLOOR_FRACTION = 0.005   # the learner's structure is at least 0.5 % of F_c in RMS
 
 
-DATA_DRIVEN = ("friction_map", "friction_drift", "force_map")
+DATA_DRIVEN = ("friction_map", "friction_drift", "force_map", "viscous_map", "viscous_drift")
 RIPPLES = ("position_periodic", "cogging")     # named ripples: maps beside them stay coarser
 
 POSITION_NAMED = ("position_periodic", "cogging", "position_linear")
+# effects of the time since the record's start: bound to the record they were fitted on
+RECORD_BOUND = ("friction_drift", "time_drift", "viscous_drift")
 
 
-def _named_model(X, y, chosen, heldout_rms) -> dict:
-    """The named model (before the data-driven effects) as the report shows it beside the
-    final one: its effects with their parameters and held-out RMS before and after each (as
-    selected), and its held-out RMS."""
-    beta = lstsq(X, y)
-    base = dict(zip(BASE_NAMES, map(float, beta[:4])))
-    effects, col = [], 4
-    for cand, shape, cv_before, cv_after, *_r in chosen:
-        k = param_count(cand, shape)
-        params, _sd = cand.params(beta[col:col + k], np.zeros((k, k)), shape, base)
-        effects.append({"name": cand.name, "params": params, "heldout_rms_before": cv_before,
-                        "heldout_rms_after": cv_after})
-        col += k
-    return {"effects": effects, "params": base, "heldout_rms": heldout_rms}
+def _placed(cand, s, shape):
+    """A map's shape as its knots on this record (a count of knots spread over the record's
+    span is another map on a record of another span): what a second record is designed with."""
+    if hasattr(cand, "knots") and not isinstance(shape, tuple):
+        return tuple(float(k) for k in cand.knots(s, shape))
+    return shape
 
 
 def _may_go(name: str, chosen: set) -> bool:
@@ -70,6 +75,8 @@ def _may_go(name: str, chosen: set) -> bool:
 EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
                     "position_linear": ["position"], "friction_map": ["position", "direction"],
                     "friction_drift": ["time", "direction"], "force_map": ["position"],
+                    "viscous_map": ["position", "speed", "direction"],
+                    "viscous_drift": ["time", "speed", "direction"],
                     "direction_asymmetry": ["speed", "direction"],
                     "stribeck": ["speed", "direction"],
                     "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"]}
@@ -100,6 +107,8 @@ class Diagnosis:
     attribution_: list = field(init=False, default_factory=list)
     data_driven_: dict = field(init=False, default_factory=dict)
     attribution_after_: list = field(init=False, default_factory=list)
+    learner_: list = field(init=False, default_factory=list)
+    transfer_: dict = field(init=False, default_factory=dict)
 
     def fit(self, t, q, f):
         """Fit the declared model, then select and attribute the effects it lacks.  Long by
@@ -137,28 +146,8 @@ class Diagnosis:
             s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
         X, chosen, cur_cv, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
         # final fit, parameters with uncertainties
-        beta = lstsq(X, y)
+        beta, self.final_base_, self.effects_ = final_fit(X, y, chosen)
         r = y - X @ beta
-        dof = max(len(y) - X.shape[1], 1)
-        s2 = float(r @ r / dof)
-        cov = s2 * np.linalg.pinv(X.T @ X)
-        self.final_base_ = dict(zip(BASE_NAMES, map(float, beta[:4])))
-        col = 4
-        self.effects_ = []
-        for cand, shape, cv_a, cv_b, bic_a, bic_b in chosen:
-            k = param_count(cand, shape)
-            coef = beta[col:col + k]
-            cv_sub = cov[col:col + k, col:col + k]
-            params, sd = cand.params(coef, cv_sub, shape, self.final_base_)
-            # the error this effect alone removes from the final model
-            Xminus = np.delete(X, range(col, col + k), axis=1)
-            rm = y - Xminus @ lstsq(Xminus, y)
-            self.effects_.append({
-                "name": cand.name, "params": params, "sd": sd,
-                "rms_without_m": float(np.sqrt(np.mean(rm ** 2))),
-                "heldout_rms_before": cv_a, "heldout_rms_after": cv_b,
-                "bic_change": bic_b - bic_a, "candidate": cand})
-            col += k
         self.chosen_ = chosen
         self.residual_after_ = r
         self.rms_after_ = float(np.sqrt(np.mean(r ** 2)))
@@ -169,15 +158,36 @@ class Diagnosis:
         self.attribution_, self.attribution_after_ = attribute(s, [r0, r], self.folds,
                                                                reference=r0)
         self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain, holds)
-        self._X_cols = [(c[0], c[1]) for c in chosen]
+        self._X_cols = [(c[0], _placed(c[0], s, c[1])) for c in chosen]
         self._beta = beta
+        self._learn(s, r0, r)
+        # the transferable model: the stage's effects refitted without the record's drift
+        stage = [c for c in chosen if c[0].name not in RECORD_BOUND]
+        if len(stage) < len(chosen):
+            Xt = self._stack(s, Xb, stage)
+            bt, base_t, eff_t = final_fit(Xt, y, stage)
+            self.transfer_ = {"chosen": [(c[0], _placed(c[0], s, c[1])) for c in stage],
+                              "beta": bt,
+                              "params": base_t, "effects": eff_t,
+                              "heldout_rms": cv_rms(Xt, y, self.folds),
+                              "rms": float(np.sqrt(np.mean((y - Xt @ bt) ** 2)))}
+        else:
+            self.transfer_ = {"chosen": self._X_cols, "beta": beta, "params": self.final_base_,
+                              "effects": self.effects_, "heldout_rms": cur_cv,
+                              "rms": self.rms_after_}
         # rms after each effect is added (cumulative)
-        Xcum = Xb
-        for e, (cand, shape, *_rest) in zip(self.effects_, chosen):
-            Xcum = np.column_stack([Xcum, cand.columns(s, shape)])
+        for i, e in enumerate(self.effects_):
+            Xcum = self._stack(s, Xb, chosen[:i + 1])
             rc = y - Xcum @ lstsq(Xcum, y)
             e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
         return self
+
+    def _learn(self, s, r0, r):
+        """The learner's verdict on the residual after the effects (and what it explains of
+        the one before), against coloured noise of the residual's spectrum."""
+        from nanopos_cli.diagnose.learner import learn
+        floor_N = LEARNER_FLOOR_FRACTION * abs(self.final_base_["coulomb_friction_N"])
+        self.learner_ = learn(s, [r0, r], floor_N, null=(1,))
 
     def _data_driven(self, s, Xb, y, X, chosen, cur_cv):
         """After the named effects: a friction map along the travel, when it earns its place
@@ -185,17 +195,24 @@ class Diagnosis:
         position effects alone do within half of min_gain as well held out (a named form is
         preferred).  Returns the design, the chosen effects, the held-out RMS and the
         comparison for the report."""
-        from nanopos_cli.diagnose.maps import ForceMap, FrictionDrift, FrictionMap
+        from nanopos_cli.diagnose.maps import (
+            ForceMap,
+            FrictionDrift,
+            FrictionMap,
+            ViscousDrift,
+            ViscousMap,
+        )
         ripples = [shape for cand, shape, *_r in chosen if cand.name in RIPPLES]
         hints = dict(self.hints, min_period_m=min(ripples)) if ripples else self.hints
         X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
-                                                        ForceMap()],
+                                                        ForceMap(), ViscousMap(),
+                                                        ViscousDrift()],
                                               hints, self.min_gain, self.folds, BASE_NAMES)
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
             return X, chosen, cur_cv, note
-        note["named"] = _named_model(X, y, chosen, cur_cv)
+        note["named"] = named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
         # a named form of the same variable is preferred when it does as well held out
         families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
@@ -228,16 +245,29 @@ class Diagnosis:
                 break
             note.setdefault("dropped_beside_data_driven", []).append(chosen[i][0].name)
             chosen, cv2 = chosen[:i] + chosen[i + 1:], cv_r
+        # maps along the travel: finer where the residual asks for it and it pays held out
+        from nanopos_cli.diagnose.refine import refine_maps
+        chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2,
+                                                   lambda c: self._stack(s, Xb, c),
+                                                   self.min_gain, self.folds)
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
         return self._stack(s, Xb, chosen), chosen, cv2, note
 
-    @staticmethod
-    def _stack(s, Xb, chosen):
-        X = Xb
+    def _stack(self, s, Xb, chosen):
+        """The design of the base columns and ``chosen``'s, each effect's columns built (and
+        filtered) once per fit."""
+        cache = self.__dict__.setdefault("_columns", {})
+        if cache.get("signals") is not s:
+            cache.clear()
+            cache["signals"] = s
+        parts = [Xb]
         for cand, shape, *_r in chosen:
-            X = np.column_stack([X, cand.columns(s, shape)])
-        return X
+            key = (id(cand), shape)
+            if key not in cache:
+                cache[key] = cand.columns(s, shape)
+            parts.append(cache[key])
+        return np.column_stack(parts)
 
     def design(self, s: Signals, with_effects: bool = True) -> np.ndarray:
         X = base_columns(s)
@@ -249,12 +279,13 @@ class Diagnosis:
     def report(self) -> dict:
         """The summary ``nanopos diagnose --json`` prints (RMS in N, SI parameters)."""
         effects = [{"name": e["name"], "variables": EFFECT_VARIABLES.get(e["name"], []),
+                    "transfer": "record" if e["name"] in RECORD_BOUND else "stage",
                     "params": e["params"], "sd": e["sd"],
                     "rms_after": e["rms_after"], "heldout_rms_before": e["heldout_rms_before"],
                     "heldout_rms_after": e["heldout_rms_after"], "bic_change": e["bic_change"]}
                    for e in self.effects_]
         und = {}
-        for e in self.effects_:
+        for e in self.transfer_["effects"]:
             key = e["candidate"].profile_key
             frag = e["candidate"].fragment(e["params"]) if key else None
             if frag:
@@ -263,23 +294,42 @@ class Diagnosis:
         rest_effects = self.rest_["effects"] if self.rest_ else []
         for e in rest_effects:
             und["thermal_drift"] = drift_fragment(e)
-            effects.append(e)
+            effects.append(dict(e, transfer="stage"))
         for e in (self.reversals_ or {}).get("effects", []):
             und["backlash"] = {"gap": f"{e['params']['gap_m'] * 1e6:.6g} um"}
-            effects.append(e)
+            effects.append(dict(e, transfer="stage"))
         b = self.final_base_
-        fragment = {"mass": f"{b['mass_kg']:.6g} kg",
-                    "friction": {"coulomb": f"{b['coulomb_friction_N']:.6g} N",
-                                 "viscous": f"{b['viscous_Ns_per_m']:.6g} N s/m"}}
+        bt = self.transfer_["params"]
+        fragment = {"mass": f"{bt['mass_kg']:.6g} kg",
+                    "friction": {"coulomb": f"{bt['coulomb_friction_N']:.6g} N",
+                                 "viscous": f"{bt['viscous_Ns_per_m']:.6g} N s/m"}}
         if und:
             fragment["effects"] = und
+        by_bases = structured(self.attribution_after_, FLOOR_FRACTION * abs(
+            b["coulomb_friction_N"]))
+        before, after = self.learner_
+        bound = [e["name"] for e in self.effects_ if e["name"] in RECORD_BOUND]
         return {"rms_before": self.rms_before_, "rms_after": self.rms_after_,
                 "heldout_rms_before": self.cv_before_, "heldout_rms_after": self.cv_after_,
                 "declared_model": {"params": self.base_}, "final_model": {"params": b},
+                "transferable_model": {
+                    "params": bt, "effects": [e["name"] for e in self.transfer_["effects"]],
+                    "rms": self.transfer_["rms"], "heldout_rms": self.transfer_["heldout_rms"],
+                    "record_bound": bound,
+                    "note": "the augmented profile and --validate use this model: effects of "
+                            "the time since the record's start describe this record only"},
                 "effects": effects,
                 "attribution": self.attribution_, "attribution_after": self.attribution_after_,
-                "structured": structured(self.attribution_after_, FLOOR_FRACTION * abs(
-                    b["coulomb_friction_N"])),
+                "structured": bool(after["structured"] or by_bases),
+                "structured_by": [n for n, v in (("learner", after["structured"]),
+                                                 ("attribution", by_bases)) if v],
+                "learner_heldout_explained_fraction": {
+                    "before": before["heldout_explained_fraction"],
+                    "after": after["heldout_explained_fraction"]},
+                "learner": {"before": before, "after": after,
+                            "method": "histogram gradient boosting (scikit-learn), blocked "
+                                      "5-fold cross-validation, against AR surrogates of the "
+                                      "residual"},
                 "remaining_structure": bool(self.structure_after_.get("structured")),
                 "structure_before": self.structure_before_,
                 "structure_after": self.structure_after_,
@@ -298,81 +348,24 @@ class Diagnosis:
                 "not_in_library": {"dwell_stiction": "nanopos breakaway"}}
 
     def validate(self, t, q, f) -> dict:
-        """Error before and after on a second record, with the parameters fixed."""
+        """Error before and after on a second record, with the parameters fixed: the
+        transferable model (the record-bound drifts left out, the stage's effects refitted
+        without them), and the full model with its drifts read at the second record's times."""
         s = prepare(t, q, f, self.processing)
         Xb = base_columns(s)
         b0 = np.array([self.base_[k] for k in BASE_NAMES])
         e0 = s.f - Xb @ b0
-        e1 = s.f - self.design(s) @ self._beta
-        return {"rms_before": float(np.sqrt(np.mean(e0 ** 2))),
-                "rms_after": float(np.sqrt(np.mean(e1 ** 2))), "samples": int(len(s.f))}
 
-
-def augmented_profile(profile, fragment: dict) -> dict:
-    """The declared profile plus the effects diagnose found, as a complete stage profile
-    (YAML-ready): what ``position --model`` and ``sweep --stage`` take.  Mass and friction stay
-    the declared ones (the diagnosis's refit of them is in the report), so the two models
-    differ by the effects alone; ``undeclared`` is dropped: the model does not know it."""
-    d = profile.model_dump(mode="json", by_alias=True, exclude_none=True)
-    d.pop("undeclared", None)
-    d["name"] = f"{profile.name}-augmented"
-    d["description"] = f"{profile.name} with the effects nanopos diagnose found."
-    eff = dict(d.get("effects") or {})
-    eff.update(fragment.get("effects", {}))
-    for key in ("friction_map", "friction_drift"):
-        fm = eff.get(key)
-        if fm and fragment.get("friction", {}).get("coulomb"):
-            # the factors are relative to the diagnosis's own Coulomb friction; the profile
-            # keeps its declared one, so the factors carry the ratio and the levels stay
-            # measured
-            from nanopos_cli.units import parse
-            ratio = parse(fragment["friction"]["coulomb"], "force") / profile.friction.coulomb
-            eff[key] = {**fm, "factors": [round(v * ratio, 5) for v in fm["factors"]]}
-    d["effects"] = eff
-    from nanopos_cli.config.profile import StageProfile
-    StageProfile.model_validate(d)          # it must load back
-    return d
-
-
-def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
-    """Tests of the residual: Ljung-Box whiteness, periodogram peaks against position (of r and
-    of r sign(v)), dependence on speed and direction, trend in time."""
-    from nanopos_cli.diagnose.periodogram import lombscargle
-    out = {}
-    n = len(r)
-    rc = r - r.mean()
-    ac = np.array([float(rc[:-k] @ rc[k:]) / float(rc @ rc) for k in range(1, 21)])
-    qlb = n * (n + 2) * float(np.sum(ac ** 2 / (n - np.arange(1, 21))))
-    out["ljung_box_p"] = float(stats.chi2.sf(qlb, 20))
-    span = float(np.ptp(s.q))
-    periods = np.geomspace(max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000),
-                           span / 3, 3000)
-    w = 2 * np.pi / periods
-    step = max(1, n // 5000)
-    for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
-        p = lombscargle(s.q[::step], (y - y.mean())[::step], w)
-        # a peak at the edge of the searched range is the record's length or sampling, not an
-        # effect: look inside 10 % of either end
-        inner = (periods > periods[0] * 1.1) & (periods < periods[-1] / 1.1)
-        p = np.where(inner, p, 0.0)
-        i = int(np.argmax(p))
-        # false-alarm probability of the highest of M ~ independent frequencies
-        m_ind = max(len(periods) / 4, 1)
-        n_eff = len(s.q[::step])
-        fap = 1 - (1 - math.exp(-p[i] * (n_eff - 3) / 2)) ** m_ind if p[i] < 1 else 0.0
-        out[f"periodogram_{name}"] = {"peak_period_m": float(periods[i]),
-                                     "peak_power": float(p[i]), "false_alarm_p": float(fap)}
-    bins = np.quantile(np.abs(s.v), np.linspace(0, 1, 9))
-    groups = [r[(np.abs(s.v) >= lo) & (np.abs(s.v) <= hi)] for lo, hi in zip(bins[:-1], bins[1:])]
-    groups = [g for g in groups if len(g) > 5]
-    out["speed_anova_p"] = float(stats.f_oneway(*groups).pvalue) if len(groups) > 1 else 1.0
-    out["direction_t_p"] = float(stats.ttest_ind(r[s.v > 0], r[s.v < 0]).pvalue) \
-        if (s.v > 0).sum() > 5 and (s.v < 0).sum() > 5 else 1.0
-    slope = stats.linregress(s.t, r)
-    out["time_trend_p"] = float(slope.pvalue)
-    out["structured"] = bool(
-        out["periodogram_position"]["false_alarm_p"] < alpha or
-        out["periodogram_position_signed"]["false_alarm_p"] < alpha or
-        out["speed_anova_p"] < alpha or out["direction_t_p"] < alpha or
-        out["time_trend_p"] < alpha)
-    return out
+        def design(cols):
+            X = Xb
+            for cand, shape in cols:
+                X = np.column_stack([X, cand.columns(s, shape)])
+            return X
+        e1 = s.f - design(self.transfer_["chosen"]) @ self.transfer_["beta"]
+        e2 = s.f - design(self._X_cols) @ self._beta
+        out = {"rms_before": float(np.sqrt(np.mean(e0 ** 2))),
+               "rms_after": float(np.sqrt(np.mean(e1 ** 2))), "samples": int(len(s.f)),
+               "model": "transferable"}
+        if len(self.transfer_["chosen"]) < len(self._X_cols):
+            out["rms_after_with_record_bound"] = float(np.sqrt(np.mean(e2 ** 2)))
+        return out

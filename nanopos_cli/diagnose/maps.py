@@ -9,6 +9,14 @@ import numpy as np
 from nanopos_cli.diagnose.effects import Candidate
 
 
+def _count(k) -> int:
+    return len(k) if isinstance(k, tuple) else int(k)
+
+
+def _key(k):
+    return k if isinstance(k, tuple) else int(k)
+
+
 class FrictionMap(Candidate):
     """Friction along the travel with no named form, data-driven: F_c m(x) sign(v), m a natural
     cubic spline through k knots spread evenly over the record's positions (k chosen by blocked
@@ -46,7 +54,7 @@ class FrictionMap(Candidate):
         return self._allowed(s, hints, [g for g in grid[max(0, i - 1):i + 2] if g in self.FINER])
 
     def n_params_for(self, k) -> int:
-        return int(k) - 1
+        return _count(k) - 1
 
     @staticmethod
     def variable(s) -> np.ndarray:
@@ -54,6 +62,8 @@ class FrictionMap(Candidate):
         return s.q_raw_full
 
     def knots(self, s, k) -> np.ndarray:
+        if isinstance(k, tuple):          # knots placed (a refined map, or a fitted one)
+            return np.asarray(k, float)
         u = self.variable(s)[s.idx]
         return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
 
@@ -61,19 +71,20 @@ class FrictionMap(Candidate):
         from nanopos_cli.physics.interpolation import splines
         knots = self.knots(s, k)
         h = splines(s.win(self.variable(s)), knots)
-        self._means[int(k)] = h[s.idx - s.lo].mean(axis=0)
-        self._positions[int(k)] = knots
+        self._means[_key(k)] = h[s.idx - s.lo].mean(axis=0)
+        self._positions[_key(k)] = knots
         # knot 0 is the base model's Coulomb friction: the others are relative to it
         return s.project(h[:, 1:] * s.win(s.sgn_full)[:, None])
 
     def params(self, coef, cov, k, base):
         fc = base["coulomb_friction_N"]
         levels = fc + np.concatenate([[0.0], np.asarray(coef, float)])
-        means = self._means.get(int(k))
+        means = self._means.get(_key(k))
         mean_level = float(levels @ means) if means is not None else float(levels.mean())
         sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
-        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
+                                   else np.arange(int(k), dtype=float))
+        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
                  "factors": [float(v) for v in levels / fc], "mean_level_N": mean_level},
                 {"factors": [float(v) for v in sd / fc]})
 
@@ -114,6 +125,60 @@ class FrictionDrift(FrictionMap):
         return {"times": [f"{t:.6g} s" for t in p["times_s"]], "factors": [round(v, 5) for v in f]}
 
 
+class ViscousMap(FrictionMap):
+    """Viscous friction along the travel with no named form, data-driven: F_v m(x) v, m a
+    natural cubic spline through k knots over the record's positions (k by blocked
+    cross-validation), relative to the fitted viscous coefficient (m = 1 at the first knot).
+    Tried with the friction map, after the named candidates."""
+    name = "viscous_map"
+    profile_key = "viscous_map"
+    KNOTS = (4, 8, 16, 32)      # coarser grid than friction's: refine.py adds knots where
+    FINER = ()                  # the data ask for them
+
+    def columns(self, s, k):
+        from nanopos_cli.physics.interpolation import splines
+        knots = self.knots(s, k)
+        h = splines(s.win(self.variable(s)), knots)
+        self._means[_key(k)] = h[s.idx - s.lo].mean(axis=0)
+        self._positions[_key(k)] = knots
+        # knot 0 is the base model's viscous coefficient: the others are relative to it
+        return s.project(h[:, 1:] * s.win(s.v_full)[:, None])
+
+    def params(self, coef, cov, k, base):
+        fv = base["viscous_Ns_per_m"]
+        levels = fv + np.concatenate([[0.0], np.asarray(coef, float)])
+        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
+        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
+                                   else np.arange(int(k), dtype=float))
+        means = self._means.get(_key(k))
+        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
+                 "factors": [float(v) for v in levels / fv],
+                 "mean_level_Ns_per_m": float(levels @ means) if means is not None
+                 else float(levels.mean())},
+                {"factors": [float(v) for v in sd / abs(fv)]})
+
+
+class ViscousDrift(ViscousMap):
+    """Viscous friction that changed during the record with no named form (a lubricant
+    warming up): F_v m(t) v, m a natural cubic spline through k knots over the record's time
+    (k by blocked cross-validation), relative to the fitted viscous coefficient."""
+    name = "viscous_drift"
+    profile_key = "viscous_drift"
+    KNOTS = (3, 6, 12)
+    FINER = ()
+
+    @staticmethod
+    def variable(s) -> np.ndarray:
+        return s.t_full
+
+    def params(self, coef, cov, k, base):
+        p, sd = super().params(coef, cov, k, base)
+        p["times_s"] = p.pop("positions_m")
+        return p, sd
+
+    fragment = FrictionDrift.fragment
+
+
 class ForceMap(FrictionMap):
     """A conservative force along the travel with no named form, data-driven: f(x) a natural
     cubic spline through k knots over the record's positions (k by blocked cross-validation),
@@ -128,15 +193,16 @@ class ForceMap(FrictionMap):
     def columns(self, s, k):
         from nanopos_cli.physics.interpolation import splines
         knots = self.knots(s, k)
-        self._positions[int(k)] = knots
+        self._positions[_key(k)] = knots
         # knot 0 is the base model's offset: the others are relative to it
         return s.project(splines(s.win(self.variable(s)), knots)[:, 1:])
 
     def params(self, coef, cov, k, base):
         drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])
         sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(int(k), np.arange(int(k), dtype=float))
-        return ({"knots": int(k), "positions_m": [float(x) for x in pos],
+        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
+                                   else np.arange(int(k), dtype=float))
+        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
                  "forces_N": [float(-v) for v in drive]},
                 {"forces_N": [float(v) for v in sd]})
 

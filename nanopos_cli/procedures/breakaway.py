@@ -162,7 +162,7 @@ def run_breakaway(plan: Plan, stage: Stage, sink: Sink = noop, progress: Progres
                              [r["previous"] == "opposite" for r in rows],
                              [r["time_s"] for r in rows])
     res = fit.result_
-    from nanopos_cli.diagnose.core import augmented_profile
+    from nanopos_cli.diagnose.augmented import augmented_profile
     frag = fit.fragment()
     return {"augmented_profile": augmented_profile(profile, frag) if "effects" in frag else None,
             "stage": profile.name, "trials": len(rows), "law": res["law"],

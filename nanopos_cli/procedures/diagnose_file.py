@@ -8,8 +8,11 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from nanopos_cli.config.profile import StageProfile
-from nanopos_cli.diagnose.core import Diagnosis, augmented_profile
+from nanopos_cli.diagnose.augmented import augmented_profile
+from nanopos_cli.diagnose.core import Diagnosis
 from nanopos_cli.diagnose.signals import diagnosis_processing
 from nanopos_cli.diagnose.tables import (
     diagnose_friction_points,
@@ -60,11 +63,41 @@ class DiagnosisPlan:
                 "hints": self.hints, "stage": self.profile.name if self.profile else None}
 
 
+def split_record(df, fraction: float):
+    """A motion log cut in two at the change of direction (or start or stop) nearest to
+    ``fraction`` of its duration: the part before to fit, the part after to validate, its
+    time from 0 (an effect of the time since a record's start describes that record only)."""
+    t = df["time_s"].to_numpy(float)
+    q = df["position_m"].to_numpy(float)
+    v = np.gradient(q, t)
+    moving = np.abs(v) > 0.02 * np.max(np.abs(v))
+    state = np.where(moving, np.sign(v), 0.0)
+    changes = np.flatnonzero(state[1:] != state[:-1]) + 1
+    if len(changes) == 0:
+        raise DataError("--split: the record never changes direction or stops; nothing to cut "
+                        "at")
+    target = t[0] + fraction * (t[-1] - t[0])
+    cut = int(changes[np.argmin(np.abs(t[changes] - target))])
+    if min(cut, len(t) - cut) < 0.1 * len(t):
+        raise DataError(f"--split {fraction}: the nearest change of motion leaves less than a "
+                        f"tenth of the record on one side")
+    rest = df.iloc[cut:].reset_index(drop=True).copy()
+    rest["time_s"] = rest["time_s"] - rest["time_s"].iloc[0]
+    return df.iloc[:cut].reset_index(drop=True), rest, float(t[cut] - t[0])
+
+
 def plan_diagnosis(data: str | Path, validate: str | Path | None = None,
-                   profile: StageProfile | None = None) -> DiagnosisPlan:
+                   profile: StageProfile | None = None,
+                   split: float | None = None) -> DiagnosisPlan:
     """Read and check ``data`` (and ``validate``, a second motion log for the error with the
-    parameters fixed).  With ``profile`` (the declared model) the screw lead and the motor
-    revolution are tried as periods, and the report carries the augmented profile."""
+    parameters fixed, or ``split``: the record's part after that fraction of its duration
+    held out as the second record).  With ``profile`` (the declared model) the screw lead and
+    the motor revolution are tried as periods, and the report carries the augmented profile."""
+    if split is not None and validate is not None:
+        raise SpecError("--split and --validate: give one second record", field="--split")
+    if split is not None and not 0.1 <= split <= 0.9:
+        raise SpecError(f"--split {split}: a fraction of the record between 0.1 and 0.9",
+                        field="--split")
     df, kind = read_record(data)
     if kind == "positioning":
         df = pulses_of_positioning(df)
@@ -77,6 +110,11 @@ def plan_diagnosis(data: str | Path, validate: str | Path | None = None,
         if kind != "motion":
             raise SpecError("--validate works with motion logs", field="--validate")
         dfv, _ = read_record(validate, ("motion",))
+    if split is not None:
+        if kind != "motion":
+            raise SpecError("--split works with motion logs", field="--split")
+        df, dfv, at_s = split_record(df, split)
+        validate = f"{data} after {at_s:.6g} s"
     hints = {}
     if profile is not None:
         hints["periods_m"] = [profile.drive.lead, profile.drive.lead / profile.drive.gear_ratio]
@@ -107,9 +145,16 @@ def _motion(df, dfv, hints, cutoff_Hz, sink) -> dict:
                                                     df["force_N"].to_numpy())
     summary = d.report()
     if dfv is not None:
-        summary["validation"] = d.validate(dfv["time_s"].to_numpy(),
-                                           dfv["position_m"].to_numpy(),
-                                           dfv["force_N"].to_numpy())
+        v = summary["validation"] = d.validate(dfv["time_s"].to_numpy(),
+                                               dfv["position_m"].to_numpy(),
+                                               dfv["force_N"].to_numpy())
+        # a second record is the figure that counts: the fit's own record flatters it
+        summary["headline"] = {"record": "validation", "rms_before": v["rms_before"],
+                               "rms_after": v["rms_after"]}
+    else:
+        summary["headline"] = {"record": "estimation (held out)",
+                               "rms_before": summary["heldout_rms_before"],
+                               "rms_after": summary["heldout_rms_after"]}
     s = d.signals_
     sink({"time_s": s.t, "position_m": s.q, "velocity_m_per_s": s.v, "force_N": s.f,
           "residual_before_N": d.residual_before_, "residual_after_N": d.residual_after_})

@@ -32,7 +32,21 @@ class DiagnoseResult(Recorded, Fragment):
     selection: Open
     attribution: Optional[list[Open]] = None
     attribution_after: Optional[list[Open]] = None
-    structured: Optional[bool] = None
+    structured: Optional[bool] = Field(None, description="Structure left that no effect "
+                                                         "describes: by the learner or by the "
+                                                         "attribution (structured_by).")
+    structured_by: Optional[list[str]] = None
+    learner_heldout_explained_fraction: Optional[dict[str, float]] = Field(
+        None, description="What a flexible learner explains of the residual, held out, "
+                          "before and after the effects.")
+    learner: Optional[Open] = None
+    transferable_model: Optional[Open] = Field(None, description="The stage's effects "
+                                                                 "refitted without the "
+                                                                 "record-bound drifts: the "
+                                                                 "augmented profile and "
+                                                                 "--validate use it.")
+    headline: Optional[Open] = Field(None, description="The figure that counts: the "
+                                                       "validation record's when there is one.")
     remaining_structure: bool = Field(description="True when the residual is still "
                                                   "structured after the effects found.")
     ljung_box_p: Optional[float] = None

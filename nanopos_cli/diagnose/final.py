@@ -1,0 +1,50 @@
+"""The fitted models a diagnosis reports: the final one (every effect with its parameters
+and their standard deviations) and the named one (before the data-driven effects)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.diagnose.selection import lstsq, param_count
+from nanopos_cli.diagnose.signals import BASE_NAMES
+
+
+def named_model(X, y, chosen, heldout_rms) -> dict:
+    """The named model (before the data-driven effects) as the report shows it beside the
+    final one: its effects with their parameters and held-out RMS before and after each (as
+    selected), and its held-out RMS."""
+    beta = lstsq(X, y)
+    base = dict(zip(BASE_NAMES, map(float, beta[:4])))
+    effects, col = [], 4
+    for cand, shape, cv_before, cv_after, *_r in chosen:
+        k = param_count(cand, shape)
+        params, _sd = cand.params(beta[col:col + k], np.zeros((k, k)), shape, base)
+        effects.append({"name": cand.name, "params": params, "heldout_rms_before": cv_before,
+                        "heldout_rms_after": cv_after})
+        col += k
+    return {"effects": effects, "params": base, "heldout_rms": heldout_rms}
+
+
+def final_fit(X, y, chosen):
+    """The fit of design X (base columns and ``chosen``'s): coefficients, the base
+    parameters and each effect's parameters with their standard deviations."""
+    beta = lstsq(X, y)
+    r = y - X @ beta
+    dof = max(len(y) - X.shape[1], 1)
+    cov = float(r @ r / dof) * np.linalg.pinv(X.T @ X)
+    base = dict(zip(BASE_NAMES, map(float, beta[:4])))
+    col, effects = 4, []
+    for cand, shape, cv_a, cv_b, bic_a, bic_b in chosen:
+        k = param_count(cand, shape)
+        params, sd = cand.params(beta[col:col + k], cov[col:col + k, col:col + k], shape,
+                                 base)
+        # the error this effect alone removes from the final model
+        Xminus = np.delete(X, range(col, col + k), axis=1)
+        rm = y - Xminus @ lstsq(Xminus, y)
+        effects.append({
+            "name": cand.name, "params": params, "sd": sd,
+            "rms_without_m": float(np.sqrt(np.mean(rm ** 2))),
+            "heldout_rms_before": cv_a, "heldout_rms_after": cv_b,
+            "bic_change": bic_b - bic_a, "candidate": cand})
+        col += k
+    return beta, base, effects

@@ -1,19 +1,13 @@
-"""The README's table of ``--json`` fields, generated from the JSON Schema of each command's
-typed result (what ``nanopos schema`` prints), so the two never disagree.
+"""The table of ``--json`` fields, generated from the JSON Schema of each command's typed
+result (what ``nanopos schema`` prints), so the two never disagree: the docs site's "JSON
+results" page holds it (docs/reference_pages.py builds that page).
 
     python docs/schema_table.py            # print the table
-    python docs/schema_table.py --write    # replace it in README.md (between its markers)
 """
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 from nanopos_cli.results import RESULTS, schema
-
-ROOT = Path(__file__).resolve().parent.parent
-BEGIN, END = "<!-- json-fields: begin -->", "<!-- json-fields: end -->"
 
 
 def _fields(s: dict, ref: str) -> str:
@@ -35,17 +29,7 @@ def table() -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--write", action="store_true")
-    text = table()
-    if not ap.parse_args().write:
-        print(text)
-        return
-    readme = ROOT / "README.md"
-    old = readme.read_text(encoding="utf-8")
-    a, b = old.index(BEGIN) + len(BEGIN), old.index(END)
-    readme.write_text(old[:a] + "\n" + text + "\n" + old[b:], encoding="utf-8")
-
+    print(table())
 
 if __name__ == "__main__":
     main()

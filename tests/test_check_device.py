@@ -29,6 +29,23 @@ def test_the_emulator_passes_every_check():
     assert all(c["section"].startswith("docs/protocol.md#") for c in s["checks"])
 
 
+def test_the_emulator_conforms_over_tcp():
+    """Over TCP a segment can end between a reply's CR and its LF: the framing check reads the
+    reply, not the LF left of the one before (it failed every time before)."""
+    import signal
+    import subprocess
+    p = subprocess.Popen(["nanopos", "emulate", "--stage", "paper", "--tcp", "0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        address = p.stdout.readline().strip()
+        assert address.startswith("socket://127.0.0.1:")
+        r, s = _check(address)
+    finally:
+        p.send_signal(signal.SIGTERM)
+        p.wait(10)
+    assert r.returncode == 0 and s["passed"], s["failed"]
+
+
 @pytest.mark.slow
 def test_a_real_time_device_passes_the_checks_of_operations_that_take_time():
     with emulator(speed=1.0) as (address, device):

@@ -101,13 +101,18 @@ def test_emulate_json_names_its_address():
     assert data["address"].startswith("socket://127.0.0.1:") and data["transport"] == "tcp"
 
 
-def test_the_readme_table_is_the_schema():
-    """The README's table of --json fields is generated from the schemas: regenerated, it is
-    the same (python docs/schema_table.py --write after a result type changes)."""
+def test_the_json_results_page_is_the_schema():
+    """The docs site's table of --json fields is generated from the schemas at build time
+    (docs/reference_pages.py): it holds every field of every result type."""
     import importlib.util
-    spec = importlib.util.spec_from_file_location("schema_table", ROOT / "docs" / "schema_table.py")
+    spec = importlib.util.spec_from_file_location("reference_pages",
+                                                  ROOT / "docs" / "reference_pages.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    a = readme.index(mod.BEGIN) + len(mod.BEGIN)
-    assert readme[a:readme.index(mod.END)].strip() == mod.table()
+    page = mod.results_page()
+    from nanopos_cli.results import RESULTS
+    for command, types in RESULTS.items():
+        for t in types:
+            for name in t.model_fields:
+                field = t.model_fields[name]
+                assert f"`{field.alias or name}`" in page, (command, t.__name__, name)

@@ -118,11 +118,16 @@ class Session:
 
 # ---- helpers ----------------------------------------------------------------------------
 def raw_line(s: Session, timeout_s: float) -> bytes | None:
+    """The next reply line as it came, its terminator included.  An empty line is skipped: the
+    LF of an earlier CRLF reply whose CR ended it for the link (a TCP segment can cut between
+    the two) is no reply."""
     deadline, buf = time.monotonic() + timeout_s, b""
     while time.monotonic() < deadline:
         buf += s.link.port.read(max(1, getattr(s.link.port, "in_waiting", 0) or 1))
-        if b"\n" in buf:
-            return buf[:buf.index(b"\n") + 1]
+        while b"\n" in buf:
+            line, buf = buf[:buf.index(b"\n") + 1], buf[buf.index(b"\n") + 1:]
+            if line.strip(b"\r\n"):
+                return line
     return None
 
 

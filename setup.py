@@ -5,7 +5,8 @@ Nothing here is listed by hand, so no package can be forgotten:
 - code: every package below nanopos_cli/ (find_packages);
 - data: experiments/ (example specs, stage profiles, the paper's specs) ships inside the
   wheel as nanopos_cli._experiments, so an installed nanopos runs its examples from any
-  directory; every *.yaml below it is included, in whatever folder;
+  directory; every *.yaml below it is included, in whatever folder; data/emps/ (the EMPS
+  record and its citation) ships as nanopos_cli._data, so ``--data emps`` reads it anywhere;
 - the simulator's compiled kernels: after the build has copied the package, the build runs
   ``nanopos_cli.procedures.kernels`` on that copy, which compiles every kernel into its
   ``_kernels`` folder (numba's cache, for this machine's CPU); the wheel ships the folder, so
@@ -23,6 +24,7 @@ from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
 EXPERIMENTS = HERE / "experiments"
+DATA = HERE / "data"
 
 
 class BuildWithKernels(build_py):
@@ -49,9 +51,12 @@ class BuildWithKernels(build_py):
 
 
 setup(
-    packages=find_packages(include=["nanopos_cli", "nanopos_cli.*"]) + ["nanopos_cli._experiments"],
-    package_dir={"nanopos_cli._experiments": "experiments"},
+    packages=find_packages(include=["nanopos_cli", "nanopos_cli.*"]) + [
+        "nanopos_cli._experiments", "nanopos_cli._data"],
+    package_dir={"nanopos_cli._experiments": "experiments", "nanopos_cli._data": "data"},
     package_data={"nanopos_cli._experiments": sorted(
-        str(p.relative_to(EXPERIMENTS)) for p in EXPERIMENTS.rglob("*.yaml"))},
+        str(p.relative_to(EXPERIMENTS)) for p in EXPERIMENTS.rglob("*.yaml")),
+                  "nanopos_cli._data": sorted(
+        str(p.relative_to(DATA)) for p in (DATA / "emps").glob("*") if p.is_file())},
     cmdclass={"build_py": BuildWithKernels},
 )

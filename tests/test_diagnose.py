@@ -188,7 +188,7 @@ def test_validate_on_second_record(tmp_path):
 def test_emps_fit_on_two_cycles_validates_on_the_other_two(tmp_path):
     """--split: the first two of the record's four cycles fitted, the last two validated with
     the transferable model; the validation figure is the headline."""
-    r = nanopos("diagnose", "--data", EMPS, "--split", "0.5", "--json", "--out", tmp_path)
+    r = nanopos("diagnose", "--data", "emps", "--split", "0.5", "--json", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     v = s["validation"]

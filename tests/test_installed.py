@@ -104,6 +104,17 @@ def test_installed_distribution_holds_every_module_and_yaml():
     assert not missing, f"the installed package lacks {missing}"
 
 
+def test_the_shipped_emps_record_is_read_by_name_from_an_empty_folder(tmp_path):
+    r = console("identify", "--data", "emps", "--processing", "published", "--json",
+                "--out", tmp_path / "runs", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-800:]
+    s = json.loads(r.stdout)
+    assert s["data"].endswith("emps_estimation.csv") and "site-packages" in s["data"]
+    assert s["params"]["mass_kg"] == pytest.approx(95.1089, abs=5e-5)
+    bad = console("identify", "--data", "no-such-record", cwd=tmp_path)
+    assert bad.returncode != 0 and "shipped with nanopos" in bad.stderr and "emps" in bad.stderr
+
+
 def test_every_module_imports_from_the_installed_package():
     import importlib
     import pkgutil

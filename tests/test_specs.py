@@ -93,3 +93,10 @@ def test_cli_bad_spec_exits_nonzero_one_line_no_run_dir(tmp_path, text):
 def test_cli_missing_spec_file(tmp_path):
     r = nanopos("validate", tmp_path / "missing.yaml")
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_validate_refuses_an_empty_file_as_every_command_does(tmp_path):
+    p = tmp_path / "empty.yaml"
+    p.write_text("")
+    r = nanopos("validate", p)
+    assert r.returncode == 2 and "empty file" in r.stderr

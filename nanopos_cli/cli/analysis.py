@@ -41,7 +41,7 @@ def record_file_analysis(command: str, out_dir: str, summary: dict, resolved: di
 
 @app.command(help="Residuals of the declared model on a measured motion log, the effects it "
                   "lacks (each must lower the held-out error), the error before and after.\n\n"
-                  "Example: `nanopos diagnose --data data/emps/emps_estimation.csv --plot`")
+                  "Example: `nanopos diagnose --data emps --split 0.5 --plot`")
 def diagnose(data: Path = typer.Option(..., help="CSV or Parquet: a motion log (time_s, "
                                                  "position_m, force_N), friction points "
                                                  "(identify's steps) or a pulse record "

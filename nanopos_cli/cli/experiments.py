@@ -191,7 +191,7 @@ def sweep(widths: Optional[str] = typer.Option(
 @app.command(help="Identify friction: an experiment on the stage (breakaway ramps and "
                   "constant-voltage steps at N positions), or the analysis of a measured file.\n\n"
                   "Example: `nanopos identify --positions 10` or "
-                  "`nanopos identify --data data/emps/emps_estimation.csv --processing published`")
+                  "`nanopos identify --data emps --processing published`")
 def identify(data: Optional[Path] = typer.Option(None, help="Measured CSV or Parquet to analyse "
                                                             "instead of running an experiment."),
              model: str = typer.Option("symmetric", help="Inverse dynamics: symmetric, "

@@ -62,7 +62,11 @@ def _parse_yaml(text: str, path: str):
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise SpecError(f"malformed YAML: {problem}", file=path, line=line) from exc
     if data is None:
-        data = {}
+        # an empty file is refused everywhere (validate, --spec, --stage): more often a file
+        # cut short than a wish for the defaults, which running without it gives
+        raise SpecError("empty file: nothing in it (a spec needs at least its kind, e.g. "
+                        "'kind: position'; leave out --spec to run the shipped defaults)",
+                        file=path, line=1)
     if not isinstance(data, dict):
         raise SpecError("expected a mapping at the top level", file=path, line=1)
     return node, data

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -30,9 +31,40 @@ PULSES = ("width_s", "displacement_m", "force_N")
 _UNIT_HINT = re.compile(r"^(time|position|force|voltage|current|speed|velocity)(_([A-Za-z]+))?$")
 
 
+# records shipped with nanopos, by name (data/ of the checkout, nanopos_cli._data installed)
+SHIPPED = {"emps": "emps/emps_estimation.csv"}
+
+
+def shipped_data() -> Path:
+    from importlib import resources
+    try:
+        return Path(str(resources.files("nanopos_cli._data")))
+    except ModuleNotFoundError:              # a bare checkout that was never installed
+        return Path(__file__).resolve().parent.parent.parent / "data"
+
+
+def resolve_data(path: str | Path) -> Path:
+    """``path`` when it exists; else the shipped record it names, from any folder: a name
+    (``emps``) or a path of the checkout's data/ folder (``data/emps/emps_estimation.csv``);
+    else ``path``."""
+    p = Path(path)
+    if p.exists():
+        return p
+    if str(path) in SHIPPED:
+        return shipped_data() / SHIPPED[str(path)]
+    parts = p.parts[1:] if p.parts[:1] == ("data",) else ()
+    if parts and shipped_data().joinpath(*parts).is_file():
+        return shipped_data().joinpath(*parts)
+    return p
+
+
 def read_table(path: str):
     from nanopos_cli.io.reading import read_samples
-    df = read_samples(path)
+    p = resolve_data(path)
+    if not p.exists():
+        raise DataError(f"{path}: no such file (records shipped with nanopos, by name from any "
+                        f"folder: {', '.join(SHIPPED)}; they are in {shipped_data()})")
+    df = read_samples(p)
     if "row_kind" in df.columns:       # identify's journal: the steps, not the breakaway rows
         df = df[df["row_kind"] == "step"].drop(columns="row_kind").reset_index(drop=True)
     unknown = [c for c in df.columns if not is_known_column(c)]

@@ -98,6 +98,9 @@ def plan_diagnosis(data: str | Path, validate: str | Path | None = None,
     if split is not None and not 0.1 <= split <= 0.9:
         raise SpecError(f"--split {split}: a fraction of the record between 0.1 and 0.9",
                         field="--split")
+    # a shipped record by name (emps) from any folder
+    data = dfmod.resolve_data(data)
+    validate = dfmod.resolve_data(validate) if validate is not None else None
     df, kind = read_record(data)
     if kind == "positioning":
         df = pulses_of_positioning(df)

@@ -41,6 +41,7 @@ def identify_file(path: str | Path, profile: StageProfile, model: str = "symmetr
                   processing: Processing | None = None, stribeck: str = "auto") -> dict:
     """The friction parameters of a measured file, with intervals and provenance.  ``profile``
     gives the drive (steady-state logs and configurations are referred to the slide)."""
+    path = dfmod.resolve_data(path)          # a shipped record by name (emps) from any folder
     df = dfmod.read_table(str(path))
     kind = dfmod.kind_of(df, str(path))
     if kind == "motion":

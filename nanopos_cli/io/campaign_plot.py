@@ -51,7 +51,12 @@ def plot_campaign(run_dir: str | Path) -> list[Path]:
                 ax.set_xticks(range(len(xs_all)), [str(v) for v in xs_all])
             ax.set_xlabel(x)
             ax.set_ylabel(f"{f} (mean over seeds)")
-            if i == 0 and j == 0 and groups and others:
+            _si_axis(ax.yaxis, f)
+            if numeric:
+                _si_axis(ax.xaxis, x)
+            # the lines of a column are the combinations of the other fields: each column
+            # has its own legend
+            if i == 0 and groups and others:
                 ax.legend(fontsize=7)
     fig.suptitle(f"campaign: {s['base']}, {s['runs']} runs")
     fig.tight_layout()
@@ -59,6 +64,18 @@ def plot_campaign(run_dir: str | Path) -> list[Path]:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [path]
+
+
+UNITS = {"_m": "m", "_s": "s", "_N": "N", "_A": "A", "_V": "V", "_Hz": "Hz"}
+
+
+def _si_axis(axis, name: str) -> None:
+    """Tick labels in SI with a prefix ("1 nm", not "1e-09") for a name with a unit suffix."""
+    from matplotlib.ticker import EngFormatter
+    for suffix, unit in UNITS.items():
+        if name.endswith(suffix) or name.endswith(suffix + "_mean"):
+            axis.set_major_formatter(EngFormatter(unit=unit))
+            return
 
 
 def _fmt(v):

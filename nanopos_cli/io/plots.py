@@ -36,15 +36,17 @@ def plot_position(run_dir: str | Path) -> list[Path]:
         a.axhspan((target - tol - ref) * scale, (target + tol - ref) * scale, color="g",
                   alpha=0.2, label=f"target +-{tol * 1e9:g} nm")
         a.axhspan((target - 2 * tol - ref) * scale, (target + 2 * tol - ref) * scale, color="g",
-                  alpha=0.08)
+                  alpha=0.08, label=f"+-{2 * tol * 1e9:g} nm")
         if "phase" in df:
-            for _, g in df[df["phase"] == "pulse"].groupby("pulse_index"):
-                a.axvline(t[g.index[0]], color="k", lw=0.4, alpha=0.4)
+            for k, (_, g) in enumerate(df[df["phase"] == "pulse"].groupby("pulse_index")):
+                a.axvline(t[g.index[0]], color="k", lw=0.4, alpha=0.4,
+                          label="pulse starts" if k == 0 else None)
         a.set_xlabel("time (s)")
         a.set_ylabel(f"position - target ({unit})" if zoom else f"position ({unit})")
         a.grid(alpha=0.3)
     axz.set_ylim(-120, 120)
     ax.legend(loc="lower right", fontsize=8)
+    axz.legend(loc="upper right", fontsize=8)
     ax.set_title(f"{summary['controller']} to {target * 1e6:g} um: final error "
                  f"{summary.get('final_error_true_m', summary['final_error_m']) * 1e9:.1f} nm, "
                  f"{summary['pulses']} pulses, stop: {summary['stop_reason']}")
@@ -221,11 +223,16 @@ def plot_presliding(run_dir: str | Path) -> list[Path]:
     a.plot(g["position_m"] * 1e9, g["load_N"], "k.-", ms=3, lw=0.8, label="loading to breakaway")
     for lv, g in df[df["test"].isin(["unload_loading", "unloading"])].groupby("level"):
         a.plot(g["position_m"] * 1e9, g["load_N"], ".-", ms=2, lw=0.7, label=f"unloading from level {int(lv) + 1}")
+    summary = json.loads((d / "summary.json").read_text()) if (d / "summary.json").exists() \
+        else {}
+    for i, c in enumerate(summary.get("fitted_branches") or []):
+        a.plot([x * 1e9 for x in c["position_m"]], c["load_N"], "--", color="0.35", lw=0.9,
+               label="fitted model" if i == 0 else None)
     a.set_xlabel("displacement (nm)")
     a.set_ylabel("load (N)")
     a.grid(alpha=0.3)
     a.legend(fontsize=7)
-    a.set_title("pre-sliding: load vs displacement")
+    a.set_title("pre-sliding: load vs displacement, measured and fitted")
     for lv, g in df[df["test"] == "creep"].groupby("level"):
         b.plot(g["time_s"], (g["position_m"] - g["position_m"].iloc[0]) * 1e9, lw=0.8,
                label=f"{g['load_N'].iloc[0]:.3g} N")
@@ -268,7 +275,11 @@ def plot_fig11(runs: list[dict], out_dir: str | Path) -> list[Path]:
         axes[0, j].set_ylabel("position (um)")
         axes[1, j].axhspan(-20, 20, color="g", alpha=0.15, label="+-20 nm")
         axes[1, j].axhspan(-10, 10, color="g", alpha=0.25)
-        axes[1, j].set_ylim(-1500, 1500)
+        # P control's stall (about 1.5 um on the 1 mm move) inside the axis, whatever it is
+        worst = max(abs(r["summary"].get("final_error_true_m", r["summary"]["final_error_m"]))
+                    for r in these) * 1e9
+        lim = max(1500.0, 1.15 * worst)
+        axes[1, j].set_ylim(-lim, lim)
         axes[1, j].set_ylabel("position - target (nm)")
         for a in axes[:, j]:
             a.set_xlabel("time (s)")

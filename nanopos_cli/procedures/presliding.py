@@ -306,6 +306,7 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
                               alpha if creep_ok else 0.0, float(cs_fit), float(breakaway), m,
                               elements)
     quality = _reproduce(rows, fitted, spec)
+    fitted_branches = quality.pop("_curves")
     noise = profile.sensor.noise_rms
     out = {
         "params": {"k1_N_per_m": k1, "k2_N_per_m": k2, "beta_per_m": beta,
@@ -318,6 +319,7 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
         "unloading_slopes_N_per_m": slopes,
         "creep": creep,
         "fit_quality": quality,
+        "fitted_branches": fitted_branches,
         "sensor_noise_m": noise,
         "within_twice_noise": bool(quality["loading_rms_m"] <= 2 * noise and
                                    quality["unloading_rms_m"] <= 2 * noise),
@@ -340,7 +342,7 @@ def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
     """Run the fitted model through the measured load histories; RMS of the differences
     (also over loads up to 90 % of breakaway, where the breakaway load's own uncertainty does
     not dominate)."""
-    out = {}
+    out, curves = {}, []
     limit90 = 0.9 * fitted.slide_friction_N
     for name, tests in (("loading", ("loading",)), ("unloading", ("unload_loading", "unloading"))):
         diffs = []
@@ -348,18 +350,24 @@ def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
         for lv in levels:
             seq = [r for r in rows if r["test"] in tests and r["level"] == lv]
             rig = SlideRig(fitted)
+            curve = {"branch": name, "level": int(lv), "load_N": [], "position_m": []}
             for r in seq:
                 try:
                     rig.quasi_static(r["load_N"], hold_s=spec.step_wait, dt_s=0.05)
                 except ValueError:
                     break
+                curve["load_N"].append(float(r["load_N"]))
+                curve["position_m"].append(float(rig.x))
                 if name == "loading" or r["test"] == "unloading":
                     diffs.append((rig.x - r["position_m"], r["load_N"] <= limit90))
+            curves.append(curve)
         d = np.asarray([a for a, _ in diffs])
         d90 = np.asarray([a for a, ok in diffs if ok])
         out[f"{name}_rms_90pct_m"] = float(np.sqrt(np.mean(d90 ** 2))) if d90.size else float("nan")
         out[f"{name}_rms_m"] = float(np.sqrt(np.mean(d ** 2))) if d.size else float("nan")
         out[f"{name}_max_m"] = float(np.max(np.abs(d))) if d.size else float("nan")
+    # the fitted model's positions under the measured load histories, for the plot
+    out["_curves"] = curves
     return out
 
 

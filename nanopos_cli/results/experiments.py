@@ -197,6 +197,9 @@ class PreslidingResult(Recorded, Fragment):
     unloading_slopes_N_per_m: list[Optional[float]]
     creep: list[CreepFit]
     fit_quality: dict[str, Optional[float]]
+    fitted_branches: Optional[list[Open]] = Field(None, description="The fitted model's "
+                                                  "positions under the measured load "
+                                                  "histories (loading, each unloading level).")
     sensor_noise_m: float
     within_twice_noise: bool
     breakaway_N: Optional[float] = None

@@ -17,3 +17,22 @@ def test_a_measured_value_is_printed():
     assert determined(274.9, [270.1, 279.8]) and determined(1.0, None)
     assert determined(-5.0, [-6.0, -4.0])
     assert shown(274.9, [270.1, 279.8], "274.9 N") == "274.9 N"
+
+
+def test_tables_show_no_empty_column_and_a_plan_reads_as_lines(tmp_path):
+    """identify's table drops the sd and note columns no row fills; --dry-run prints the plan
+    as indented lines with 6 significant digits, not a Python dict."""
+    from clirun import nanopos
+    r = nanopos("identify", "--positions", "2", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    header = next(ln for ln in r.stderr.splitlines() if "parameter (SI" in ln)
+    assert "sd" not in header.replace("parameter (SI, slide axis)", "")
+    d = nanopos("position", "--target", "10um", "--dry-run")
+    assert d.returncode == 0
+    assert "{" not in d.stderr and "  adaptive:" in d.stderr
+    import re
+    assert "p_threshold_m:" in d.stderr and not re.search(r"\d\.\d{8,}", d.stderr)
+    sw = nanopos("sweep", "--stage", "paper-macro", "--widths", "10ms:200ms:3", "--repeats", "1",
+                 "--out", tmp_path)
+    assert sw.returncode == 0, sw.stderr
+    assert "moving at least | 0 nm" not in sw.stderr.replace("│", "|")

@@ -84,5 +84,23 @@ def show_plan(command: str, plan, json_out: bool) -> None:
     if json_out:
         return render.emit_json({"dry_run": True, "plan": plan}, command)
     render.err.print("dry run: the plan passed every limit check; nothing moved")
-    for k, v in plan.items():
-        render.err.print(f"  {k}: {v}")
+    for line in _plan_lines(plan, "  "):
+        render.err.print(line)
+
+
+def _plan_lines(d: dict, indent: str) -> list[str]:
+    """A plan as indented lines, numbers to 6 significant digits (SI, as the keys say)."""
+    def value(v):
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v[:12]) + (", ..." if len(v) > 12 else "") + "]"
+        return str(v)
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.append(f"{indent}{k}:")
+            out += _plan_lines(v, indent + "  ")
+        else:
+            out.append(f"{indent}{k}: {value(v)}")
+    return out

@@ -141,6 +141,10 @@ def _win(w):
     return "none" if not w else f"{w[0] * 1e3:.3g}-{w[1] * 1e3:.3g} ms"
 
 
+def _pair(a: str, b: str) -> str:
+    return f"{a}, both" if a == b and a.startswith("below") else f"{a} / {b}"
+
+
 def sweep_report(r: dict) -> None:
     rows = []
     for i, w in enumerate(r["widths_s"]):
@@ -162,11 +166,13 @@ def sweep_report(r: dict) -> None:
              ("quadratic law departs 10 % (b stage)", ms(r["departure_10pct_width_s"])),
              ("  same from eqs. (2) and (3)", f"{r['departure_3pct_width_eq3_s'] * 1e3:.3g} ms, "
               f"{r['departure_10pct_width_eq3_s'] * 1e3:.3g} ms"),
-             ("quadratic law departs 3 % / 10 % (b fitted)",
-              f"{ms(r.get('departure_3pct_width_fit_s'))} / {ms(r.get('departure_10pct_width_fit_s'))}"),
+             ("quadratic law departs 3 % / 10 % (b fitted)", _pair(
+                 ms(r.get('departure_3pct_width_fit_s')), ms(r.get('departure_10pct_width_fit_s')))),
              ("agrees within 3 % / 10 % (b stage) over",
               f"{_win(r.get('agreement_3pct_window_s'))} / {_win(r.get('agreement_10pct_window_s'))}"),
-             ("fits use widths moving at least", f"{r['fit_min_displacement_m'] * 1e9:g} nm")]
+             ("fits use widths moving at least",
+              f"{r['fit_min_displacement_m'] * 1e9:g} nm" if r["fit_min_displacement_m"] > 0
+              else "every width (no displacement floor)")]
     if "mass_kg" in fit:
         iv = fit.get("intervals", {})
         parts = [shown(fit[k], iv.get(k), f"{fit[k]:.4g} {u}") for k, u in
@@ -197,7 +203,12 @@ def identify_report(r: dict) -> None:
                      "POORLY DETERMINED" if k in r.get("poorly_determined", []) else ""))
     title = f"identify ({r['method']}" + (f", {r['model']}, {r['processing']['name']} processing"
                                           if r["method"] == "inverse-dynamics" else "") + ")"
-    table(title, rows, ("parameter (SI, slide axis)", "value", "95 % interval", "sd", ""))
+    headers = ("parameter (SI, slide axis)", "value", "95 % interval", "sd", "note")
+    # a column no row fills (no standard deviations, nothing poorly determined) is not shown
+    keep = [i for i in range(len(headers)) if i < 3 or any(row[i] not in ("-", "")
+                                                           for row in rows)]
+    table(title, [tuple(row[i] for i in keep) for row in rows],
+          tuple(headers[i] for i in keep))
     if r["method"] == "inverse-dynamics":
         err.print(f"relative error {r['relative_error_pct']:.4f} %, residual sd "
                   f"{r['residual_std_N']:.4f} N, condition number {r['condition_number']:.2f}, "

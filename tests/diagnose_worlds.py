@@ -13,9 +13,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from worlds import KINDS, floor, world  # noqa: E402
-
 from nanopos_cli.diagnose.core import Diagnosis  # noqa: E402
+from worlds import KINDS, floor, world  # noqa: E402
 
 
 def judge(kind, seed, noise_kind):

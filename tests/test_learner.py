@@ -56,9 +56,9 @@ def test_a_narrow_spot_is_drawn_by_a_refined_map():
 
 def test_a_viscous_map_is_found_and_runs_in_the_simulator():
     from nanopos_cli.config.loading import load_profile
-    from nanopos_cli.diagnose.augmented import augmented_profile
     from nanopos_cli.config.params import plant_params
     from nanopos_cli.config.profile import StageProfile
+    from nanopos_cli.diagnose.augmented import augmented_profile
     from nanopos_cli.physics.plant import Plant
     _d, r, fl = _diagnose("viscous_map", 0, "coloured")
     assert "viscous_map" in [e["name"] for e in r["effects"]]

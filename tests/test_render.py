@@ -31,7 +31,9 @@ def test_tables_show_no_empty_column_and_a_plan_reads_as_lines(tmp_path):
     assert d.returncode == 0
     assert "{" not in d.stderr and "  adaptive:" in d.stderr
     import re
-    assert "p_threshold_m:" in d.stderr and not re.search(r"\d\.\d{8,}", d.stderr)
+    assert "p_threshold_m:" in d.stderr
+    digits = [t.replace(".", "").lstrip("0") for t in re.findall(r"\d+\.\d+", d.stderr)]
+    assert digits and max(map(len, digits)) <= 6
     sw = nanopos("sweep", "--stage", "paper-macro", "--widths", "10ms:200ms:3", "--repeats", "1",
                  "--out", tmp_path)
     assert sw.returncode == 0, sw.stderr

@@ -61,4 +61,5 @@ nav:
   - Validation:
       - The paper's claims: validation/paper.md
       - The EMPS record: validation/emps.md
+      - Diagnose on test worlds: validation/diagnose-worlds.md
   - Performance: performance.md

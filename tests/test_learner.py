@@ -30,7 +30,7 @@ def test_clean_records_are_clean(seed, noise_kind):
 
 # open: what these worlds leave (1.1 to 1.3 times the floor) is neither drawn by an effect nor
 # seen by the learner on seed 0 (tests/diagnose_worlds.py measures every world on more seeds)
-OPEN = {"position_time", "travel_memory"}
+OPEN = {"travel_memory"}
 
 
 @pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.xfail(
@@ -100,6 +100,7 @@ def test_the_learner_finds_a_function_no_basis_has():
     s = d.signals_
     x, v = s.q_raw_full[s.idx], np.abs(s.v)
     bump = 2.0 * np.exp(-0.5 * (((x - 0.1) / 0.02) ** 2 + ((v - 0.1) / 0.02) ** 2))
-    out = learn(s, [d.residual_after_ + bump], floor_N=0.05)[0]
+    out = learn(s, [d.design(s)], s.f + bump, floor_N=0.05)[0]
     assert out["structured"]
-    assert set(list(out["importance"])[:2]) == {"position", "speed"}
+    ranked = list(out["importance"])
+    assert ranked[0] == "speed" and "position" in ranked[:3]

@@ -73,9 +73,11 @@ def _learner_lines(r: dict) -> None:
         return
     a = lr["after"]
     where = ", ".join(k for k, v in list(a.get("importance", {}).items())[:3] if v > 0.005)
-    err.print(f"learner (any shape, held out): explains {lr['before']['heldout_explained_fraction']:.1%}"
-              f" of the residual before, {a['heldout_explained_fraction']:.1%} after "
-              f"(coloured noise of its spectrum: {a['surrogate_explained_fraction']:.1%})"
+    err.print(f"learner (any shape, held out with the model): removes "
+              f"{lr['before']['heldout_explained_fraction']:.1%} of the declared model's "
+              f"held-out error, {a['heldout_explained_fraction']:.1%} of the final model's "
+              f"(with coloured noise of its residual's spectrum: "
+              f"{a['surrogate_explained_fraction']:.1%})"
               + (f"; relies on {where}" if where and a["structured"] else ""))
     err.print("structured: " + ("YES, by " + " and ".join(r["structured_by"])
                                 if r.get("structured") else "no"))

@@ -160,7 +160,7 @@ class Diagnosis:
         self.reversals_ = diagnose_reversals(s, self.final_base_, self.min_gain, holds)
         self._X_cols = [(c[0], _placed(c[0], s, c[1])) for c in chosen]
         self._beta = beta
-        self._learn(s, r0, r)
+        self._learn(s, Xb, X, y)
         # the transferable model: the stage's effects refitted without the record's drift
         stage = [c for c in chosen if c[0].name not in RECORD_BOUND]
         if len(stage) < len(chosen):
@@ -182,12 +182,14 @@ class Diagnosis:
             e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
         return self
 
-    def _learn(self, s, r0, r):
-        """The learner's verdict on the residual after the effects (and what it explains of
-        the one before), against coloured noise of the residual's spectrum."""
+    def _learn(self, s, Xb, X, y):
+        """The learner's verdict beside the final model (and what it adds to the declared
+        one), held out jointly with the model, against coloured noise of its residual."""
         from nanopos_cli.diagnose.learner import learn
-        floor_N = LEARNER_FLOOR_FRACTION * abs(self.final_base_["coulomb_friction_N"])
-        self.learner_ = learn(s, [r0, r], floor_N, null=(1,))
+        # the declared model's Coulomb friction: beside maps and drifts the final model's base
+        # parameters are not the physical ones
+        floor_N = LEARNER_FLOOR_FRACTION * abs(self.base_["coulomb_friction_N"])
+        self.learner_ = learn(s, [Xb, X], y, floor_N, null=(1,))
 
     def _data_driven(self, s, Xb, y, X, chosen, cur_cv):
         """After the named effects: a friction map along the travel, when it earns its place

@@ -132,8 +132,8 @@ class ViscousMap(FrictionMap):
     Tried with the friction map, after the named candidates."""
     name = "viscous_map"
     profile_key = "viscous_map"
-    KNOTS = (4, 8, 16, 32)      # coarser grid than friction's: refine.py adds knots where
-    FINER = ()                  # the data ask for them
+    KNOTS = (4, 6, 12, 24, 48)
+    FINER = (8, 16, 32)
 
     def columns(self, s, k):
         from nanopos_cli.physics.interpolation import splines

@@ -204,3 +204,6 @@ def cv_rms(X, y, k=5) -> float:
 
 def bic(rss: float, n: int, k: int) -> float:
     return n * math.log(rss / n) + k * math.log(n)
+
+
+fold_segments = _segments

@@ -37,8 +37,9 @@ class DiagnoseResult(Recorded, Fragment):
                                                          "attribution (structured_by).")
     structured_by: Optional[list[str]] = None
     learner_heldout_explained_fraction: Optional[dict[str, float]] = Field(
-        None, description="What a flexible learner explains of the residual, held out, "
-                          "before and after the effects.")
+        None, description="The share of the model's held-out squared error a flexible "
+                          "learner removes, beside the declared model (before) and the final "
+                          "one (after).")
     learner: Optional[Open] = None
     transferable_model: Optional[Open] = Field(None, description="The stage's effects "
                                                                  "refitted without the "

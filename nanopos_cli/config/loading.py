@@ -118,13 +118,19 @@ def _read(path: str | Path) -> str:
         raise SpecError(f"cannot read: {exc}", file=str(path)) from exc
 
 
+def shipped_folder(package: str, checkout: str) -> Path:
+    """A folder the wheel ships as ``package`` (``nanopos_cli._experiments``, ``_data``): the
+    installed one, or the checkout's ``checkout`` folder in a bare checkout never installed."""
+    try:
+        return Path(str(resources.files(package)))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent.parent / checkout
+
+
 def packaged_experiments() -> Path:
     """The shipped example specs and stage profiles: the installed package's
     ``nanopos_cli._experiments`` (the checkout's experiments/, which the wheel ships)."""
-    try:
-        return Path(str(resources.files("nanopos_cli._experiments")))
-    except ModuleNotFoundError:              # a bare checkout that was never installed
-        return Path(__file__).resolve().parent.parent / "experiments"
+    return shipped_folder("nanopos_cli._experiments", "experiments")
 
 
 def stage_names() -> list[str]:

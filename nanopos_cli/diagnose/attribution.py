@@ -85,10 +85,13 @@ def variables_full(s) -> dict:
     """The variables at full rate (the raw position, as the effects use it), over the
     stretch the columns are filtered on (``Signals.win``)."""
     t, v = s.t_full, s.v_full
-    travel, _in_motion = history(t, s.q_raw_full, s.sgn_full)
+    travel, in_motion = history(t, s.q_raw_full, s.sgn_full)
     return {"position": s.win(s.q_raw_full), "speed": np.abs(s.win(v)),
+            "direction": s.win(s.sgn_full),
             "time": s.win(t), "dwell": s.win(dwell_full(t, s.sgn_full)),
             "acceleration": s.win(s.a_full), "travel_since_reversal": s.win(travel),
+            "time_in_motion": s.win(in_motion),
+            "speed_30ms_before": s.win(np.abs(np.interp(t - 0.03, t, v))),
             "speed_100ms_before": s.win(np.abs(np.interp(t - 0.1, t, v)))}
 
 

@@ -251,7 +251,7 @@ class Diagnosis:
         from nanopos_cli.diagnose.refine import refine_maps
         chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2,
                                                    lambda c: self._stack(s, Xb, c),
-                                                   self.min_gain, self.folds)
+                                                   self.folds)
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
         return self._stack(s, Xb, chosen), chosen, cv2, note
@@ -271,12 +271,11 @@ class Diagnosis:
             parts.append(cache[key])
         return np.column_stack(parts)
 
-    def design(self, s: Signals, with_effects: bool = True) -> np.ndarray:
-        X = base_columns(s)
-        if with_effects:
-            for cand, shape in self._X_cols:
-                X = np.column_stack([X, cand.columns(s, shape)])
-        return X
+    def design(self, s: Signals, cols: list | None = None) -> np.ndarray:
+        """The design on signals ``s`` (another record's too): the base columns and those of
+        ``cols`` [(candidate, shape)] (default: the effects found, as fitted)."""
+        return np.column_stack([base_columns(s)] + [
+            cand.columns(s, shape) for cand, shape in (self._X_cols if cols is None else cols)])
 
     def report(self) -> dict:
         """The summary ``nanopos diagnose --json`` prints (RMS in N, SI parameters)."""
@@ -354,17 +353,10 @@ class Diagnosis:
         transferable model (the record-bound drifts left out, the stage's effects refitted
         without them), and the full model with its drifts read at the second record's times."""
         s = prepare(t, q, f, self.processing)
-        Xb = base_columns(s)
         b0 = np.array([self.base_[k] for k in BASE_NAMES])
-        e0 = s.f - Xb @ b0
-
-        def design(cols):
-            X = Xb
-            for cand, shape in cols:
-                X = np.column_stack([X, cand.columns(s, shape)])
-            return X
-        e1 = s.f - design(self.transfer_["chosen"]) @ self.transfer_["beta"]
-        e2 = s.f - design(self._X_cols) @ self._beta
+        e0 = s.f - base_columns(s) @ b0
+        e1 = s.f - self.design(s, self.transfer_["chosen"]) @ self.transfer_["beta"]
+        e2 = s.f - self.design(s) @ self._beta
         out = {"rms_before": float(np.sqrt(np.mean(e0 ** 2))),
                "rms_after": float(np.sqrt(np.mean(e1 ** 2))), "samples": int(len(s.f)),
                "model": "transferable"}

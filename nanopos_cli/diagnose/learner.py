@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.diagnose.attribution import dwell_full, history
+from nanopos_cli.diagnose.attribution import variables_full
 
 AR_ORDER = 30
 SURROGATES = 2
@@ -43,18 +43,11 @@ GROUPS = {"position": ["position"], "speed": ["speed"], "direction": ["direction
 
 
 def variables(s) -> tuple[list[str], np.ndarray]:
-    """The learner's variables at the fitted samples, named."""
-    t, q, v = s.t_full, s.q_raw_full, s.v_full
-    sgn = s.sgn_full
-    travel, in_motion = history(t, q, sgn)
-    i = s.idx
-    cols = {"position": q[i], "speed": np.abs(v[i]), "direction": sgn[i],
-            "acceleration": s.a_full[i], "time": t[i], "dwell": dwell_full(t, sgn)[i],
-            "speed_30ms_before": np.abs(np.interp(t[i] - 0.03, t, v)),
-            "speed_100ms_before": np.abs(np.interp(t[i] - 0.1, t, v)),
-            "travel_since_reversal": travel[i], "time_in_motion": in_motion[i]}
-    names = list(cols)
-    return names, np.column_stack([cols[k] for k in names])
+    """The learner's variables at the fitted samples, named (the attribution's, attribution.
+    variables_full)."""
+    full = variables_full(s)
+    names = [v for group in GROUPS.values() for v in group]
+    return names, np.column_stack([full[k][s.idx - s.lo] for k in names])
 
 
 def _grams(D, folds):

@@ -1,6 +1,6 @@
-"""Data-driven effects: friction along the travel, friction against time and a conservative
-force along the travel, each a natural cubic spline through knots chosen by blocked
-cross-validation (issue 14).  Tried after the named candidates (core.py)."""
+"""Data-driven effects: friction along the travel and against time, viscous friction along the
+travel and against time, and a conservative force along the travel, each a natural cubic spline
+through knots chosen by blocked cross-validation.  Tried after the named candidates (core.py)."""
 
 from __future__ import annotations
 
@@ -61,11 +61,25 @@ class FrictionMap(Candidate):
         """The variable the friction is a function of, at full rate: position."""
         return s.q_raw_full
 
+    @staticmethod
+    def acting(s) -> np.ndarray:
+        """What the map's factor multiplies, at full rate: the friction state sign(v)."""
+        return s.sgn_full
+
+    LEVEL = "coulomb_friction_N"      # the base parameter the factors are relative to
+    MEAN_KEY = "mean_level_N"         # its mean over the record, in the parameters
+    KNOT_KEY = "positions_m"          # the knots, in the parameters
+
     def knots(self, s, k) -> np.ndarray:
         if isinstance(k, tuple):          # knots placed (a refined map, or a fitted one)
             return np.asarray(k, float)
         u = self.variable(s)[s.idx]
         return np.linspace(float(np.min(u)), float(np.max(u)), int(k))
+
+    def _knots_of(self, k) -> np.ndarray:
+        """The knots of shape ``k`` as its columns were built (placed ones as they are)."""
+        return self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
+                                   else np.arange(int(k), dtype=float))
 
     def columns(self, s, k):
         from nanopos_cli.physics.interpolation import splines
@@ -73,20 +87,18 @@ class FrictionMap(Candidate):
         h = splines(s.win(self.variable(s)), knots)
         self._means[_key(k)] = h[s.idx - s.lo].mean(axis=0)
         self._positions[_key(k)] = knots
-        # knot 0 is the base model's Coulomb friction: the others are relative to it
-        return s.project(h[:, 1:] * s.win(s.sgn_full)[:, None])
+        # knot 0 is the base model's level: the others are relative to it
+        return s.project(h[:, 1:] * s.win(self.acting(s))[:, None])
 
     def params(self, coef, cov, k, base):
-        fc = base["coulomb_friction_N"]
-        levels = fc + np.concatenate([[0.0], np.asarray(coef, float)])
+        level = base[self.LEVEL]
+        levels = level + np.concatenate([[0.0], np.asarray(coef, float)])
         means = self._means.get(_key(k))
         mean_level = float(levels @ means) if means is not None else float(levels.mean())
         sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
-                                   else np.arange(int(k), dtype=float))
-        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
-                 "factors": [float(v) for v in levels / fc], "mean_level_N": mean_level},
-                {"factors": [float(v) for v in sd / fc]})
+        return ({"knots": _count(k), self.KNOT_KEY: [float(x) for x in self._knots_of(k)],
+                 "factors": [float(v) for v in levels / level], self.MEAN_KEY: mean_level},
+                {"factors": [float(v) for v in sd / abs(level)]})
 
     def fragment(self, p):
         f = p["factors"]
@@ -108,15 +120,11 @@ class FrictionDrift(FrictionMap):
     profile_key = "friction_drift"
     KNOTS = (3, 4, 6, 8, 10, 12, 16, 24)
     FINER = (14, 20)
+    KNOT_KEY = "times_s"
 
     @staticmethod
     def variable(s) -> np.ndarray:
         return s.t_full
-
-    def params(self, coef, cov, k, base):
-        p, sd = super().params(coef, cov, k, base)
-        p["times_s"] = p.pop("positions_m")
-        return p, sd
 
     def fragment(self, p):
         f = p["factors"]
@@ -134,28 +142,13 @@ class ViscousMap(FrictionMap):
     profile_key = "viscous_map"
     KNOTS = (4, 6, 12, 24, 48)
     FINER = (8, 16, 32)
+    LEVEL = "viscous_Ns_per_m"
+    MEAN_KEY = "mean_level_Ns_per_m"
 
-    def columns(self, s, k):
-        from nanopos_cli.physics.interpolation import splines
-        knots = self.knots(s, k)
-        h = splines(s.win(self.variable(s)), knots)
-        self._means[_key(k)] = h[s.idx - s.lo].mean(axis=0)
-        self._positions[_key(k)] = knots
-        # knot 0 is the base model's viscous coefficient: the others are relative to it
-        return s.project(h[:, 1:] * s.win(s.v_full)[:, None])
-
-    def params(self, coef, cov, k, base):
-        fv = base["viscous_Ns_per_m"]
-        levels = fv + np.concatenate([[0.0], np.asarray(coef, float)])
-        sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
-                                   else np.arange(int(k), dtype=float))
-        means = self._means.get(_key(k))
-        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
-                 "factors": [float(v) for v in levels / fv],
-                 "mean_level_Ns_per_m": float(levels @ means) if means is not None
-                 else float(levels.mean())},
-                {"factors": [float(v) for v in sd / abs(fv)]})
+    @staticmethod
+    def acting(s) -> np.ndarray:
+        """What the factor multiplies: the velocity."""
+        return s.v_full
 
 
 class ViscousDrift(ViscousMap):
@@ -166,16 +159,8 @@ class ViscousDrift(ViscousMap):
     profile_key = "viscous_drift"
     KNOTS = (3, 6, 12)
     FINER = ()
-
-    @staticmethod
-    def variable(s) -> np.ndarray:
-        return s.t_full
-
-    def params(self, coef, cov, k, base):
-        p, sd = super().params(coef, cov, k, base)
-        p["times_s"] = p.pop("positions_m")
-        return p, sd
-
+    KNOT_KEY = "times_s"
+    variable = staticmethod(FrictionDrift.variable)
     fragment = FrictionDrift.fragment
 
 
@@ -200,9 +185,7 @@ class ForceMap(FrictionMap):
     def params(self, coef, cov, k, base):
         drive = base["offset_N"] + np.concatenate([[0.0], np.asarray(coef, float)])
         sd = np.concatenate([[0.0], np.sqrt(np.clip(np.diag(cov), 0, None))])
-        pos = self._positions.get(_key(k), self.knots(None, k) if isinstance(k, tuple)
-                                   else np.arange(int(k), dtype=float))
-        return ({"knots": _count(k), "positions_m": [float(x) for x in pos],
+        return ({"knots": _count(k), "positions_m": [float(x) for x in self._knots_of(k)],
                  "forces_N": [float(-v) for v in drive]},
                 {"forces_N": [float(v) for v in sd]})
 

@@ -56,7 +56,7 @@ def _where(u, g, knots, width, top=3):
     return picks
 
 
-def refine_maps(s, y, chosen: list, cv: float, stack, min_gain: float, folds: int):
+def refine_maps(s, y, chosen: list, cv: float, stack, folds: int):
     """``chosen`` with its position maps refined (the rule in the module docstring), from the
     map chosen and from the coarsest evenly spread one (a feature on a flat travel is best
     drawn by a few knots and fine ones where it is); the better held out is kept.  Returns the

@@ -36,11 +36,8 @@ SHIPPED = {"emps": "emps/emps_estimation.csv"}
 
 
 def shipped_data() -> Path:
-    from importlib import resources
-    try:
-        return Path(str(resources.files("nanopos_cli._data")))
-    except ModuleNotFoundError:              # a bare checkout that was never installed
-        return Path(__file__).resolve().parent.parent.parent / "data"
+    from nanopos_cli.config.loading import shipped_folder
+    return shipped_folder("nanopos_cli._data", "data")
 
 
 def resolve_data(path: str | Path) -> Path:

@@ -305,8 +305,7 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
     fitted = PreslidingParams(k1, k2, beta, n if creep_ok else 1.0, lam,
                               alpha if creep_ok else 0.0, float(cs_fit), float(breakaway), m,
                               elements)
-    quality = _reproduce(rows, fitted, spec)
-    fitted_branches = quality.pop("_curves")
+    quality, fitted_branches = _reproduce(rows, fitted, spec)
     noise = profile.sensor.noise_rms
     out = {
         "params": {"k1_N_per_m": k1, "k2_N_per_m": k2, "beta_per_m": beta,
@@ -338,10 +337,10 @@ def analyse(rows, creep, breakaway, release, spec, profile, slide) -> dict:
     return out
 
 
-def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
+def _reproduce(rows, fitted: PreslidingParams, spec) -> tuple[dict, list[dict]]:
     """Run the fitted model through the measured load histories; RMS of the differences
     (also over loads up to 90 % of breakaway, where the breakaway load's own uncertainty does
-    not dominate)."""
+    not dominate), and the fitted model's positions along each history (for the plot)."""
     out, curves = {}, []
     limit90 = 0.9 * fitted.slide_friction_N
     for name, tests in (("loading", ("loading",)), ("unloading", ("unload_loading", "unloading"))):
@@ -366,9 +365,7 @@ def _reproduce(rows, fitted: PreslidingParams, spec) -> dict:
         out[f"{name}_rms_90pct_m"] = float(np.sqrt(np.mean(d90 ** 2))) if d90.size else float("nan")
         out[f"{name}_rms_m"] = float(np.sqrt(np.mean(d ** 2))) if d.size else float("nan")
         out[f"{name}_max_m"] = float(np.max(np.abs(d))) if d.size else float("nan")
-    # the fitted model's positions under the measured load histories, for the plot
-    out["_curves"] = curves
-    return out
+    return out, curves
 
 
 PRESLIDING = Experiment("presliding", plan_presliding, run_presliding, opens="rig",

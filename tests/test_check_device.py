@@ -12,7 +12,8 @@ from emulated import emulator, strip
 from nanopos_cli.backends.emulator import MISREADINGS
 
 MISREAD_CHECK = {"time-base": "time-base", "hold-off": "drive-state",
-                 "track-reference": "track", "session-cache": "sessions", "limits": "limits"}
+                 "track-reference": "track", "session-cache": "sessions", "limits": "limits",
+                 "rest-window": "rest", "rest-tolerance": "rest", "idle-motion": "between"}
 
 
 def _check(address, *extra):
@@ -150,3 +151,29 @@ def test_a_misreading_device_never_gives_a_wrong_result_with_exit_0(misread, in_
         assert s["failed"] == [MISREAD_CHECK[misread]]
     if misread in ("time-base", "session-cache"):      # caught at open, every time after
         assert list(outcomes.values())[1:] == ["refused"] * (len(COMMANDS) - 1), outcomes
+
+
+def test_the_emulator_accepts_an_operation_before_it_simulates_it():
+    """The reply that accepts an operation goes out before any of it is simulated (a real
+    device accepts at once); a refusal is decided on the arguments and limits alone."""
+    from nanopos_cli.backends.emulator import Device
+    from nanopos_cli.backends.protocol import Request, parse_reply
+    from nanopos_cli.config.loading import load_profile
+    device = Device(load_profile("paper").model, speed=1.0)
+
+    def ask(rid, cmd, args, wall_s):
+        frame = Request(rid, cmd, args).encode().rstrip(b"\n")
+        return parse_reply(device.handle(frame, wall_s).rstrip(b"\r\n"))
+
+    t0 = device.stage.now()
+    rep = ask(1, "pulse", ("342.5", "0.05", "0.4", "4e-09", "5"), 0.0)
+    assert rep.ok and rep.busy and rep.get("accepted") == "pulse"
+    assert device.stage.now() == t0 and device.op.pending      # nothing simulated yet
+    move = ("1.0", "1e6", "100", "0.2", "1e-8", "5", "200")      # to 1 m: beyond the travel
+    beyond = ask(2, "pmove", move, 0.001)
+    assert device.stage.now() > t0 + 0.05                      # the pulse has run now
+    assert not beyond.ok and beyond.rejection == "BUSY"
+    device.speed = float("inf")
+    beyond = ask(3, "pmove", move, 1e6)
+    assert beyond.rejection == "LIMIT" and device.executed["pmove"] == 0
+    assert device.op.kind == "pulse"                           # a refusal leaves no trace

@@ -26,7 +26,7 @@ PROFILE = load_profile("paper").model
 
 
 def _pulse(rid: int, width_ms: int) -> bytes:
-    return Request(rid, "pulse", ("342.5", f"{width_ms / 1000:.3f}", "0")).encode()
+    return Request(rid, "pulse", ("342.5", f"{width_ms / 1000:.3f}", "0", "0", "0")).encode()
 
 
 pieces = st.one_of(
@@ -50,10 +50,15 @@ def test_the_device_executes_each_whole_request_once_whatever_the_stream(stream,
         assert len(buf) <= MAX_LINE + 40
     # the lines of the stream, whatever the reads (an overlong line is refused whole, its
     # tail never taken for a frame); a repeated id is answered from the cache
+    # (a pulse whose id a query took first is answered from the query's cached reply)
     frames = {_pulse(r, w) for r in range(31) for w in range(1, 21)}
+    queries = {Request(7, "pos", ("1",)).encode(), Request(8, "status", ()).encode()}
     lines, _ = split_lines(data)
-    ids = {int(line[1:3]) for line in lines if line + b"\n" in frames}
-    assert device.executed["pulse"] == len(ids)
+    first: dict[int, bool] = {}
+    for line in lines:
+        if line + b"\n" in frames or line + b"\n" in queries:
+            first.setdefault(int(line[1:3]), line + b"\n" in frames)
+    assert device.executed["pulse"] == sum(first.values())
     for reply in sent:                              # every reply is a frame the host can read
         assert reply.endswith(b"\n") and len(reply) < MAX_LINE
 

@@ -34,7 +34,7 @@ def test_checksum_matches_zabers_published_vectors():
 
 
 GOLDEN = [  # (request frame, reply frame), exactly as on the wire
-    (b"/00 open 5e55:AA\n", b"@00 OK IDLE -- protocol=1 caps=track_ref session=5e55:14\r\n"),
+    (b"/00 open 5e55:AA\n", b"@00 OK IDLE -- protocol=1 caps=track_ref,rest_means session=5e55:B7\r\n"),
     (b"/01 ping:D1\n", b"@01 OK IDLE --:2D\r\n"),
     (b"/02 limits -0.005 0.005 1000.0 24.0 0.001 2.0:B7\n", b"@02 OK IDLE --:2C\r\n"),
     (b"/03 frobnicate:60\n", b"@03 RJ IDLE -- BADCOMMAND:43\r\n"),

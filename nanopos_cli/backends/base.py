@@ -139,9 +139,13 @@ class Stage(ABC):
     # ---- operations ------------------------------------------------------------
     def pulse(self, force_N: float, width_s: float, settle: Settle | None = Settle()) -> OpResult:
         """A force pulse of amplitude F and width t from rest, then wait for rest."""
+        self.check_pulse(force_N, width_s)
+        return self._pulse_impl(force_N, width_s, settle)
+
+    def check_pulse(self, force_N: float, width_s: float) -> None:
+        """``pulse``'s checks: LimitError where the pulse would not be applied."""
         self.limits.check_force(force_N, "pulse amplitude")
         self.limits.check_width(width_s)
-        return self._pulse_impl(force_N, width_s, settle)
 
     def p_move(self, target_m: float, gain_N_per_m: float, max_force_N: float,
                settle: Settle = Settle(window_s=0.5, tol_m=10e-9), timeout_s: float = 60.0,
@@ -170,23 +174,34 @@ class Stage(ABC):
 
     def hold_force(self, force_N: float, duration_s: float, record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant force for a duration (force mode)."""
-        self.limits.check_force(force_N)
+        self.check_hold(force_N, None)
         return self._hold_impl(force_N, None, duration_s, record_dt_s)
 
     def hold_voltage(self, voltage_V: float, duration_s: float,
                      record_dt_s: float = 0.05) -> OpResult:
         """Hold a constant motor voltage for a duration (voltage mode)."""
-        self.limits.check_voltage(voltage_V)
+        self.check_hold(None, voltage_V)
         return self._hold_impl(None, voltage_V, duration_s, record_dt_s)
+
+    def check_hold(self, force_N: float | None, voltage_V: float | None) -> None:
+        """A hold's checks (a force or a voltage): LimitError where it would not be held."""
+        if voltage_V is None:
+            self.limits.check_force(force_N)
+        else:
+            self.limits.check_voltage(voltage_V)
 
     def ramp_force(self, rate_N_per_s: float, max_force_N: float,
                    motion_tol_m: float = 30e-9, record_dt_s: float = 0.01) -> OpResult:
         """Ramp the force from zero at ``rate`` (signed) until the stage moves by motion_tol
         (breakaway: info["breakaway_force_N"]) or |F| reaches max_force_N; then stop."""
+        self.check_ramp(rate_N_per_s, max_force_N)
+        return self._ramp_impl(rate_N_per_s, max_force_N, motion_tol_m, record_dt_s)
+
+    def check_ramp(self, rate_N_per_s: float, max_force_N: float) -> None:
+        """``ramp_force``'s checks: LimitError where the ramp would not be made."""
         self.limits.check_force(max_force_N, "ramp force limit")
         if rate_N_per_s == 0:
             raise LimitError("ramp rate must not be zero")
-        return self._ramp_impl(rate_N_per_s, max_force_N, motion_tol_m, record_dt_s)
 
     def track(self, reference_m, rate_Hz: float, kp_per_s: float, kv_N_per_m_per_s: float,
               max_force_N: float) -> OpResult:
@@ -194,12 +209,17 @@ class Stage(ABC):
         F = kv (kp (ref - x) - v), at rate_Hz; samples are captured at that rate."""
         import numpy as np
         ref = np.asarray(reference_m, float)
+        self.check_track(ref, max_force_N)
+        return self._track_impl(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
+
+    def check_track(self, ref, max_force_N: float) -> None:
+        """``track``'s checks: LimitError where the reference would not be followed."""
+        import numpy as np
         if ref.size == 0 or not np.all(np.isfinite(ref)):
             raise LimitError("reference must be a non-empty finite series")
         self.limits.check_position(float(ref.min()), "reference minimum")
         self.limits.check_position(float(ref.max()), "reference maximum")
         self.limits.check_force(max_force_N, "tracking force limit")
-        return self._track_impl(ref, rate_Hz, kp_per_s, kv_N_per_m_per_s, max_force_N)
 
     def track_excitation(self, excitation, rate_Hz: float, kp_per_s: float,
                          kv_N_per_m_per_s: float, max_force_N: float) -> OpResult:

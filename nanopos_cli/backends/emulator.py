@@ -5,10 +5,11 @@ when an injected fault drops it); the server (emulator_server.py) only moves byt
 keeps the last replies of the host's session by request id, so a request repeated with the
 same id (a host retrying after a lost reply) is answered again without being executed again: no
 pulse is ever applied twice.  A session begins with ``open <token>`` (a new token forgets the
-previous session's replies).  Operations run on the simulator's virtual clock; the device reports BUSY for the
-operation's stage-time duration divided by ``speed`` (inf: done at once), and a stop or the
-watchdog inside that window aborts it where it had got to (re-run from a snapshot up to that
-stage time).  A simulator channel (``sim ...``) lets a host re-seed the simulated world and read
+previous session's replies).  An operation is accepted on its arguments and the limits alone
+(emulator_ops.check) and simulated after its reply is out, before the next request is
+answered; it runs on the simulator's virtual clock, the device reports BUSY for its stage-time
+duration divided by ``speed`` (inf: done at once), and a stop or the watchdog inside that
+window aborts it where it had got to (re-run from a snapshot up to that stage time).  A simulator channel (``sim ...``) lets a host re-seed the simulated world and read
 its truth; a real device answers it with RJ NOSIM.
 """
 
@@ -22,20 +23,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from nanopos_cli import __version__
-from nanopos_cli.backends.base import Brake, OpResult, Settle
+from nanopos_cli.backends import emulator_ops as ops
+from nanopos_cli.backends.base import OpResult
 from nanopos_cli.backends.emulator_faults import MISREADINGS, Faults  # noqa: F401
 from nanopos_cli.backends.protocol import Reply, number, parse_request, reply, to_float
 from nanopos_cli.config.limits import Limits
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import LimitError, NanoposError, ProtocolError
-from nanopos_cli.physics.excitation import emps_reference
 
 PROTOCOL_VERSION = 1
 CACHE = 50                   # replies kept by id (ids cycle through 100)
 CHUNK_ROWS = 40              # sample rows per readback reply
 OPS = ("pulse", "pmove", "holdf", "holdv", "settle", "ramp", "track")
-CAPS = ("track_ref",)        # what this device does beyond protocol 1 (told at ``open``)
-CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V", "ref_m")
+CAPS = ("track_ref", "rest_means")   # what it does beyond protocol 1 (told at ``open``)
+CAPTURE = ("time_s", "position_m", "force_N", "current_A", "voltage_V", "ref_m", "rest_m")
+
 
 @dataclass
 class _Op:
@@ -46,6 +48,8 @@ class _Op:
     wall0: float
     result: OpResult | None = None
     duration_s: float = 0.0
+    pending: bool = True          # accepted, not yet simulated
+    wandered: bool = False        # (the idle-motion misreading has moved the stage after it)
 
 
 class Device:
@@ -101,6 +105,7 @@ class Device:
         return float(self.stage._force)
 
     def busy(self, wall_s: float) -> bool:
+        self.advance()
         op = self.op
         return op is not None and op.result is not None and \
             wall_s < op.wall0 + op.duration_s / self.speed
@@ -109,6 +114,7 @@ class Device:
     def handle(self, line: bytes, wall_s: float) -> bytes | None:
         """The reply to one request line (terminator stripped), or None (dropped)."""
         self.tick(wall_s)
+        ops.wander(self)
         f = self.faults
         if f.disconnect_after and self.requests >= f.disconnect_after:
             self.injected["unanswered"] += 1
@@ -129,10 +135,10 @@ class Device:
         try:
             rep = self._dispatch(req.command, req.args, wall_s)
         except LimitError as exc:
-            rep = reply(req.id, False, False, self._flags(), "LIMIT", msg=_word(exc))
+            rep = reply(req.id, False, False, self._flags(), "LIMIT", msg=ops.word(exc))
         except (NanoposError, ValueError, IndexError) as exc:
             rep = reply(req.id, False, self.busy(wall_s), self._flags(), "BADDATA",
-                        msg=_word(exc))
+                        msg=ops.word(exc))
         out = Reply(req.id, rep.ok, rep.busy, rep.flags, rep.data).encode()
         self.cache[req.id] = out
         while len(self.cache) > CACHE:
@@ -142,6 +148,7 @@ class Device:
     def tick(self, wall_s: float) -> None:
         """The device's own clock: when the host has been silent longer than watchdog_s, the
         watchdog stops a running operation, or removes the drive a hold left on."""
+        self.advance()
         if not self.watchdog_s or wall_s - self.last_rx <= self.watchdog_s:
             return
         if self.busy(wall_s):
@@ -219,22 +226,34 @@ class Device:
         return reply(0, False, False, self._flags(), "BADCOMMAND")
 
     def _start(self, cmd: str, a: tuple, wall: float) -> Reply:
+        """Accept an operation on its arguments and the limits alone (a refusal leaves no
+        trace); it is simulated after the reply, before the next request is answered."""
         args = tuple(to_float(x) for x in a)
+        ops.check(self, cmd, args)
+        self.op = _Op(cmd, args, copy.deepcopy(self.stage) if math.isfinite(self.speed)
+                      else None, self.stage.now(), wall)
+        self.executed[cmd] += 1
+        self.history.append((cmd, args))
+        return self._ok(math.isfinite(self.speed), accepted=cmd)
+
+    def advance(self) -> None:
+        """Simulate the operation accepted last, if it has not been yet."""
+        op = self.op
+        if op is None or not op.pending:
+            return
+        op.pending = False
+        cmd, args = op.kind, op.args
         motion = cmd != "settle"
-        op = _Op(cmd, args, copy.deepcopy(self.stage) if math.isfinite(self.speed) else None,
-                 self.stage.now(), wall)
         fault = motion and self.faults.fault_after and \
             self.motion_ops + 1 == self.faults.fault_after
         if fault:                        # a device fault half-way through the operation
             snap = copy.deepcopy(self.stage)
-            probe = self._run(cmd, args)
+            probe = ops.run(self, cmd, args)
             self.stage = snap
             self.stage.deadline_s = op.t0 + 0.5 * (probe.samples["time_s"][-1] - op.t0
                                                    if len(probe.samples["time_s"]) else 0.0)
-        op.result = self._run(cmd, args)        # a refusal (LimitError) leaves no trace
-        self.op = op
-        self.executed[cmd] += 1
-        self.history.append((cmd, args))
+        self.stage.rest_means = np.empty(0)
+        op.result = ops.run(self, cmd, args)
         self.motion_ops += motion
         self.stage.deadline_s = math.inf
         if fault:
@@ -247,62 +266,18 @@ class Device:
         if "time-base" in self.misread and len(op.result.samples.get("time_s", ())):
             op.result.samples = {**op.result.samples,
                                  "time_s": op.result.samples["time_s"] - op.t0}
-        self.samples = op.result.samples
-        return self._ok(self.busy(wall), accepted=cmd)
+        self._keep(op.result)
 
-    def _run(self, cmd: str, a: tuple) -> OpResult:
-        st = self.stage
-        if self.faults.stuck:
-            return self._stuck(cmd, a)
-        t_before = st.now()
-        try:
-            if cmd == "pulse":
-                settle = Settle(a[2], a[3], a[4]) if a[2] > 0 else None
-                return st.pulse(a[0], a[1], settle)
-            if cmd == "pmove":
-                # optional: Kd, then the braking curve (deceleration, gain, standoff)
-                brake = Brake(a[8], a[9], a[10]) if len(a) > 10 else None
-                return st.p_move(a[0], a[1], a[2], Settle(a[3], a[4]), a[5], a[6],
-                                 a[7] if len(a) > 7 else 0.0, brake)
-            if cmd == "holdf":
-                return st.hold_force(a[0], a[1], a[2])
-            if cmd == "holdv":
-                return st.hold_voltage(a[0], a[1], a[2])
-            if cmd == "settle":
-                return st.settle(Settle(a[0], a[1], a[2]))
-            if cmd == "ramp":
-                return st.ramp_force(a[0], a[1], a[2], a[3])
-            rate, kp, kv, fmax, start, span, acc, dwell, repeats, hold = a[:10]
-            ref = start + emps_reference(rate, span, tuple(a[10:]), acc, dwell, int(repeats),
-                                         hold)
-            if "track-reference" in self.misread:         # the first dwell left out
-                k = int(round(dwell * rate))
-                ref = np.concatenate([ref[k:], np.full(k, ref[-1])])
-            op = st.track(ref, rate, kp, kv, fmax)
-            op.samples["ref_m"] = ref[:len(op.samples.get("time_s", ()))]
-            return op
-        except LimitError as exc:
-            if st.now() == t_before:        # refused before anything moved: a rejection
-                raise
-            self.flags.add("WL")            # the device's soft limits stopped the drive
-            st.stop()
-            return OpResult({}, False, reason="limit", info={"message": _word(exc)})
-
-    def _stuck(self, cmd: str, a: tuple) -> OpResult:
-        """A jammed axis: time passes, nothing moves (the encoder reads where it is)."""
-        st = self.stage
-        duration = {"pulse": lambda: a[1] + (a[4] if a[2] > 0 else 0.0),
-                    "pmove": lambda: a[5], "holdf": lambda: a[1], "holdv": lambda: a[1],
-                    "settle": lambda: 0.0, "ramp": lambda: a[1] / abs(a[0]),
-                    "track": lambda: 1.0}[cmd]()
-        t = st.now() + np.linspace(0.0, duration, 11)
-        x = st.read_position(20)
-        st.plant.t = float(t[-1])
-        samples = {"time_s": t, "position_m": np.full(11, x), "force_N": np.zeros(11),
-                   "current_A": np.zeros(11), "voltage_V": np.zeros(11),
-                   "position_true_m": np.full(11, st.true_position())}
-        reason = {"pmove": "timeout", "settle": "rested"}.get(cmd, "done")
-        return OpResult(samples, cmd != "pmove", x, x, {"breakaway_force_N": None}, reason)
+    def _keep(self, result: OpResult) -> None:
+        """An operation's capture kept for read-back, with ``rest_m`` (the block means its rest
+        rule judged, nan elsewhere: capability rest_means) where a rest was watched."""
+        samples = result.samples
+        rest = self.stage.rest_means
+        if len(rest) and len(samples.get("time_s", ())):
+            col = np.full(len(samples["time_s"]), np.nan)
+            col[len(col) - len(rest):] = rest
+            samples = {**samples, "rest_m": col}
+        self.samples = result.samples = samples
 
     def _abort(self, wall: float, flag: str) -> None:
         """Stop the running operation at the stage time it had reached at ``wall``."""
@@ -310,12 +285,12 @@ class Device:
         t_abort = op.t0 + (wall - op.wall0) * self.speed
         self.stage = op.snapshot
         self.stage.deadline_s = t_abort
-        op.result = self._run(op.kind, op.args)
+        op.result = ops.run(self, op.kind, op.args)
         self.stage.deadline_s = math.inf
         op.result.reason = "aborted"
         op.duration_s = self.stage.now() - op.t0
         op.wall0 = wall - op.duration_s / self.speed      # it is over now
-        self.samples = op.result.samples
+        self._keep(op.result)
         self.flags.add(flag)
 
     def _stop(self, wall: float) -> Reply:
@@ -371,7 +346,7 @@ class Device:
         if self.rig is None:                      # no rig: the rig commands do not exist
             return reply(0, False, False, self._flags(), "BADCOMMAND", msg="no_rig")
         sub, v = a[0], [to_float(x) for x in a[1:]]
-        self.op = _Op("rig_" + sub, tuple(v), None, 0.0, 0.0)
+        self.op = _Op("rig_" + sub, tuple(v), None, 0.0, 0.0, pending=False)
         if sub == "reset":
             self.rig.reset()
             self.op.result = OpResult({}, True, reason="done")
@@ -392,6 +367,3 @@ class Device:
         return self._ok(False, reason=reason, rows=str(len(t)))
 
 
-def _word(exc: Exception) -> str:
-    """An error message as one token (spaces become underscores)."""
-    return "_".join(str(exc).split())[:200] or type(exc).__name__

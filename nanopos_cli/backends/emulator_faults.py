@@ -16,6 +16,9 @@ MISREADINGS = {
     "track-reference": "the track reference without its first dwell",
     "session-cache": "a new session answered from the previous session's replies",
     "limits": "the host's soft limits accepted but not enforced",
+    "rest-window": "a pulse's or settle's rest window counted in blocks, one block short",
+    "rest-tolerance": "a rest tolerance taken as +-tol (a range of up to 2 tol)",
+    "idle-motion": "the stage moved after an operation that rested, before the next request",
 }
 
 

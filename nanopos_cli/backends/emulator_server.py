@@ -62,6 +62,7 @@ def answer(device: Device, buf: bytes, write, clock) -> bytes:
             if device.faults.delay_s:
                 time.sleep(device.faults.delay_s)
             write(out)
+        device.advance()        # an operation accepted: simulated once its reply is out
     # an overlong line is dropped, and what follows it up to the line's end is refused with
     # it (a NUL heads it): the tail of a long line is never taken for a request
     return b"\0" if len(rest) > MAX_LINE else rest

@@ -244,6 +244,9 @@ def read_capture(link: "Link", rows: int, request: tuple = ("samples",)) -> dict
     values: list[float] = []
     for offset in range(0, rows, CHUNK_ROWS):
         rep = checked(link.transact(*request, offset, CHUNK_ROWS), "samples")
+        if "rows" not in rep.values:         # (a stale reply that happens to carry this id)
+            raise BackendError(f"a reply to {' '.join(request)} without rows=: "
+                               f"{' '.join(rep.data)[:60]!r}")
         cols = [c for c in rep.get("cols", "").split(",") if c]
         values += [to_float(v) for v in rep.data if "=" not in v]
     if not cols:

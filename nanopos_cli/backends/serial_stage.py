@@ -42,6 +42,7 @@ class SerialStage(Stage):
                  poll_s: float = POLL_S):
         self.url, self.limits, self.resolution_m, self.poll_s = url, limits, resolution_m, poll_s
         self.cancel = None       # a threading.Event: set, a running operation is cut (stopped)
+        self._rested = None      # (x1, tol) of the last operation that ended at rest
         self.link = open_link(url, port)
         try:
             ident = checked(self.link.transact("id"), "id")
@@ -89,6 +90,7 @@ class SerialStage(Stage):
 
     def reset_world(self, seed: int, start_m: float) -> None:
         """Simulated devices only: begin a new simulated world (seed, position)."""
+        self._rested = None
         checked(self.link.transact("sim", "reset", seed, number(start_m)), "sim reset")
 
     # ---- reads ----------------------------------------------------------------------
@@ -116,8 +118,11 @@ class SerialStage(Stage):
     # ---- operations -----------------------------------------------------------------
     def _pulse_impl(self, force_N, width_s, settle) -> OpResult:
         s = settle or Settle(0.0, 0.0, 0.0)
+        # the rest's first block 0.2 s after the pulse's end, its window after that (Rest)
         return self._op("pulse", (force_N, width_s, s.window_s, s.tol_m, s.timeout_s),
-                        width_s + s.timeout_s)
+                        width_s + s.timeout_s,
+                        rest=(s, lambda t: t[0] - min(readings.PULSE_ROW_S, width_s)
+                              + width_s + readings.BLOCK_S + s.window_s))
 
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
                      damping=0.0, brake=None) -> OpResult:
@@ -128,7 +133,8 @@ class SerialStage(Stage):
             args += (damping, brake.decel_m_per_s2, brake.gain_Ns_per_m, brake.standoff_m)
         elif damping > 0:
             args += (damping,)
-        return self._op("pmove", args, timeout_s)
+        return self._op("pmove", args, timeout_s,
+                        rest=(settle, lambda t: t[0] - readings.PMOVE_ROW_S + settle.window_s))
 
     def _hold_impl(self, force_N, voltage_V, duration_s, record_dt_s) -> OpResult:
         if voltage_V is None:
@@ -145,7 +151,7 @@ class SerialStage(Stage):
 
     def _settle_impl(self, settle) -> OpResult:
         return self._op("settle", (settle.window_s, settle.tol_m, settle.timeout_s),
-                        settle.timeout_s)
+                        settle.timeout_s, rest=(settle, lambda t: t[0] + settle.window_s))
 
     def _ramp_impl(self, rate, max_force, motion_tol, record_dt_s) -> OpResult:
         return self._op("ramp", (rate, max_force, motion_tol, record_dt_s),
@@ -173,9 +179,11 @@ class SerialStage(Stage):
         raise BackendError("a serial stage tracks an excitation given by its parameters "
                            "(track_excitation), not an uploaded series")
 
-    def _op(self, command: str, args: tuple, bound_s: float) -> OpResult:
+    def _op(self, command: str, args: tuple, bound_s: float, rest=None) -> OpResult:
         """Start an operation, poll until it ends (Ctrl-C: stop, confirm, re-raise), read its
-        result and capture back."""
+        result and capture back; ``rest``: the rule it was asked to end by and the time its
+        first block is judged (from the capture), which the device's end is checked
+        against."""
         rep = checked(self.link.transact(command, *(number(a) for a in args),
                                          retries=self.link.accept_retries), command)
         allowed = bound_s * OP_TIMEOUT_FACTOR + OP_TIMEOUT_MARGIN_S
@@ -194,7 +202,30 @@ class SerialStage(Stage):
         except KeyboardInterrupt:
             self.stop()
             raise
-        return self._result(command)
+        op = self._result(command)
+        self._check_rest(op, rest)
+        return op
+
+    def _check_rest(self, op: OpResult, rest) -> None:
+        """The device's rest as the page defines it (Rest, Between operations), or refused:
+        a stage called at rest too soon or outside the tolerance, or one that moved after it
+        rested, would make every result after it wrong."""
+        means = op.samples.pop("rest_m", None)
+        problem = readings.idle_motion_problem(self._rested, op.start_position_m,
+                                               self.resolution_m)
+        section = "Between operations"
+        if problem is None and rest is not None and op.reason == "rested":
+            settle, earliest = rest
+            t = op.samples.get("time_s")
+            if t is not None and len(t):
+                section = "Rest"
+                problem = readings.rest_problem(t, means, settle.window_s, settle.tol_m,
+                                                earliest(t))
+        if problem:
+            self.stop()
+            raise BackendError(f"{self.url}: {problem} (docs/protocol.md, {section}); refused")
+        self._rested = (op.end_position_m, rest[0].tol_m) if (
+            rest is not None and op.reason == "rested") else None
 
     def _result(self, command: str) -> OpResult:
         r = checked(self.link.transact("result"), "result")
@@ -226,10 +257,18 @@ class SerialStage(Stage):
         return StopResult(r.number("force"), r.get("rested") == "1", r.number("x"))
 
     def close(self) -> None:
+        """Stop, confirmed, and close; a stage that moved after it last rested, with no
+        operation since, is refused here (Between operations): the last result is wrong."""
+        rested = self._rested
         try:
-            self.stop()
+            s = self.stop()
         finally:
             self.link.close()
+        problem = readings.idle_motion_problem(rested, s.position_m, self.resolution_m,
+                                               "stopped")
+        if problem:
+            raise BackendError(f"{self.url}: {problem} (docs/protocol.md, Between operations); "
+                               f"refused")
 
 
 def _value(text: str):

@@ -53,6 +53,7 @@ class SimStage(RampAndTrack, Stage):
         # watchdog); the operation then ends with reason "aborted" and the drive off
         self.deadline_s = math.inf
         self._aborted = False
+        self.rest_means = np.empty(0)
 
     @property
     def identity(self) -> dict:
@@ -124,6 +125,8 @@ class SimStage(RampAndTrack, Stage):
             # the amplifier as set before the last step of the last tick
             motor.force_mode(force_N, plant.v_last_step_start)
             self._force = force_N
+        if settle is not None:          # the block means the rest rule judged, row by row
+            self.rest_means = means[:n].copy()
         self._ended(status, rows[:, :n], rec)
         return status == loops.RESTED, float(last[0])
 
@@ -173,6 +176,7 @@ class SimStage(RampAndTrack, Stage):
 
     def _start_op(self) -> Recorder:
         self._aborted = False
+        self.rest_means = np.empty(0)     # (the last rows of a capture whose rest was watched)
         return Recorder()
 
     def _pulse_impl(self, force_N, width_s, settle) -> OpResult:

@@ -24,6 +24,7 @@ from nanopos_cli.backends.protocol import Request, lrc, number, parse_reply
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.errors import BackendError, NanoposError
 from nanopos_cli.physics.excitation import emps_reference
+from nanopos_cli.procedures.conformance_rest import check_between, check_rest
 from nanopos_cli.procedures.device_session import (
     DRIVE_OFF_A,
     Failed,
@@ -326,6 +327,10 @@ CHECKS = [
     ("drive-state", "Drive state", "a 50 ms hold at 5 % of the voltage limit, a pulse",
      check_drive_state),
     ("track", "Track", "a short track over at most 20 um", check_track),
+    ("rest", "Rest", "settles of 0.4 and 1 s at rest; with rest_means, 4 at a tolerance of "
+     "the block means' spread", check_rest),
+    ("between", "Between operations", "a pulse that rests, then the host silent 0.6 s",
+     check_between),
 ]
 
 

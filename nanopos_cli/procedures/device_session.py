@@ -3,6 +3,7 @@ suite makes (from the stage profile, within its limits), and the helpers its che
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ class Moves:
     travel: tuple[float, float]
     step_m: float
     limits: tuple[float, ...]      # the profile's soft limits, as ``limits`` sends them
+    block_sd_m: float = 0.0        # the spread of a block mean of 20 readings at rest
 
 
 PULSE_FACTOR = 1.25                # pulses at 1.25 F_s, as `nanopos pulse` by default
@@ -59,7 +61,9 @@ def moves_of(profile: StageProfile) -> Moves:
                  0.25 * derived.max_acceleration(profile), kp, kv, lim.max_force_N, travel,
                  derived.sensor_step_m(profile),
                  (lim.travel_min_m, lim.travel_max_m, lim.max_force_N, lim.max_voltage_V,
-                  lim.min_width_s, lim.max_width_s))
+                  lim.min_width_s, lim.max_width_s),
+                 math.sqrt(profile.sensor.noise_rms ** 2
+                           + (profile.sensor.resolution or 0.0) ** 2 / 12) / math.sqrt(20))
 
 
 class Session:

@@ -62,4 +62,5 @@ nav:
       - The paper's claims: validation/paper.md
       - The EMPS record: validation/emps.md
       - Diagnose on test worlds: validation/diagnose-worlds.md
+      - Below the sensor's step: validation/positioning-floor.md
   - Performance: performance.md

@@ -52,3 +52,18 @@ def test_positioning_below_the_sensor_step(tmp_path):
     assert abs(s["estimate_m"] - (s["target_m"] - s["final_error_m"])) < 1e-18
     assert 0 < s["estimate_sd_m"] < 1e-9 and abs(s["held_error_true_m"]) <= 5e-9
     assert s["seed"] == 0
+    # the creep still to come at the stop, as the model predicted it: the true motion from
+    # the stop to the end of the hold, to a nanometre (on this seed 3.2 nm of it)
+    moved = s["final_error_true_m"] - s["held_error_true_m"]
+    assert abs(moved) > 1e-9 and abs(moved - s["predicted_creep_m"]) < 1e-9
+
+
+def test_the_runs_table_has_each_runs_estimate_and_predicted_creep(tmp_path):
+    from clirun import nanopos
+    r = nanopos("position", "--target", "10um", "--runs", "4", "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    import pandas as pd
+    d = pd.read_parquet(next(tmp_path.glob("*/runs.parquet")))
+    moved = d.final_error_true_m - d.held_error_true_m
+    assert (d.estimate_sd_m > 0).all() and d.predicted_creep_m.notna().all()
+    assert ((moved - d.predicted_creep_m).abs() < 0.5 * moved.abs() + 1e-9).all()

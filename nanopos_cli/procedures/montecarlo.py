@@ -37,11 +37,11 @@ def _mc_worker(args, _tick=None):
 # one journal row per run: what the statistics and the runs table need
 RUN_COLUMNS = ("controller", "seed", "final_error_m", "final_error_true_m", "held_error_true_m",
                "pulses", "settle_time_s", "stop_reason", "overshoot_m", "sensor_step_m",
-               "tolerance_m", "wall_s")
+               "tolerance_m", "wall_s", "estimate_sd_m", "predicted_creep_m")
 
 
 def run_row(result: dict) -> dict:
-    return {c: result.get(c, float("nan")) for c in RUN_COLUMNS}
+    return {c: float("nan") if result.get(c) is None else result[c] for c in RUN_COLUMNS}
 
 
 def runs_of_journal(df) -> list[dict]:

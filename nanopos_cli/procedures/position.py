@@ -26,7 +26,12 @@ from nanopos_cli.errors import BackendError, LimitError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment
 from nanopos_cli.procedures.frames import Progress, Sink, brake_of, noop, record
-from nanopos_cli.procedures.pulse_rest import pulse_to_rest, rest_known_after_p
+from nanopos_cli.procedures.pulse_rest import (
+    final_estimate,
+    pulse_end,
+    pulse_to_rest,
+    rest_known_after_p,
+)
 
 
 @dataclass(frozen=True)
@@ -213,8 +218,6 @@ def run_position(plan: PositionPlan, stage: Stage, sink: Sink = noop,
             out["held_error_true_m"] = target - stage.true_position()
             out["hold_s"] = plan.hold_s
     out["sensor_step_m"] = plan.sensor_step_m
-    out["estimate_m"] = target - out["final_error_m"]        # the mean of the last readings
-    out["estimate_sd_m"] = (plan.derived or {}).get("estimate_sd_m")
     if plan.adaptive is not None:
         out["b_final"] = plan.adaptive.b_labelled
         out["b0"] = plan.adaptive.b0
@@ -248,11 +251,11 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
     peak = x
     stop_reason = None
     p_phase = {"used": False}
-    pulses = 0
-    escalations = 0
+    pulses = escalations = 0
     confirmed = False
     must_pulse = False      # the rest watch decided "pulse": its estimate is no stop
     watched = {"observed_s": 0.0, "decided": 0, "fallbacks": 0}
+    fit = last = None       # the rest watch's last fit; the last pulse and its end
 
     def overshoot_track(op: OpResult):
         nonlocal peak
@@ -304,8 +307,9 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
             pulses += 1
-            x_new, ops, must_pulse = pulse_to_rest(plan, stage, cmd, b_used, sink, pulses,
-                                                    watched)
+            x_new, ops, must_pulse, fit = pulse_to_rest(plan, stage, cmd, b_used, sink,
+                                                         pulses, watched)
+            last = (cmd, pulse_end(ops[0], cmd.width_s, stage))
             ctrl.update(cmd, x_new - x)
             if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
                     ctrl.at_floor(cmd.direction, cmd.width_s):
@@ -330,7 +334,9 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
         "rest_rule": plan.rest_rule,
         "rest_watch": watched,
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
+        **final_estimate(plan, stage, x, fit, last),
     }
+
 
 
 def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: float) -> dict:

@@ -3,6 +3,8 @@ must wait for the rest: the step-by-step positioning run's (procedures/position.
 
 from __future__ import annotations
 
+import numpy as np
+
 from nanopos_cli.backends.base import OpResult, Stage
 from nanopos_cli.control.rest import K_SIGMA, RestEstimate, decide
 from nanopos_cli.procedures.frames import Sink, record
@@ -23,17 +25,18 @@ def rest_known_after_p(plan, stage: Stage) -> bool:
 
 
 def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int,
-                  watched: dict) -> tuple[float, list[OpResult], bool]:
+                  watched: dict) -> tuple[float, list[OpResult], bool, RestEstimate | None]:
     """One pulse, then the reading at rest: the window rule waits for a settle window on the
     device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
     to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows.  The
     flag: the watch decided to pulse again (its estimate may lie inside the tolerance without
-    the margin a stop needs)."""
+    the margin a stop needs); last, the watch's fit that gave the estimate (None: a mean of
+    readings at rest)."""
     predict = plan.rest_rule == "predict" and plan.rest_model is not None
     op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
     record(sink, op, phase="pulse", pulse_index=index, width_s=cmd.width_s, b_estimate=b_used)
     if not predict:
-        return stage.read_position(plan.average_samples), [op], False
+        return stage.read_position(plan.average_samples), [op], False, None
     sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
     w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
                    plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
@@ -41,9 +44,36 @@ def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int
     watched["observed_s"] += w.observed_s
     if w.decision is not None:
         watched["decided"] += 1
-        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse"
+        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse", w.estimate
     watched["fallbacks"] += 1
     rest = stage.settle(plan.settle)
     record(sink, rest, phase="settle", pulse_index=index, width_s=float("nan"),
            b_estimate=float("nan"))
-    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False
+    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False, None
+
+
+
+def final_estimate(plan, stage: Stage, x: float, fit, last) -> dict:
+    """The final estimate, its standard deviation and the creep the model predicts still to
+    come at the stop (m, signed, positive towards +x): the rest watch's fit (its rest minus
+    where it puts the stage now, and its standard error); after a rest window, the mean of
+    the readings and the model's spring-back left after the last pulse (None without a
+    pulse or a model)."""
+    if fit is not None:
+        return {"estimate_m": x, "estimate_sd_m": fit.se_m,
+                "predicted_creep_m": fit.position_m - fit.now_m}
+    creep = None
+    if last is not None and plan.rest_model is not None:
+        cmd, t_end = last
+        sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
+        tau = np.array([stage.now() - t_end - sb.stop_after_s])
+        creep = float(sb.amplitude_m * sb.y(tau)[0])
+    return {"estimate_m": x, "estimate_sd_m": (plan.derived or {}).get("estimate_sd_m"),
+            "predicted_creep_m": creep}
+
+
+def pulse_end(op: OpResult, width_s: float, stage: Stage) -> float:
+    """When a pulse's force ended, on the stage clock: its capture's first row is 5 ms in (or
+    at its end, if shorter; docs/protocol.md, Capture)."""
+    t = op.samples.get("time_s", ())
+    return float(t[0]) - min(5e-3, width_s) + width_s if len(t) else stage.now()

@@ -66,10 +66,17 @@ class PositionResult(Recorded):
                                                       "hold after the stop.")
     sensor_step_m: float
     seed: Optional[int] = Field(None, description="The simulated world's seed.")
-    estimate_m: Optional[float] = Field(None, description="The mean of the last readings: "
-                                                          "where the controller stopped.")
-    estimate_sd_m: Optional[float] = Field(None, description="Its standard error (noise rms "
-                                                             "over the root of the readings).")
+    estimate_m: Optional[float] = Field(None, description="Where the controller stopped: "
+                                        "the rest its watch predicted, or the mean of the "
+                                        "last readings at rest.")
+    estimate_sd_m: Optional[float] = Field(None, description="Its standard error (the watch's "
+                                           "fit's, or noise rms over the root of the "
+                                           "readings).")
+    predicted_creep_m: Optional[float] = Field(None, description="The motion the model "
+                                               "predicts still to come at the stop (signed, "
+                                               "m): the watch's rest minus where its fit puts "
+                                               "the stage now, or the model's spring-back left "
+                                               "after a rest window.")
     b_final: Optional[dict[str, float]] = Field(None, description="The adaptive law's b "
                                                 "per direction at the end.")
     b0: Optional[float] = None

@@ -82,6 +82,9 @@ CASES = {
     "tolerance below what the readings resolve": (
         lambda t: ["position", "--tolerance", "1nm", STAGE],
         "below what the mean of 50 readings resolves", 2),
+    "tolerance below the model's floor": (
+        lambda t: ["position", "--tolerance", "2nm", STAGE],
+        "below the floor the model predicts for this stage, 2.2 nm", 2),
     "amplitude below static friction": (lambda t: ["sweep", "--amplitude", "200N", STAGE],
                                         "does not exceed static friction", 2),
     "sweep with no widths": (lambda t: ["sweep", "--spec", _spec(

@@ -26,6 +26,11 @@ from nanopos_cli.errors import BackendError, LimitError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment
 from nanopos_cli.procedures.frames import Progress, Sink, brake_of, noop, record
+from nanopos_cli.procedures.position_floor import (
+    check_tolerance,
+    floor_terms,
+    reading_uncertainty,
+)
 from nanopos_cli.procedures.pulse_rest import (
     final_estimate,
     pulse_end,
@@ -84,18 +89,6 @@ def _preset_b(profile: StageProfile, amplitude_N: float, coulomb_N: float | None
                                 profile.friction.coulomb if coulomb_N is None else coulomb_N)
 
 
-def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> float:
-    """Bound on the error of a mean of n_avg quantised noisy readings, m: twice the standard
-    error of the mean plus the dither bias of the quantiser (its first harmonic,
-    (q / pi) exp(-2 pi^2 s^2 / q^2), or q/2 without noise)."""
-    q, s = resolution_m, noise_rms_m
-    if q <= 0:
-        return 2 * s / math.sqrt(n_avg)
-    bias = q / 2 if s <= 0 else min(q / 2, q / math.pi * math.exp(-2 * math.pi ** 2 * s * s
-                                                                  / (q * q)))
-    return 2 * s / math.sqrt(n_avg) + bias
-
-
 def plan_position(spec: PositionSpec, profile: StageProfile,
                   controller: str | None = None) -> PositionPlan:
     """Everything a positioning run will do, checked against the stage's limits first.
@@ -150,11 +143,10 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
     pc = spec.p_control
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
                                 spec.average_samples)
-    if guard >= tolerance:
-        raise LimitError(f"tolerance {tolerance * 1e9:g} nm is below what the mean of "
-                         f"{spec.average_samples} readings resolves ({guard * 1e9:.2g} nm: "
-                         f"twice its standard error and the quantiser's dither bias): "
-                         f"average more samples (average_samples) or allow more")
+    q["floor_m"] = floor_terms(guard, adaptive, rest_model, q["rest_rule"],
+                               q["rest_history_spread"], settle.window_s,
+                               profile.scatter.micro if profile.scatter else 0.0)
+    check_tolerance(tolerance, q["floor_m"], spec.average_samples)
     q["estimate_sd_m"] = profile.sensor.noise_rms / math.sqrt(spec.average_samples)
     return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,

@@ -96,6 +96,13 @@ def test_periodogram_matches_scipy():
     expect = reference(x, y, w, normalize=True)
     assert np.allclose(lombscargle(x, y, w), expect, atol=1e-12)         # compiled
     assert np.argmax(lombscargle(x, y, w)) == np.argmax(expect)
+    # the diagnosis' grid: blocks of equal steps, each sample's phase rotated along a block
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
+    wg, pg = lombscargle_grid(x, y, 2 * np.pi / 0.08, 2 * np.pi / 1e-3, 500)
+    assert len(wg) == 500 and np.all(np.diff(wg) > 0)
+    assert np.isclose(wg[0], 2 * np.pi / 0.08) and wg[-1] < 2 * np.pi / 1e-3
+    assert np.allclose(pg, reference(x, y, wg, normalize=True), atol=1e-12)
+    assert abs(2 * np.pi / wg[np.argmax(pg)] - 5e-3) < 5e-5
 
 
 def test_least_squares_by_the_scaled_normal_equations_match_an_svd():

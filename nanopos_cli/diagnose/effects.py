@@ -42,13 +42,11 @@ class Candidate:
 def periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):
     """Lomb-Scargle periodogram of y against position q; the top periods (on at most 5000
     samples: enough to place a peak, which the least-squares shape search then refines)."""
-    from nanopos_cli.diagnose.periodogram import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     step = max(1, len(q) // 5000)
     q, y = q[::step], y[::step]
-    periods = np.geomspace(min_period, max_period, n)
-    w = 2 * np.pi / periods
-    yy = y - y.mean()
-    p = lombscargle(q, yy, w)
+    w, p = lombscargle_grid(q, y - y.mean(), 2 * np.pi / max_period, 2 * np.pi / min_period, n)
+    periods = 2 * np.pi / w
     order = np.argsort(p)[::-1]
     picks = []
     for i in order:

@@ -14,7 +14,7 @@ from nanopos_cli.diagnose.signals import Signals
 def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     """Tests of the residual: Ljung-Box whiteness, periodogram peaks against position (of r and
     of r sign(v)), dependence on speed and direction, trend in time."""
-    from nanopos_cli.diagnose.periodogram import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     out = {}
     n = len(r)
     rc = r - r.mean()
@@ -22,15 +22,15 @@ def residual_structure(s: Signals, r: np.ndarray, alpha: float = 1e-6) -> dict:
     qlb = n * (n + 2) * float(np.sum(ac ** 2 / (n - np.arange(1, 21))))
     out["ljung_box_p"] = float(stats.chi2.sf(qlb, 20))
     span = float(np.ptp(s.q))
-    periods = np.geomspace(max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000),
-                           span / 3, 3000)
-    w = 2 * np.pi / periods
+    shortest = max(10 * float(np.max(np.abs(np.diff(s.q_full)))), span / 2000)
     step = max(1, n // 5000)
     for name, y in (("position", rc), ("position_signed", rc * np.sign(s.v))):
-        p = lombscargle(s.q[::step], (y - y.mean())[::step], w)
+        w, p = lombscargle_grid(s.q[::step], (y - y.mean())[::step], 2 * np.pi / (span / 3),
+                                2 * np.pi / shortest, 3000)
+        periods = 2 * np.pi / w
         # a peak at the edge of the searched range is the record's length or sampling, not an
         # effect: look inside 10 % of either end
-        inner = (periods > periods[0] * 1.1) & (periods < periods[-1] / 1.1)
+        inner = (periods > shortest * 1.1) & (periods < span / 3 / 1.1)
         p = np.where(inner, p, 0.0)
         i = int(np.argmax(p))
         # false-alarm probability of the highest of M ~ independent frequencies

@@ -327,8 +327,8 @@ CHECKS = [
     ("drive-state", "Drive state", "a 50 ms hold at 5 % of the voltage limit, a pulse",
      check_drive_state),
     ("track", "Track", "a short track over at most 20 um", check_track),
-    ("rest", "Rest", "settles of 0.4 and 1 s at rest; with rest_means, 4 at a tolerance of "
-     "the block means' spread", check_rest),
+    ("rest", "Rest", "settles of 0.4 and 1 s at rest, a 0.3 s pmove to where it rests; with "
+     "rest_means, 4 settles at a tolerance of the block means' spread", check_rest),
     ("between", "Between operations", "a pulse that rests, then the host silent 0.6 s",
      check_between),
 ]

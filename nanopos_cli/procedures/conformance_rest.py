@@ -3,7 +3,8 @@
 
 A stage at rest after a confirmed stop is asked to settle with two windows and a tolerance any
 stage at rest meets: each must end at rest, not before its first block (0.2 s in) and its
-window, and within a block and a margin after that.  With capability ``rest_means`` the
+window, and within a block and a margin after that; a pmove to where it rests, likewise after
+its window.  With capability ``rest_means`` the
 device's own block means are judged too: settles with a tolerance near the means' spread must
 end at the first block where the rule of the page holds, or time out where it never held; a
 device that reads the tolerance or the window another way ends where the rule does not hold.
@@ -24,6 +25,8 @@ END_MARGIN_S = 0.25           # a settle at rest ends within window + one block 
 TIGHT_TRIES = 4               # settles at a tolerance of about the block means' spread
 TIGHT_TIMEOUT_S = 3.0
 IDLE_S = 0.3                  # between operations: the host silent this long (wall)
+PMOVE_WINDOW_S = 0.3          # a pmove's window; its rule is checked every 50 ms
+PMOVE_CHECK_S = 0.05
 
 
 def check_rest(s: Session) -> str:
@@ -44,7 +47,14 @@ def check_rest(s: Session) -> str:
             raise Failed(f"a settle with a {win:g} s window called a stage at rest after "
                          f"{took:.3g} s, not within {lo:.3g}..{hi:.3g} s: not the request's "
                          f"window")
-    said = f"settles of {' and '.join(f'{w:g}' for w in WINDOWS_S)} s kept their windows"
+    said = f"settles of {' and '.join(f'{w:g}' for w in WINDOWS_S)} s"
+    took = _pmove_in_place(s, PMOVE_WINDOW_S, wide)
+    hi = PMOVE_WINDOW_S + PMOVE_CHECK_S + END_MARGIN_S
+    if not PMOVE_WINDOW_S - 1e-6 <= took <= hi:
+        raise Failed(f"a pmove to where the stage rests with a {PMOVE_WINDOW_S:g} s window "
+                     f"ended at rest after {took:.3g} s, not within {PMOVE_WINDOW_S:g}..{hi:.3g} "
+                     f"s: not the request's window")
+    said += f" and a pmove of {PMOVE_WINDOW_S:g} s kept their windows"
     if "rest_means" not in s.link.caps:
         return said + "; the tolerance not judged (no rest_means)"
     tol, win = max(s.m.block_sd_m, 1e-12), WINDOWS_S[0]
@@ -69,6 +79,20 @@ def check_rest(s: Session) -> str:
         outcomes.append(reason)
     return (said + f"; {TIGHT_TRIES} settles at {tol:.3g} m judged on the device's means "
             f"({', '.join(outcomes)})")
+
+
+def _pmove_in_place(s: Session, window_s: float, tol_m: float) -> float:
+    """A pmove to where the stage rests: the seconds until it called the stage at rest (its
+    capture's rows every 10 ms, the first 10 ms in).  Its gain puts a tenth of the pulse force
+    on a sensor step, so the readings' noise never breaks the stage away."""
+    x = checked(s.ask("pos", "20"), "pos").number("x")
+    res = s.op("pmove", x, 0.1 * s.m.force_N / s.m.step_m, 0.6 * s.m.max_force_N,
+               window_s, tol_m, 5.0, 1000.0)
+    t = s.capture(int(res.number("rows"))).get("time_s")
+    if res.get("reason") != "rested" or t is None or not len(t):
+        raise Failed(f"a pmove to where the stage rests ended {res.get('reason')!r}, not at "
+                     f"rest")
+    return float(t[-1] - t[0]) + readings.PMOVE_ROW_S
 
 
 def first_rest(t, means, window_s: float, tol_m: float) -> int | None:

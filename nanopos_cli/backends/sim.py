@@ -54,6 +54,8 @@ class SimStage(RampAndTrack, Stage):
         self.deadline_s = math.inf
         self._aborted = False
         self.rest_means = np.empty(0)
+        self._electric = loops.settings_array(loops.ELECTRIC, current=0.0, voltage=0.0,
+                                              force=0.0)
 
     @property
     def identity(self) -> dict:
@@ -72,7 +74,8 @@ class SimStage(RampAndTrack, Stage):
 
     # ---- sensor ---------------------------------------------------------------------
     def _read_position_impl(self, n_avg: int) -> float:
-        return self.sensor.block(self.plant.xs, self.plant.t, n_avg)[0]
+        return loops.read_block(self.sensor.records, self.sensor.noise(n_avg), self.plant.xs,
+                                self.plant.t, n_avg)
 
     def _read_electrical_impl(self):
         return self.motor.current_A, self.motor.voltage_V
@@ -97,16 +100,17 @@ class SimStage(RampAndTrack, Stage):
             block=block, settle=settle is not None,
             window=settle.window_s if settle else 0.0, tol=settle.tol_m if settle else 0.0,
             voltage=volts, volts=voltage_V if volts else 0.0)
-        el = loops.settings_array(loops.ELECTRIC, current=motor.current_A,
-                                  voltage=motor.voltage_V, force=self._force)
+        el = self._electric            # the loop reads and leaves it only in voltage mode
+        if volts:
+            el[0] = (motor.current_A, motor.voltage_V, self._force)
         size = int(math.ceil(duration_s / tick_s)) + 4
         rows, means, last = np.empty((6, size)), np.empty(size), np.array([math.nan])
         pos = np.zeros(2, dtype=np.int64)
         # in parts of growing length where the stage may rest early, each with the noise of
         # its own ticks (drawn for a 30 s timeout, most of it would not be read); the parts
-        # end on the ticks' grid
+        # end on the ticks' grid, the first long enough for most rests (four windows)
         t0, t_final = plant.t, plant.t + duration_s
-        part = size if settle is None else max(4, int(math.ceil(2 * settle.window_s / tick_s)))
+        part = size if settle is None else max(4, int(math.ceil(4 * settle.window_s / tick_s)))
         k = 0
         while True:
             k = min(k + part, size)

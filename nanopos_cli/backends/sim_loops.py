@@ -28,9 +28,16 @@ F8 = np.float64
 def settings_array(dtype: np.dtype, **values) -> np.ndarray:
     """A loop's settings, every field given, as an array of one record: every loop takes its
     records so (numba takes an array from Python in 0.4 us, a record in 2.5)."""
-    if set(dtype.names) != set(values):
-        raise TypeError(f"settings for {sorted(dtype.names)}, given {sorted(values)}")
-    return np.array([tuple(values[n] for n in dtype.names)], dtype)
+    names = dtype.names
+    try:
+        if len(values) != len(names):
+            raise KeyError
+        row = [values[n] for n in names]
+    except KeyError:
+        raise TypeError(f"settings for {sorted(names)}, given {sorted(values)}") from None
+    if dtype in _ALL_F8:                # a float array viewed as the record: 3x faster
+        return np.array(row, F8).view(dtype)
+    return np.array([tuple(row)], dtype)
 
 
 @njit(cache=True)
@@ -57,6 +64,13 @@ def _block(sen, noise, i, x, t, n):
         r, i = _reading(sen, noise, i, x, t)
         total += r
     return total / n, r, i
+
+
+@njit(cache=True)
+def read_block(sena, noise, x, t, n):
+    """The mean of n readings of true position x at time t (the sensor as an array of one
+    record, ``noise`` the readings' noise as drawn by the stage)."""
+    return _block(sena[0], noise, 0, x, t, n)[0]
 
 
 @njit(cache=True)
@@ -310,3 +324,8 @@ def capture_rows(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, force, t_sta
         rows[1, j], ni = _reading(sen, noise, ni, true[j], times[j])
     ends[1], _, ni = _block(sen, noise, ni, S.xs, S.t, reads)
     return done, status
+
+
+# the settings records whose fields are all float64 (settings_array builds them as a view)
+_ALL_F8 = {d for d in (MOTOR, PMOVE, TICKS, ELECTRIC, RAMP, FOLLOW)
+           if all(d.fields[n][0] == F8 for n in d.names)}

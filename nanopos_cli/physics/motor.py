@@ -45,12 +45,14 @@ class Motor:
         self.p = params
         self.current_A = 0.0
         self.voltage_V = 0.0
+        # the amplifier's constants (params is frozen): force per ampere, back-EMF per m/s
+        self._f_per_a = params.force_per_amp_N_per_A
+        self._ke_g = params.emf_constant_Vs_per_rad * params.G_rad_per_m
 
     def force_mode(self, force_N: float, velocity_m_per_s: float) -> float:
         p = self.p
-        i = force_N / p.force_per_amp_N_per_A
-        self.voltage_V = p.resistance_ohm * i + p.emf_constant_Vs_per_rad * p.G_rad_per_m * \
-            velocity_m_per_s
+        i = force_N / self._f_per_a
+        self.voltage_V = p.resistance_ohm * i + self._ke_g * velocity_m_per_s
         self.current_A = i
         return force_N
 

@@ -2,8 +2,9 @@
 
 Workload per model (integrated = the paper stage with pre-sliding, scatter and noise; macro =
 paper-macro): a pulse train (widths 5 to 200 ms, alternating direction, each followed by rest
-detection), twenty 10 um positioning runs (P phase, pulses, the rest rule's watch; each with
-the result check's 60 s hold), and a 10-minute hold below F_s.  The positioning is reported
+detection; its wall time the best of three passes on the same seed), twenty 10 um positioning
+runs (P phase, pulses, the rest rule's watch; each with the result check's 60 s hold), and a
+10-minute hold below F_s.  The positioning is reported
 three ways: with the check hold (``realtime_factor_position``), without it (``_active``: the P
 loop, pulses and watch, where the controller's own computing between operations counts too),
 and inside the stage's operations (``_simulator``: the stage time over the wall time spent in
@@ -24,10 +25,11 @@ from nanopos_cli.procedures.position import plan_position, run_position
 WIDTHS_S = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
 POSITION_RUNS = 20      # fewer are too short to time (a run takes about a millisecond)
 CHECK_HOLD_S = 60.0     # position's result check (PositionSpec.hold's default)
+PULSE_PASSES = 3        # the pulse train's wall time: the best of this many passes
 
 
-def _workload(profile_name: str, repeats: int, seed: int) -> dict:
-    profile = load_profile(profile_name).model
+def _pulse_train(profile, repeats: int, seed: int):
+    """The pulse train on a new stage: (the stage, pulses, simulated s, wall s)."""
     amp = 1.25 * profile.friction.static
     stage = open_stage(profile, "sim", seed)
     t0_sim, t0 = stage.now(), time.perf_counter()
@@ -37,8 +39,16 @@ def _workload(profile_name: str, repeats: int, seed: int) -> dict:
             sign = 1.0 if (i + r) % 2 == 0 else -1.0
             stage.pulse(sign * amp, w, Settle(window_s=1.0, tol_m=4e-9, timeout_s=30.0))
             n += 1
-    pulse_wall = time.perf_counter() - t0
-    pulse_sim = stage.now() - t0_sim
+    return stage, n, stage.now() - t0_sim, time.perf_counter() - t0
+
+
+def _workload(profile_name: str, repeats: int, seed: int) -> dict:
+    profile = load_profile(profile_name).model
+    # the pulse train takes some 10 ms: its wall time is the best of PULSE_PASSES passes (the
+    # same seed, so the same simulated time: a shared machine's pauses are not the simulator's)
+    passes = [_pulse_train(profile, repeats, seed) for _ in range(PULSE_PASSES)]
+    stage, n, pulse_sim, _ = passes[-1]
+    pulse_wall = min(p[3] for p in passes)
     pos = _positioning(profile, stage)
     t2, s2 = time.perf_counter(), stage.now()
     stage.hold_force(0.5 * profile.friction.static, 600.0, record_dt_s=0.1)

@@ -14,7 +14,7 @@ Interval = Optional[list[Optional[float]]]   # [low, high] at 95 %, or None when
 class Result(BaseModel):
     """A command's summary: every field declared, none added on the way (a renamed field is
     a validation error, not a silent new key)."""
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, defer_build=True)
 
     def summary(self) -> dict:
         """The summary as JSON data: what ``--json`` prints and summary.json holds."""

@@ -39,23 +39,29 @@ def test_positioning_below_the_sensor_step(tmp_path):
     """5 nm on the paper stage's 10 nm interferometer: the mean of the readings at rest tells
     the position below one step; every run ends within 5 nm true, and stays there after the
     60 s hold with no drive."""
+    import pandas as pd
+
     from clirun import nanopos
     r = nanopos("position", "--target", "10um", "--tolerance", "5nm", "--runs", "20",
-                "--seed", "1000", "--json", "--out", tmp_path)
+                "--seed", "1000", "--json", "--out", tmp_path / "runs")
     assert r.returncode == 0, r.stderr[-2000:]
     a = json.loads(r.stdout)["controllers"]["adaptive"]
     assert a["success_rate_tolerance"] == 1.0 and a["success_rate_tolerance_held"] == 1.0
     assert a["success_rate_5nm_held"] == 1.0 and a["held_error_p99_m"] <= 5e-9
+    # the creep still to come at each stop, as the model predicted it: the true motion from
+    # the stop to the end of the hold (a few nm in most runs), its rms left unexplained by
+    # the prediction under a quarter of its own (0.16 on these seeds)
+    d = pd.read_parquet(next((tmp_path / "runs").glob("*/runs.parquet")))
+    moved = d.final_error_true_m - d.held_error_true_m
+    assert (moved.abs() > 1e-9).sum() >= 10
+    left = moved - d.predicted_creep_m
+    assert np.sqrt((left ** 2).mean()) < 0.25 * np.sqrt((moved ** 2).mean())
     one = nanopos("position", "--target", "10um", "--tolerance", "5nm", "--json",
                   "--out", tmp_path)
     s = json.loads(one.stdout)
     assert abs(s["estimate_m"] - (s["target_m"] - s["final_error_m"])) < 1e-18
     assert 0 < s["estimate_sd_m"] < 1e-9 and abs(s["held_error_true_m"]) <= 5e-9
     assert s["seed"] == 0
-    # the creep still to come at the stop, as the model predicted it: the true motion from
-    # the stop to the end of the hold, to a nanometre (on this seed 3.2 nm of it)
-    moved = s["final_error_true_m"] - s["held_error_true_m"]
-    assert abs(moved) > 1e-9 and abs(moved - s["predicted_creep_m"]) < 1e-9
 
 
 def test_the_runs_table_has_each_runs_estimate_and_predicted_creep(tmp_path):

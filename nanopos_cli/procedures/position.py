@@ -28,6 +28,7 @@ from nanopos_cli.procedures.experiment import Experiment
 from nanopos_cli.procedures.frames import Progress, Sink, brake_of, noop, record
 from nanopos_cli.procedures.position_floor import (
     check_tolerance,
+    dither_bias,
     floor_terms,
     reading_uncertainty,
 )
@@ -65,6 +66,9 @@ class PositionPlan:
     # the controller's model of the rest (not part of the printed plan)
     rest_model: RestModel | None = field(default=None, metadata={"internal": True})
     record_dt_s: float = 1e-3         # the predict rule's captures: the sensor's rate, 1 ms at most
+    # the rest watch's guard (its fit's standard error is its own margin): the quantiser's
+    # bias below the sensor's step, else guard_m
+    watch_guard_m: float = 0.0
 
     def fresh(self) -> "PositionPlan":
         """This plan for one more run: the adaptive law as planned (a run adapts it); the
@@ -148,6 +152,9 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                                profile.scatter.micro if profile.scatter else 0.0)
     check_tolerance(tolerance, q["floor_m"], spec.average_samples)
     q["estimate_sd_m"] = profile.sensor.noise_rms / math.sqrt(spec.average_samples)
+    step = derived.sensor_step_m(profile)
+    watch_guard = dither_bias(profile.sensor.noise_rms, profile.sensor.resolution) \
+        if tolerance < step else guard
     return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
                         spec.max_pulses, spec.max_time, spec.average_samples, guard,
                         settle, here.bias_N,
@@ -155,11 +162,12 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                                  q["p_damping_Ns_per_m"], q["p_brake_m_per_s2"],
                                  q["p_brake_gain_Ns_per_m"], q["p_brake_standoff_m"]),
                         adaptive, p_settle, q, hold_s=spec.hold,
-                        sensor_step_m=derived.sensor_step_m(profile),
+                        sensor_step_m=step,
                         coulomb_N=here.coulomb_N, max_amplitude_N=p_force - abs(here.bias_N),
                         confirm_windows=spec.confirm_windows, rest_rule=q["rest_rule"],
                         rest_model=rest_model,
-                        record_dt_s=max(1e-3, 1.0 / profile.sensor.sample_rate))
+                        record_dt_s=max(1e-3, 1.0 / profile.sensor.sample_rate),
+                        watch_guard_m=watch_guard)
 
 
 def _quantities(spec: PositionSpec, profile: StageProfile, static_N: float, b0: float,
@@ -245,7 +253,7 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
     p_phase = {"used": False}
     pulses = escalations = 0
     confirmed = False
-    must_pulse = False      # the rest watch decided "pulse": its estimate is no stop
+    decided = None          # the rest watch's decision on the last pulse ("stop", "pulse")
     watched = {"observed_s": 0.0, "decided": 0, "fallbacks": 0}
     fit = last = None       # the rest watch's last fit; the last pulse and its end
 
@@ -279,13 +287,14 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
         while True:
             e = target - x
             progress({"phase": "pulses", "error_m": e, "pulses": pulses})
-            if abs(e) + plan.guard_m <= plan.tolerance_m and not must_pulse:
+            within = abs(e) + plan.guard_m <= plan.tolerance_m
+            if (within and decided != "pulse") or decided == "stop":
                 if plan.confirm_windows and not confirmed:
                     # the result must stay: rest again and read again before stopping
                     for _k in range(plan.confirm_windows):
                         stage.settle(plan.settle)
                     x = stage.read_position(plan.average_samples)
-                    confirmed = True
+                    confirmed, decided = True, None
                     continue
                 stop_reason = "within_tolerance"
                 break
@@ -299,8 +308,8 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
             cmd = ctrl.command(e)
             b_used = ctrl.b_estimate(cmd.direction)
             pulses += 1
-            x_new, ops, must_pulse, fit = pulse_to_rest(plan, stage, cmd, b_used, sink,
-                                                         pulses, watched)
+            x_new, ops, decided, fit = pulse_to_rest(plan, stage, cmd, b_used, sink,
+                                                      pulses, watched)
             last = (cmd, pulse_end(ops[0], cmd.width_s, stage))
             ctrl.update(cmd, x_new - x)
             if ctrl.adapt and (x_new - x) * cmd.direction < ctrl.dead_zone_m and \
@@ -328,7 +337,6 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
         "overshoot_m": max(0.0, (peak - target) * (1 if target >= plan.start_m else -1)),
         **final_estimate(plan, stage, x, fit, last),
     }
-
 
 
 def _approach(spec: PositionSpec, profile: StageProfile, q: dict, coulomb_N: float) -> dict:

@@ -12,7 +12,7 @@ Three terms, each from the profile (docs/validation/positioning-floor.md measure
   by which the model's histories disagree (its shape may be wrong by that much).
 
 On the paper stage: 1.39 + 0.64 + 0.21 = 2.2 nm (measured: held within 2.5 nm in 99 % of 200
-runs, 97.5 % at the stop).
+runs, 98 % at the stop).
 """
 
 from __future__ import annotations
@@ -28,12 +28,16 @@ def reading_uncertainty(noise_rms_m: float, resolution_m: float, n_avg: int) -> 
     """Bound on the error of a mean of n_avg quantised noisy readings, m: twice the standard
     error of the mean plus the dither bias of the quantiser (its first harmonic,
     (q / pi) exp(-2 pi^2 s^2 / q^2), or q/2 without noise)."""
+    return 2 * noise_rms_m / math.sqrt(n_avg) + dither_bias(noise_rms_m, resolution_m)
+
+
+def dither_bias(noise_rms_m: float, resolution_m: float) -> float:
+    """The quantiser's bias on a mean of readings (reading_uncertainty's systematic part), m."""
     q, s = resolution_m, noise_rms_m
     if q <= 0:
-        return 2 * s / math.sqrt(n_avg)
-    bias = q / 2 if s <= 0 else min(q / 2, q / math.pi * math.exp(-2 * math.pi ** 2 * s * s
+        return 0.0
+    return q / 2 if s <= 0 else min(q / 2, q / math.pi * math.exp(-2 * math.pi ** 2 * s * s
                                                                   / (q * q)))
-    return 2 * s / math.sqrt(n_avg) + bias
 
 
 def floor_terms(guard_m: float, adaptive, rest_model, rest_rule: str, spread: float,

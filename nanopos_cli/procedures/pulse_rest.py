@@ -25,31 +25,33 @@ def rest_known_after_p(plan, stage: Stage) -> bool:
 
 
 def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int,
-                  watched: dict) -> tuple[float, list[OpResult], bool, RestEstimate | None]:
+                  watched: dict) -> tuple[float, list[OpResult], str | None,
+                                          RestEstimate | None]:
     """One pulse, then the reading at rest: the window rule waits for a settle window on the
     device; the predict rule watches the readings (procedures/rest_watch.py) and falls back
     to the window rule when they do not decide within REST_OBSERVE_WINDOWS windows.  The
-    flag: the watch decided to pulse again (its estimate may lie inside the tolerance without
-    the margin a stop needs); last, the watch's fit that gave the estimate (None: a mean of
-    readings at rest)."""
+    decision: the watch's "stop" (its fit's margin is its own standard error: below the
+    sensor's step the plan's guard there is the quantiser's bias alone) or "pulse" (its
+    estimate may lie inside the tolerance without the margin a stop needs), None for a mean
+    of readings at rest; last, the watch's fit that gave the estimate (None: that mean)."""
     predict = plan.rest_rule == "predict" and plan.rest_model is not None
     op = stage.pulse(cmd.force_N + plan.bias_N, cmd.width_s, None if predict else plan.settle)
     record(sink, op, phase="pulse", pulse_index=index, width_s=cmd.width_s, b_estimate=b_used)
     if not predict:
-        return stage.read_position(plan.average_samples), [op], False, None
+        return stage.read_position(plan.average_samples), [op], None, None
     sb = plan.rest_model.after_pulse(cmd.force_N, cmd.width_s)
     w = watch_rest(stage, plan.rest_model, sb, stage.now(), plan.target_m, plan.tolerance_m,
-                   plan.guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
+                   plan.watch_guard_m, plan.rest_model.observe_s, plan.record_dt_s, sink, index,
                    patience_s=plan.settle.window_s)
     watched["observed_s"] += w.observed_s
     if w.decision is not None:
         watched["decided"] += 1
-        return w.estimate.position_m, [op] + w.ops, w.decision == "pulse", w.estimate
+        return w.estimate.position_m, [op] + w.ops, w.decision, w.estimate
     watched["fallbacks"] += 1
     rest = stage.settle(plan.settle)
     record(sink, rest, phase="settle", pulse_index=index, width_s=float("nan"),
            b_estimate=float("nan"))
-    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], False, None
+    return stage.read_position(plan.average_samples), [op] + w.ops + [rest], None, None
 
 
 

@@ -23,6 +23,7 @@ from nanopos_cli.physics.kernel_response import capture
 
 TIMEOUT, RESTED, DEADLINE, TRAVEL, BROKE = range(5)
 F8 = np.float64
+FIRST = np.int64(0)     # the first noise value (a numpy integer: no literal to compile apart)
 
 
 def settings_array(dtype: np.dtype, **values) -> np.ndarray:
@@ -70,7 +71,7 @@ def _block(sen, noise, i, x, t, n):
 def read_block(sena, noise, x, t, n):
     """The mean of n readings of true position x at time t (the sensor as an array of one
     record, ``noise`` the readings' noise as drawn by the stage)."""
-    return _block(sena[0], noise, 0, x, t, n)[0]
+    return _block(sena[0], noise, FIRST, x, t, n)[0]
 
 
 @njit(cache=True)
@@ -313,7 +314,7 @@ def capture_rows(Sa, z, Pa, k, d, d_in, W, FR, PH, KN, sena, noise, force, t_sta
     come as arrays of one record.  Returns (captures done, the capture's status)."""
     S, P, sen = Sa[0], Pa[0], sena[0]
     n = rows.shape[1]
-    ends[0], _, ni = _block(sen, noise, 0, S.xs, S.t, reads)
+    ends[0], _, ni = _block(sen, noise, FIRST, S.xs, S.t, reads)
     times, true = rows[0], rows[2]
     for j in range(n):
         times[j] = t_start + dt * (j + 1)

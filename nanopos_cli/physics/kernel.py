@@ -43,7 +43,10 @@ PARAMS = np.dtype([(name, np.float64) for name in (
     "fmap", "fmap_n", "fdrift", "fdrift_n", "force", "force_n", "backlash", "gap",
     "vmap", "vmap_n", "vdrift", "vdrift_n")])
 # KN: three rows per map (knots, values, second derivatives): friction map and drift, force
-# map, viscous map and drift; row lengths in PARAMS' *_n
+# map, viscous map and drift; row lengths in PARAMS' *_n.  Rows are numpy integers: numba
+# compiles a function once for all of them (a Python integer is a literal, compiled apart)
+FMAP, FDRIFT, FORCE, VMAP, VDRIFT = (np.int64(r) for r in (0, 3, 6, 9, 12))
+MACRO, MICRO = np.int64(0), np.int64(2)     # the scatter's rows in W, FR, PH
 
 VAR_DX, VAR_DT = 0.5e-6, 0.05     # Variability.DX, .DT
 
@@ -70,7 +73,7 @@ def macro_factor(S, P, W, FR, PH, KN, x, t):
         return 1.0
     if S.macro_ok != 0 and abs(x - S.macro_x) < VAR_DX and abs(t - S.macro_t) < VAR_DT:
         return S.macro_v
-    v = _scatter_value(P.macro_a, W, FR, PH, 0, x, t)
+    v = _scatter_value(P.macro_a, W, FR, PH, MACRO, x, t)
     S.macro_ok, S.macro_x, S.macro_t, S.macro_v = 1.0, x, t, v
     return v
 
@@ -82,7 +85,7 @@ def micro_factor(S, P, W, FR, PH, KN, x, t):
         return 1.0
     if S.micro_ok != 0 and abs(x - S.micro_x) < VAR_DX and abs(t - S.micro_t) < VAR_DT:
         return S.micro_v
-    v = _scatter_value(P.micro_a, W, FR, PH, 2, x, t)
+    v = _scatter_value(P.micro_a, W, FR, PH, MICRO, x, t)
     S.micro_ok, S.micro_x, S.micro_t, S.micro_v = 1.0, x, t, v
     return v
 
@@ -113,9 +116,9 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
     if P.pp != 0:
         f *= 1.0 + P.pp_a * math.cos(2 * math.pi * x / P.pp_period + P.pp_phase)
     if P.fmap != 0:
-        f *= _spline(KN, 0, P.fmap_n, x)
+        f *= _spline(KN, FMAP, P.fmap_n, x)
     if P.fdrift != 0:
-        f *= _spline(KN, 3, P.fdrift_n, t)
+        f *= _spline(KN, FDRIFT, P.fdrift_n, t)
     return f
 
 
@@ -123,9 +126,9 @@ def friction_factor(S, P, W, FR, PH, KN, x, t):
 def viscous(P, KN, x, t):   # the viscous coefficient times the viscous map at x, drift at t
     c = P.viscous
     if P.vmap != 0:
-        c *= _spline(KN, 9, P.vmap_n, x)
+        c *= _spline(KN, VMAP, P.vmap_n, x)
     if P.vdrift != 0:
-        c *= _spline(KN, 12, P.vdrift_n, t)
+        c *= _spline(KN, VDRIFT, P.vdrift_n, t)
     return c
 
 
@@ -138,7 +141,7 @@ def _external_force(P, KN, x):
     if P.spring != 0:
         f += -P.spring_k * (x - P.spring_x0)
     if P.force != 0:
-        f += _spline(KN, 6, P.force_n, x)
+        f += _spline(KN, FORCE, P.force_n, x)
     return f
 
 

@@ -55,6 +55,11 @@ def emulate(stage: Optional[str] = typer.Option("paper", help=o.STAGE_HELP),
                     stuck, disconnect_after, fault_seed)
     device = Device(load_profile(stage).model, seed, speed=speed, sim_channel=sim_channel,
                     faults=faults, misread=tuple(misread))
+    # the simulator's kernels loaded before the address is out: the first operation is
+    # simulated as fast as the rest (loading them then took over a second on a busy machine,
+    # longer than a host waits for its next reply)
+    from nanopos_cli.backends.sim_compile import compile_all
+    compile_all()
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -5,10 +5,8 @@ same model written plainly in Python, the oracle tests/test_kernel.py holds this
 The state is one record (STATE), the parameters another (PARAMS); the pre-sliding bank's
 element stiffnesses k, slip distances d (and d_in, a hair inside them) and deformations z are
 arrays; the friction scatter's four smooth functions (physics/variability.py) are the rows of
-W, FR, PH (weights, angular frequencies, phases); the maps' knot tables are KN.  Kernels
-without reference counts (jit.njit): a paper-stage slip step costs about 0.35 us, a stick
-step 0.05 us.
-"""
+W, FR, PH (weights, angular frequencies, phases); the maps' knot tables are KN.  No reference
+counts (jit.njit): a paper-stage slip step costs about 0.35 us, a stick step 0.05 us."""
 
 from __future__ import annotations
 
@@ -42,9 +40,8 @@ PARAMS = np.dtype([(name, np.float64) for name in (
     "dwell", "dwell_extra", "dwell_tau", "dwell_log", "dwell_rev",
     "fmap", "fmap_n", "fdrift", "fdrift_n", "force", "force_n", "backlash", "gap",
     "vmap", "vmap_n", "vdrift", "vdrift_n")])
-# KN: three rows per map (knots, values, second derivatives): friction map and drift, force
-# map, viscous map and drift; row lengths in PARAMS' *_n.  Rows are numpy integers: numba
-# compiles a function once for all of them (a Python integer is a literal, compiled apart)
+# KN: three rows per map (knots, values, second derivatives), row lengths in PARAMS' *_n; rows
+# as numpy integers (numba compiles a function once for all, once per Python integer literal)
 FMAP, FDRIFT, FORCE, VMAP, VDRIFT = (np.int64(r) for r in (0, 3, 6, 9, 12))
 MACRO, MICRO = np.int64(0), np.int64(2)     # the scatter's rows in W, FR, PH
 

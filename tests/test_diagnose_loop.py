@@ -87,17 +87,12 @@ def test_track_beyond_travel_refused(tmp_path):
 def test_periodogram_matches_scipy():
     from scipy.signal import lombscargle as reference
 
-    from nanopos_cli.diagnose.periodogram import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     rng = np.random.default_rng(1)
     x = np.sort(rng.uniform(0, 0.24, 800))
     y = np.sin(2 * np.pi * x / 5e-3) + rng.normal(0, 1, x.size)
     y -= y.mean()
-    w = 2 * np.pi / np.geomspace(1e-3, 0.08, 500)
-    expect = reference(x, y, w, normalize=True)
-    assert np.allclose(lombscargle(x, y, w), expect, atol=1e-12)         # compiled
-    assert np.argmax(lombscargle(x, y, w)) == np.argmax(expect)
     # the diagnosis' grid: blocks of equal steps, each sample's phase rotated along a block
-    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     wg, pg = lombscargle_grid(x, y, 2 * np.pi / 0.08, 2 * np.pi / 1e-3, 500)
     assert len(wg) == 500 and np.all(np.diff(wg) > 0)
     assert np.isclose(wg[0], 2 * np.pi / 0.08) and wg[-1] < 2 * np.pi / 1e-3

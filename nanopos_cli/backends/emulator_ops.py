@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from nanopos_cli.backends.base import Brake, OpResult, Settle
+from nanopos_cli.backends.readings import BLOCK_S
 from nanopos_cli.errors import LimitError
 from nanopos_cli.physics.excitation import emps_reference
 
@@ -40,7 +41,7 @@ def check(dev, cmd: str, a: tuple) -> None:
 def rest_rule(dev, win: float, tol: float, timeout: float) -> Settle:
     """The rest rule as this device applies the request's (or misreads it)."""
     if "rest-window" in dev.misread:        # the window counted in blocks, one short
-        win = max(win - 0.2, 1e-9)
+        win = max(win - BLOCK_S, 1e-9)
     if "rest-tolerance" in dev.misread:     # the tolerance taken as +-tol
         tol = 2 * tol
     return Settle(win, tol, timeout)

@@ -15,6 +15,12 @@ IDLE_MOTION_STEPS = 5        # between operations: a stage at rest moves at most
                              # and this many sensor steps (the two reads' noise)
 
 
+def pulse_end_s(t_first_s: float, width_s: float) -> float:
+    """When a pulse's force ended, from its capture's first row: PULSE_ROW_S in, or at the
+    pulse's end if it is shorter (docs/protocol.md, Capture)."""
+    return t_first_s - min(PULSE_ROW_S, width_s) + width_s
+
+
 def time_base_problem(t, t_a: float, t_b: float) -> str | None:
     """Capture times ``t`` of an operation between two reads of ``now`` (t_a before the
     request, t_b after the end): on that clock, strictly increasing (Capture)."""

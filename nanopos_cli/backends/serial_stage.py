@@ -121,8 +121,8 @@ class SerialStage(Stage):
         # the rest's first block 0.2 s after the pulse's end, its window after that (Rest)
         return self._op("pulse", (force_N, width_s, s.window_s, s.tol_m, s.timeout_s),
                         width_s + s.timeout_s,
-                        rest=(s, lambda t: t[0] - min(readings.PULSE_ROW_S, width_s)
-                              + width_s + readings.BLOCK_S + s.window_s))
+                        rest=(s, lambda t: readings.pulse_end_s(t[0], width_s)
+                              + readings.BLOCK_S + s.window_s))
 
     def _p_move_impl(self, target_m, gain, max_force, settle, timeout_s, rate_Hz,
                      damping=0.0, brake=None) -> OpResult:

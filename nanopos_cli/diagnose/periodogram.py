@@ -2,12 +2,11 @@
 as scipy.signal.lombscargle(normalize=True): the power at each angular frequency is
 2 P / sum(y^2), between 0 and 1 for a mean-free y.
 
-Compiled (numba): one pass over the samples per frequency, with no n x b arrays (3 times
-faster than a vectorised numpy form; the tests hold it to scipy's to 1e-12).  The diagnosis
-searches ``block_grid`` frequencies (``lombscargle_grid``): blocks of equal steps whose step
-grows with the block's frequency, as a geometric grid's does; inside a block each sample's
-cosine and sine advance by one rotation per step instead of two library calls, 5 times faster
-on the diagnosis' 5 000 samples x 3 000 frequencies, the same numbers to 1e-12."""
+Computed (numba) on ``block_grid`` frequencies: blocks of equal steps whose step grows with
+the block's frequency, as a geometric grid's does; inside a block each sample's cosine and sine
+advance by one rotation per step instead of two library calls (5 times faster than a call per
+frequency and sample on the diagnosis' 5 000 samples x 3 000 frequencies; the tests hold it to
+scipy's to 1e-12)."""
 
 from __future__ import annotations
 
@@ -16,44 +15,6 @@ import math
 import numpy as np
 
 from nanopos_cli.physics.jit import njit
-
-
-def lombscargle(x, y, w) -> np.ndarray:
-    x = np.ascontiguousarray(x, dtype=float)
-    y = np.ascontiguousarray(y, dtype=float)
-    w = np.ascontiguousarray(w, dtype=float)
-    yy = float(y @ y)
-    if yy <= 0:
-        return np.zeros(len(w))
-    return _compiled(x, y, w) * (2.0 / yy)
-
-
-def _power(x, y, w):
-    """The un-normalised power P(w) at each w (the loop ``_compiled`` compiles)."""
-    n = x.size
-    out = np.empty(w.size)
-    for i in range(w.size):
-        wi = w[i]
-        s2 = c2 = yc0 = ys0 = 0.0
-        for j in range(n):
-            a = wi * x[j]
-            c, s = math.cos(a), math.sin(a)
-            s2 += s * c
-            c2 += c * c - s * s
-            yc0 += y[j] * c
-            ys0 += y[j] * s
-        s2 *= 2.0
-        wt = 0.5 * math.atan2(s2, c2)
-        ct, st = math.cos(wt), math.sin(wt)
-        yc, ys = yc0 * ct + ys0 * st, ys0 * ct - yc0 * st
-        ccs = 0.5 * (n + (ct * ct - st * st) * c2 + 2 * st * ct * s2)
-        sss = n - ccs
-        out[i] = 0.5 * (yc * yc / ccs + ys * ys / sss)
-    return out
-
-
-_compiled = njit(cache=True)(_power)
-
 
 BLOCK = 100            # frequencies per block of equal steps
 
@@ -83,7 +44,7 @@ def lombscargle_grid(x, y, w_lo: float, w_hi: float, n: int) -> tuple[np.ndarray
 
 @njit(cache=True)
 def _blocks(x, y, starts, steps, m):
-    """``_power`` on block_grid's frequencies: per sample and block, the cosine and sine of the
+    """The un-normalised power on block_grid's frequencies: per sample and block, the cosine and sine of the
     block's first frequency and of its step, then one rotation per frequency."""
     n, nw = x.size, starts.size * m
     s2, c2, yc0, ys0 = np.zeros(nw), np.zeros(nw), np.zeros(nw), np.zeros(nw)

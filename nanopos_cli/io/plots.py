@@ -295,7 +295,7 @@ def plot_diagnose(run_dir: str | Path) -> list[Path]:
     """Residual against position before and after, and the periodogram of the residual."""
     import numpy as np
 
-    from nanopos_cli.diagnose.periodogram import lombscargle
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     from nanopos_cli.io.reading import read_samples
     d = Path(run_dir)
     r = json.loads((d / "summary.json").read_text())
@@ -316,11 +316,11 @@ def plot_diagnose(run_dir: str | Path) -> list[Path]:
     a.legend(fontsize=7, markerscale=8)
     q = g["position_m"].to_numpy()
     span = np.ptp(q)
-    periods = np.geomspace(span / 1000, span / 3, 2000)
     for col, lab in (("residual_before_N", "before"), ("residual_after_N", "after")):
         y = g[col].to_numpy() * np.sign(g["velocity_m_per_s"].to_numpy())
-        b.semilogx(periods * 1e3, lombscargle(q, y - y.mean(), 2 * np.pi / periods), lw=0.8,
-                   label=lab)
+        w, p = lombscargle_grid(q, y - y.mean(), 2 * np.pi / (span / 3),
+                                2 * np.pi / (span / 1000), 2000)
+        b.semilogx(2 * np.pi / w * 1e3, p, lw=0.8, label=lab)
     b.set_xlabel("period in position (mm)")
     b.set_ylabel("normalised power (residual x sign v)")
     b.grid(alpha=0.3, which="both")

@@ -13,11 +13,10 @@ def compile_analyses() -> float:
     import numpy as np
 
     from nanopos_cli.control.rest_fit import fit
-    from nanopos_cli.diagnose.periodogram import lombscargle, lombscargle_grid
+    from nanopos_cli.diagnose.periodogram import lombscargle_grid
     from nanopos_cli.estimators import zero_phase
     t0 = time.perf_counter()
     x = np.linspace(0.0, 1.0, 64)
-    lombscargle(x, np.sin(7 * x), np.array([1.0, 2.0]))
     lombscargle_grid(x, np.sin(7 * x), 1.0, 2.0, 4)
     zero_phase.compile_kernels()
     fit(x, np.exp(-x), x[:32], np.sin(x[:32]), 3e-9, 3.0)          # the rest watch's fit

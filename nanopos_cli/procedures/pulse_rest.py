@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nanopos_cli.backends import readings
 from nanopos_cli.backends.base import OpResult, Stage
 from nanopos_cli.control.rest import K_SIGMA, RestEstimate, decide
 from nanopos_cli.procedures.frames import Sink, record
@@ -54,7 +55,6 @@ def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int
     return stage.read_position(plan.average_samples), [op] + w.ops + [rest], None, None
 
 
-
 def final_estimate(plan, stage: Stage, x: float, fit, last) -> dict:
     """The final estimate, its standard deviation and the creep the model predicts still to
     come at the stop (m, signed, positive towards +x): the rest watch's fit (its rest minus
@@ -75,7 +75,6 @@ def final_estimate(plan, stage: Stage, x: float, fit, last) -> dict:
 
 
 def pulse_end(op: OpResult, width_s: float, stage: Stage) -> float:
-    """When a pulse's force ended, on the stage clock: its capture's first row is 5 ms in (or
-    at its end, if shorter; docs/protocol.md, Capture)."""
+    """When a pulse's force ended, on the stage clock (from its capture; without one, now)."""
     t = op.samples.get("time_s", ())
-    return float(t[0]) - min(5e-3, width_s) + width_s if len(t) else stage.now()
+    return readings.pulse_end_s(float(t[0]), width_s) if len(t) else stage.now()

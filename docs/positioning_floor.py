@@ -11,7 +11,7 @@ script); from its runs table, per run:
   and how much of it the model predicted (|actual - predicted|);
 * the held error, the sum of the first two with their signs.
 
-    python docs/positioning_floor.py            # the table (about 2 minutes on 2 cores)
+    python docs/positioning_floor.py            # the table (about a minute on 2 cores)
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 CASES = [("paper", "10um", "5nm"), ("paper", "1mm", "5nm"), ("nano-slide", "10um", "0.5nm"),
+         ("paper", "10um", "2.5nm"), ("paper", "1mm", "2.5nm"),
          ("paper", "10um", None), ("paper", "1mm", None)]
 
 

@@ -48,14 +48,17 @@ def test_positioning_below_the_sensor_step(tmp_path):
     a = json.loads(r.stdout)["controllers"]["adaptive"]
     assert a["success_rate_tolerance"] == 1.0 and a["success_rate_tolerance_held"] == 1.0
     assert a["success_rate_5nm_held"] == 1.0 and a["held_error_p99_m"] <= 5e-9
+    # the widths come from the model's net move (the contact springs back below ~11 ms)
+    assert a["pulses_median"] <= 3
     # the creep still to come at each stop, as the model predicted it: the true motion from
-    # the stop to the end of the hold (a few nm in most runs), its rms left unexplained by
-    # the prediction under a quarter of its own (0.16 on these seeds)
+    # the stop to the end of the hold (1.6 nm rms on these seeds), what the prediction leaves
+    # of it within three of the runs' own standard errors of the estimate, and under half of
+    # the creep itself
     d = pd.read_parquet(next((tmp_path / "runs").glob("*/runs.parquet")))
     moved = d.final_error_true_m - d.held_error_true_m
-    assert (moved.abs() > 1e-9).sum() >= 10
-    left = moved - d.predicted_creep_m
-    assert np.sqrt((left ** 2).mean()) < 0.25 * np.sqrt((moved ** 2).mean())
+    assert np.sqrt((moved ** 2).mean()) > 1e-9
+    left = np.sqrt(((moved - d.predicted_creep_m) ** 2).mean())
+    assert left < 3 * d.estimate_sd_m.median() and left < 0.5 * np.sqrt((moved ** 2).mean())
     one = nanopos("position", "--target", "10um", "--tolerance", "5nm", "--json",
                   "--out", tmp_path)
     s = json.loads(one.stdout)

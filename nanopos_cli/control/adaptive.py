@@ -30,6 +30,11 @@ ended (the predict rest rule), the same width moves the stage less after a rever
 undoes the contact's strain first, than after a pulse the same way.  With a frozen estimate,
 e_{k+1} = (1 - d/d_hat) e_k: the loop converges for 0 < d/d_hat < 2.  ``adapt=False`` is the fixed-b baseline (p = 2, b = b0)
 on the same code path.
+
+Below the sensor's step (a tolerance finer than the sensor's resolution, on a stage with
+pre-sliding) the power law is not what a pulse leaves: the widths come from the model's twin of
+the contact instead (``planner``, control/net_move.py), and b reports the planner's width scale
+as b0 c^2.
 """
 
 from __future__ import annotations
@@ -81,6 +86,8 @@ class AdaptivePulseWidth:
     t_ref_s: float = 0.02
     exponent_bounds: tuple = (1.5, 4.5)
     history_: list = field(default_factory=list)
+    # below the sensor's step: widths from the model's twin of the contact (control/net_move.py)
+    planner: object | None = field(default=None, metadata={"internal": True})
 
     def __post_init__(self) -> None:
         keys = (1.0, -1.0) if self.per_direction else (0.0,)
@@ -95,7 +102,8 @@ class AdaptivePulseWidth:
     def fresh(self) -> "AdaptivePulseWidth":
         """The same law as planned, before any pulse: its preset, its amplitude, no history
         (a plan's runs each start from it)."""
-        return dataclasses.replace(self, amplitude_N=self._amplitude0, history_=[])
+        return dataclasses.replace(self, amplitude_N=self._amplitude0, history_=[],
+                                   planner=self.planner.fresh() if self.planner else None)
 
     def _prior(self, lnb: float) -> _Model:
         return _Model(lnb, 2.0, [PRIOR_LNB_VAR, 0.0, 0.0, self.exponent_prior_sd ** 2])
@@ -119,6 +127,8 @@ class AdaptivePulseWidth:
         return {KEY_LABELS[k]: v for k, v in self.b_.items()}
 
     def _b_of(self, k: float, t: float) -> float:
+        if self.planner is not None:       # the model's b scaled as the planner's width scale
+            return self.b0 * self.planner.scale(1.0 if k > 0 else -1.0) ** 2
         m = self._models[k]
         return math.exp(m.lnb + m.p * math.log(t / self.t_ref_s)) / (t * t)
 
@@ -142,6 +152,8 @@ class AdaptivePulseWidth:
         for m in self._models.values():
             m.copy_from(self._prior(lnb))        # a key keeps whether a pulse has used it
         self.amplitude_N = new
+        if self.planner is not None:
+            self.planner.reset(new)
         return True
 
     def at_floor(self, direction: float, width_s: float) -> bool:
@@ -149,11 +161,14 @@ class AdaptivePulseWidth:
         t = width_s or self.t_ref_s
         return self._b_of(self._key(direction), t) <= 1.05 * max(self.b_floor, 1e-300)
 
-    def command(self, error_m: float) -> PulseCommand:
+    def command(self, error_m: float, since_pulse_s: float | None = None) -> PulseCommand:
         """The next pulse; a key's first pulse starts from its nearest used relative (the
         same direction's other key, then the other direction's of the same kind, then its
         other one)."""
         d = 1.0 if error_m >= 0 else -1.0
+        if self.planner is not None and self.adapt:
+            return PulseCommand(d, self.planner.width(error_m, since_pulse_s),
+                                d * self.amplitude_N)
         k = self._key(d)
         m = self._models[k]
         if self.per_direction and not m.used and any(o.used for o in self._models.values()):
@@ -180,7 +195,10 @@ class AdaptivePulseWidth:
         expected = b_before * width * width
         adapted = False
         sprang_back = moved < 0.25 * expected
-        if self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
+        if self.planner is not None and self.adapt:
+            self.planner.update(cmd.direction, width, moved)
+            adapted = True
+        elif self.adapt and (abs(moved) > self.dead_zone_m or sprang_back):
             floor = math.log(max(self.b_floor, 1e-300) * self.t_ref_s ** 2)
             self._rls(m, math.log(width / self.t_ref_s), math.log(max(moved, 0.25 * expected)),
                       floor)

@@ -123,8 +123,8 @@ class RestModel:
         """See history_spread (which caches it)."""
         if self.params.presliding is None:
             return 0.0
-        starts = [self.virgin.clone(), self._preloaded(1.0),
-                  self._preloaded(-1.0)]
+        starts = [self.virgin.clone(), self.preloaded(1.0),
+                  self.preloaded(-1.0)]
         worst = 0.0
         for w in widths_s:
             amps = [self._simulate(p.clone(), force_N, w, shape=False).amplitude_m
@@ -134,7 +134,7 @@ class RestModel:
                 worst = max(worst, (max(amps) - min(amps)) / top)
         return worst
 
-    def _preloaded(self, direction: float) -> Plant:
+    def preloaded(self, direction: float) -> Plant:
         """A plant at rest after a long pulse in ``direction`` (its contact fully slipped)."""
         p = self.virgin.clone()
         p.advance(direction * 1.25 * self.params.friction.static_N + self.bias_N,

@@ -16,12 +16,9 @@ from nanopos_cli.config.loading import force_value
 from nanopos_cli.config.profile import StageProfile
 from nanopos_cli.config.relative import resolved
 from nanopos_cli.control.adaptive import AdaptivePulseWidth
+from nanopos_cli.control.net_move import NetMovePlanner
 from nanopos_cli.control.pcontrol import PControl
-from nanopos_cli.control.rest import (
-    HISTORY_SPREAD_MAX,
-    RestModel,
-    history_spread,
-)
+from nanopos_cli.control.rest import HISTORY_SPREAD_MAX, RestModel, history_spread
 from nanopos_cli.errors import BackendError, LimitError
 from nanopos_cli.physics import pulse as closed
 from nanopos_cli.procedures.experiment import Experiment
@@ -144,6 +141,10 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
         dead_zone_m=q["dead_zone_m"], per_direction=a.per_direction,
         after_reversal=q["after_reversal"],
         adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
+    step = derived.sensor_step_m(profile)
+    if adaptive is not None and tolerance < step and profile.presliding is not None:
+        adaptive.planner = NetMovePlanner.for_law(adaptive, rest_model, spec.target >= spec.start)
+    q["pulse_widths"] = "net_move" if adaptive is not None and adaptive.planner else "power_law"
     pc = spec.p_control
     guard = reading_uncertainty(profile.sensor.noise_rms, profile.sensor.resolution,
                                 spec.average_samples)
@@ -152,7 +153,6 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
                                profile.scatter.micro if profile.scatter else 0.0)
     check_tolerance(tolerance, q["floor_m"], spec.average_samples)
     q["estimate_sd_m"] = profile.sensor.noise_rms / math.sqrt(spec.average_samples)
-    step = derived.sensor_step_m(profile)
     watch_guard = dither_bias(profile.sensor.noise_rms, profile.sensor.resolution) \
         if tolerance < step else guard
     return PositionPlan(spec.target, spec.start, ctrl, tolerance, q["p_threshold_m"],
@@ -305,7 +305,7 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
             if stage.now() - t_start > plan.max_time_s:
                 stop_reason = "max_time"
                 break
-            cmd = ctrl.command(e)
+            cmd = ctrl.command(e, None if last is None else stage.now() - last[1])
             b_used = ctrl.b_estimate(cmd.direction)
             pulses += 1
             x_new, ops, decided, fit = pulse_to_rest(plan, stage, cmd, b_used, sink,

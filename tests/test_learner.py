@@ -28,13 +28,7 @@ def test_clean_records_are_clean(seed, noise_kind):
     assert lr["heldout_explained_fraction"] <= lr["surrogate_explained_fraction"] + 0.03
 
 
-# open: what these worlds leave (1.1 to 1.3 times the floor) is neither drawn by an effect nor
-# seen by the learner on seed 0 (tests/diagnose_worlds.py measures every world on more seeds)
-OPEN = {"travel_memory"}
-
-
-@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.xfail(
-    strict=True, reason="not yet modelled nor flagged")) if k in OPEN else k for k in KINDS])
+@pytest.mark.parametrize("kind", KINDS)
 def test_an_effect_of_any_shape_is_modelled_or_flagged(kind):
     _d, r, fl = _diagnose(kind, 0, "coloured")
     assert r["heldout_rms_before"] > 1.03 * fl or kind == "friction_lag"   # the world has one
@@ -104,3 +98,56 @@ def test_the_learner_finds_a_function_no_basis_has():
     assert out["structured"]
     ranked = list(out["importance"])
     assert ranked[0] == "speed" and "position" in ranked[:3]
+
+
+def _record_with(effect_of):
+    """The worlds' motion and base force with an effect of the library's own form (a function
+    of time, position, speed and direction) and 1 N of coloured noise: the report and the
+    record's floor (the effect's shape known, its size fitted)."""
+    from worlds import COULOMB, GRID_M, MASS_KG, OFFSET, VISCOUS, motion, noise
+    t, x, v, a = motion()
+    sg = np.sign(np.where(np.abs(v) > 1e-6, v, 0.0))
+    base = MASS_KG * a + VISCOUS * v + COULOMB * sg + OFFSET * (sg != 0)
+    e = effect_of(t, x, v, sg)
+    d = Diagnosis().fit(t, np.round(x / GRID_M) * GRID_M,
+                        base + e + noise(np.random.default_rng(7), len(t)))
+    return d.report(), floor(d, {"effect_N": e})
+
+
+def _effect(report, name):
+    found = [e for e in report["effects"] if e["name"] == name]
+    assert found, [e["name"] for e in report["effects"]]
+    return found[0]["params"]
+
+
+def test_friction_over_the_travel_after_a_reversal_is_modelled():
+    """-6 N of friction that recovers over 8 mm of travel after each reversal or start:
+    modelled to the record's floor by an effect of the motion's history, not by maps along the
+    travel (which draw it too, the excitation repeating its moves).  Which of the two history
+    effects names it, this record cannot tell: every start accelerates alike, so the travel
+    since the start and the lagged speed are functions of the same time."""
+    from nanopos_cli.diagnose.attribution import history
+
+    def eff(t, x, v, sg):
+        return -6.0 * np.exp(-history(t, x, sg)[0] / 8e-3) * sg
+    r, fl = _record_with(eff)
+    names = [e["name"] for e in r["effects"]]
+    assert {"reversal_transition", "frictional_memory"} & set(names), names
+    assert not {"friction_map", "force_map"} & set(names), names
+    assert r["heldout_rms_after"] <= 1.05 * fl
+
+
+def test_friction_that_lags_the_speed_is_modelled():
+    """Low-speed friction (4 N below ~3 cm/s) that follows the speed through a lag of 0.2 s:
+    modelled to the record's floor by the frictional memory.  Its parameters are not asserted:
+    the record starts from rest a dozen times, too few to tell a lag and a speed scale from
+    the present speed's share."""
+    from scipy.signal import lfilter
+
+    def eff(t, x, v, sg):
+        k = 1.0 - np.exp(-1e-3 / 0.2)
+        u = lfilter([k], [1.0, k - 1.0], np.abs(v))
+        return 4.0 * np.exp(-(u / 0.03) ** 2) * sg
+    r, fl = _record_with(eff)
+    _effect(r, "frictional_memory")
+    assert r["heldout_rms_after"] <= 1.05 * fl

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
-from nanopos_cli.diagnose.effects import LIBRARY
+from nanopos_cli.diagnose.effects import HISTORY, LIBRARY
 from nanopos_cli.diagnose.final import final_fit, named_model
 from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
 from nanopos_cli.diagnose.signals import (
@@ -79,7 +79,9 @@ EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": [
                     "viscous_drift": ["time", "speed", "direction"],
                     "direction_asymmetry": ["speed", "direction"],
                     "stribeck": ["speed", "direction"],
-                    "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"]}
+                    "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"],
+                    "reversal_transition": ["history", "direction"],
+                    "frictional_memory": ["speed", "history", "direction"]}
 
 
 @dataclass
@@ -144,7 +146,7 @@ class Diagnosis:
         self.structure_before_ = residual_structure(s, r0)
         X, chosen, self.rejected_, cur_cv = forward_select(
             s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
-        X, chosen, cur_cv, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
+        X, chosen, cur_cv = self._history(s, Xb, y, X, chosen, cur_cv)
         # final fit, parameters with uncertainties
         beta, self.final_base_, self.effects_ = final_fit(X, y, chosen)
         r = y - X @ beta
@@ -190,6 +192,22 @@ class Diagnosis:
         # parameters are not the physical ones
         floor_N = LEARNER_FLOOR_FRACTION * abs(self.base_["coulomb_friction_N"])
         self.learner_ = learn(s, [Xb, X], y, floor_N, null=(1,))
+
+    def _history(self, s, Xb, y, X, chosen, cur_cv):
+        """The data-driven effects, then the history effects (effects.HISTORY) on top of
+        them; but where the named effects with the history effects alone do within half of
+        min_gain as well held out as the data-driven ones, the named form is preferred (a map
+        along the travel draws a friction that recovers after each reversal too, on a record
+        whose excitation repeats its moves)."""
+        Xh, hist, _rej, cv_h = forward_select(s, X, y, HISTORY, self.hints, self.min_gain,
+                                              self.folds, BASE_NAMES)
+        X2, chosen2, cv2, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
+        if hist and cv_h <= cv2 * (1 + 0.5 * self.min_gain):
+            self.data_driven_["preferred"] = "history"
+            return Xh, chosen + hist, cv_h
+        X2, later, _rej, cv2 = forward_select(s, X2, y, HISTORY, self.hints, self.min_gain,
+                                              self.folds, BASE_NAMES)
+        return X2, chosen2 + later, cv2
 
     def _data_driven(self, s, Xb, y, X, chosen, cur_cv):
         """After the named effects: a friction map along the travel, when it earns its place

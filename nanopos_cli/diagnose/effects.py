@@ -229,5 +229,66 @@ class TimeDrift(Candidate):
         return {"drift_N_per_s": float(coef[0])}, {"drift_N_per_s": math.sqrt(cov[0, 0])}
 
 
+class ReversalTransition(Candidate):
+    """Friction that builds up (or falls) over the travel after each change of direction or
+    start from rest: + dF exp(-s / s_0) sign(v), s the travel since then (Dahl's transition,
+    seen over millimetres: a ball guide's rolling elements re-seating, a lubricant film)."""
+    name = "reversal_transition"
+    n_params = 1
+    refine_span = 1.15         # about the grid's step
+
+    def shapes(self, s, residual, hints):
+        # from a few of the fastest moves' samples (shorter lies within the filter's support
+        # of the stop, where nothing is fitted) to a tenth of the travel
+        step = float(np.max(np.abs(np.diff(s.q_full))))
+        lo = max(20 * step, float(np.ptp(s.q)) * 1e-3)
+        return list(np.geomspace(lo, max(float(np.ptp(s.q)) * 0.1, 2 * lo), 20))
+
+    def columns(self, s, length_m):
+        from nanopos_cli.diagnose.attribution import history
+        travel, _ = history(s.t_full, s.q_raw_full, s.sgn_full)
+        return s.project(s.win(s.sgn_full * np.exp(-travel / length_m)))
+
+    def params(self, coef, cov, length_m, base):
+        return ({"extra_N": float(coef[0]), "length_m": float(length_m)},
+                {"extra_N": math.sqrt(cov[0, 0])})
+
+
+class FrictionalMemory(Candidate):
+    """Low-speed friction that follows the speed with a lag (frictional memory: Hess and Soom;
+    Armstrong-Helouvry's seven-parameter model, the Stribeck term at a lagged speed):
+    + [a exp(-(|v| / v_s)^2) + b exp(-(u / v_s)^2)] sign(v), u the speed through a first-order
+    lag of time constant tau.  Both parts free: a Stribeck rise at the present speed, and what
+    the friction's memory of the speed adds or takes after each change of speed."""
+    name = "frictional_memory"
+    n_params = 2
+    LAGS_S = (0.02, 0.05, 0.1, 0.2, 0.35, 0.6)
+
+    def shapes(self, s, residual, hints):
+        speeds = Stribeck().shapes(s, residual, hints)[::4]
+        dt = float(np.median(np.diff(s.t_full)))
+        return [(lag, vs) for lag in self.LAGS_S if lag > 5 * dt for vs in speeds]
+
+    def columns(self, s, shape):
+        from scipy.signal import lfilter
+        lag, vs = shape
+        speed = np.abs(s.v_state_full)
+        k = 1.0 - math.exp(-float(np.median(np.diff(s.t_full))) / lag)
+        u = lfilter([k], [1.0, k - 1.0], speed, zi=[speed[0] * (1.0 - k)])[0]
+        sg = s.sgn_full
+        return s.project(s.win(np.column_stack([sg * np.exp(-(speed / vs) ** 2),
+                                                sg * np.exp(-(u / vs) ** 2)])))
+
+    def params(self, coef, cov, shape, base):
+        lag, vs = shape
+        return ({"present_N": float(coef[0]), "lagged_N": float(coef[1]), "lag_s": float(lag),
+                 "velocity_m_per_s": float(vs)},
+                {"present_N": math.sqrt(cov[0, 0]), "lagged_N": math.sqrt(cov[1, 1])})
+
+
 LIBRARY = (PositionPeriodic(), Cogging(), PositionLinear(), DirectionAsymmetry(), Stribeck(),
            VelocityNonlinear(), TimeDrift())
+# effects of the motion's history, tried last, on top of the named and data-driven ones: a
+# map or a drift describes the same record's position or time as well (the excitation repeats
+# its moves), and a history effect taken first would stand in for part of them
+HISTORY = (ReversalTransition(), FrictionalMemory())

@@ -91,3 +91,41 @@ def test_a_pulse_that_did_not_move_makes_the_next_one_longer(model):
     pl.update(1.0, w, 0.0)
     assert pl.scale(1.0) < 1.0
     assert pl.width(5e-9) > w
+
+
+def test_the_plan_uses_the_twin_below_the_step_only(paper):
+    from nanopos_cli.config.experiments import PositionSpec
+    from nanopos_cli.procedures.position import plan_position
+
+    def plan(tolerance, controller="adaptive"):
+        spec = PositionSpec.model_validate({"target": "10um", "tolerance": tolerance})
+        return plan_position(spec, paper, controller)
+    assert plan("5nm").derived["pulse_widths"] == "net_move"
+    assert plan("5nm").adaptive.planner is not None
+    assert plan("1 resolution").derived["pulse_widths"] == "power_law"
+    assert plan("5nm", "fixed-pulse").derived["pulse_widths"] == "power_law"
+
+
+def test_runs_of_one_plan_do_not_share_the_twin(paper):
+    """Each run adapts its own copy: one plan run twice on the same seed gives the same run,
+    and the plan's own planner is never moved."""
+    from nanopos_cli.config.experiments import PositionSpec
+    from nanopos_cli.procedures.montecarlo import position_once
+    from nanopos_cli.procedures.position import plan_position
+    spec = PositionSpec.model_validate({"target": "10um", "tolerance": "5nm"})
+    plan = plan_position(spec, paper)
+    x0 = plan.adaptive.planner.twin.xs
+    a, b = (position_once(spec, paper, 1003, plan=plan) for _ in range(2))
+    keys = ("final_error_m", "pulses", "settle_time_s", "held_error_true_m", "b_final")
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+    assert plan.adaptive.planner.twin.xs == x0 and plan.adaptive.planner.lnc[1.0] == 0.0
+
+
+def test_a_null_pulse_below_the_informative_move_lengthens_the_next(model):
+    """A wanted move below what tells the width: a pulse that left nothing lowers the scale
+    by a step, so the next width for the same move is longer."""
+    pl = _planner(model)
+    e = 0.5 * pl._floor[1.0]
+    w = pl.width(e)
+    pl.update(1.0, w, 0.0)
+    assert pl.width(e) > w

@@ -128,7 +128,7 @@ class AdaptivePulseWidth:
 
     def _b_of(self, k: float, t: float) -> float:
         if self.planner is not None:       # the model's b scaled as the planner's width scale
-            return self.b0 * self.planner.scale(1.0 if k > 0 else -1.0) ** 2
+            return self.b0 * self.planner.scale(1.0 if k >= 0 else -1.0) ** 2
         m = self._models[k]
         return math.exp(m.lnb + m.p * math.log(t / self.t_ref_s)) / (t * t)
 
@@ -153,7 +153,7 @@ class AdaptivePulseWidth:
             m.copy_from(self._prior(lnb))        # a key keeps whether a pulse has used it
         self.amplitude_N = new
         if self.planner is not None:
-            self.planner.reset(new)
+            self.planner.escalated(new)
         return True
 
     def at_floor(self, direction: float, width_s: float) -> bool:

@@ -4,13 +4,13 @@
 Below a few tens of nanometres the law X = b t^2 no longer says what a pulse leaves behind.
 The slide moves b t^2 while the force lasts, then its pre-sliding contact springs back: on the
 paper stage a pulse shorter than about 11 ms returns almost all of its 35 nm, and the net move
-then rises steeply (2 nm at 12 ms, 10 nm at 14 ms, 17 nm at 15 ms; beyond, about b t^2 less
-48 nm).  What a width leaves also depends on how the last pulses strained the contact (a few
-nanometres at 10 to 14 ms, more after a reversal).  So the plan asks the model itself:
+then rises steeply (2 nm at 12 ms, 10 nm at 14 ms, 17 nm at 15 ms; beyond, what it moved less
+a spring-back of about 45 nm).  What a width leaves also depends on how the last pulses
+strained the contact (a few nanometres at 10 to 14 ms, more after a reversal).  So the plan asks the model itself:
 
 * the twin: the controller's model plant (control/rest.py RestModel: the profile without
   scatter) taken through the same pulses as the stage, from a contact strained the way the P
-  phase moved it, each pulse followed by its rest;
+  phase last pushed it, each pulse followed by its rest;
 * the width: the twin's net move is found for the wanted move by bisection over the width
   (each trial a clone of the twin, 0.1 ms of compiled simulation), in the twin's time units,
   then divided by the stage's width scale c;
@@ -34,6 +34,7 @@ BISECTIONS = 14            # log-width bisection steps: a relative width of 3e-4
 SCALE_PRIOR_SD = 0.1       # of ln c: the friction's scatter (+-15 %) changes b by +-12 %
 SCALE_NOISE_SD = 0.02      # of one measured ln c: the contact's scatter (+-6 %), the estimate
 SCALE_BOUNDS = (0.5, 2.0)
+NULL_STEP = math.log(1.05)  # ln c taken off after a null pulse for a move below the informative
 
 
 class NetMovePlanner:
@@ -56,8 +57,9 @@ class NetMovePlanner:
         self.min_width_s, self.max_width_s = min_width_s, max_width_s
         self.forgetting, self.direction = forgetting, direction
         self._start = model.preloaded(direction)
+        self._amplitude0 = amplitude_N
         self.reset()
-        self._floor = {d: self._informative_m(d) for d in (1.0, -1.0)}
+        self._floor = self._floor0 = {d: self._informative_m(d) for d in (1.0, -1.0)}
 
     @classmethod
     def for_law(cls, law, model, forward: bool) -> "NetMovePlanner":
@@ -69,18 +71,34 @@ class NetMovePlanner:
     def fresh(self) -> "NetMovePlanner":
         twin = object.__new__(NetMovePlanner)
         twin.__dict__.update(self.__dict__)
+        twin.amplitude_N, twin._floor = self._amplitude0, self._floor0
         twin.reset()
         return twin
 
-    def reset(self, amplitude_N: float | None = None) -> None:
-        """Before any pulse (or after a change of amplitude): the twin at its start, c = 1."""
-        if amplitude_N is not None:
-            self.amplitude_N = amplitude_N
+    def reset(self) -> None:
+        """Before any pulse: the twin at its start, c = 1."""
         self.twin = self._start.clone()
+        self._scales()
+
+    def _scales(self) -> None:
         self._base = self._rest0 = None
+        self._wanted = 0.0
         self.lnc = {1.0: 0.0, -1.0: 0.0}
         self.var = {1.0: SCALE_PRIOR_SD ** 2, -1.0: SCALE_PRIOR_SD ** 2}
         self.used = {1.0: False, -1.0: False}
+
+    def restart(self, direction: float) -> None:
+        """Before the first pulse: the contact last strained in ``direction`` (the P
+        phase's last force; 0: not known, a virgin contact)."""
+        self._start = self.model.preloaded(direction) if direction else self.model.virgin
+        self.twin = self._start.clone()
+
+    def escalated(self, amplitude_N: float) -> None:
+        """The law's amplitude changed: the scales start again (the twin keeps the contact's
+        history), and the informative move is the new amplitude's."""
+        self.amplitude_N = amplitude_N
+        self._scales()
+        self._floor = {d: self._informative_m(d) for d in (1.0, -1.0)}
 
     def scale(self, direction: float) -> float:
         return math.exp(self.lnc[direction])
@@ -130,7 +148,7 @@ class NetMovePlanner:
         self.used[d] = True
         base = self.twin.clone()
         base.advance(0.0, self.model.horizon_s if since_s is None else max(since_s, 0.0))
-        self._base, self._rest0 = base, self._rest(base)
+        self._base, self._rest0, self._wanted = base, self._rest(base), abs(error_m)
         w = self.model_width(abs(error_m), d, base, self._rest0) / self.scale(d)
         return min(max(w, self.min_width_s), self.max_width_s)
 
@@ -150,7 +168,8 @@ class NetMovePlanner:
 
     def update(self, direction: float, width_s: float, moved_m: float) -> None:
         """The measured net move (m, along ``direction``) of the pulse just planned (``width``
-        called first): the scale from the twin's width for it (or its bound), then the twin
+        called first): the scale from the twin's width for it, or its bound when the move was
+        too small to tell and under half the wanted one (between, c stays); then the twin
         takes the pulse the scale now says was fired."""
         d = direction
         base, rest0 = self._base, self._rest0
@@ -165,9 +184,12 @@ class NetMovePlanner:
             k = self.var[d] / (self.var[d] + r)
             self.lnc[d] += k * (lnc_obs - self.lnc[d])
             self.var[d] = (1 - k) * self.var[d] / lam
-        else:
+        elif moved_m < 0.5 * self._wanted:
+            # the contact only deformed: c was at most what makes this width's move the
+            # informative one (for a wanted move below that, one step of NULL_STEP less)
             bound = math.log(self.model_width(floor, d, base, rest0) / width_s)
-            self.lnc[d] = min(self.lnc[d], bound)
+            self.lnc[d] = min(self.lnc[d] - NULL_STEP, bound) if self._wanted < floor \
+                else min(self.lnc[d], bound)
         lo, hi = (math.log(b) for b in self.bounds)
         self.lnc[d] = min(max(self.lnc[d], lo), hi)
         self.twin = base.clone()

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
-from nanopos_cli.diagnose.effects import HISTORY, LIBRARY
+from nanopos_cli.diagnose.effects import LIBRARY, history_library
 from nanopos_cli.diagnose.final import final_fit, named_model
 from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
 from nanopos_cli.diagnose.signals import (
@@ -194,19 +194,25 @@ class Diagnosis:
         self.learner_ = learn(s, [Xb, X], y, floor_N, null=(1,))
 
     def _history(self, s, Xb, y, X, chosen, cur_cv):
-        """The data-driven effects, then the history effects (effects.HISTORY) on top of
-        them; but where the named effects with the history effects alone do within half of
-        min_gain as well held out as the data-driven ones, the named form is preferred (a map
-        along the travel draws a friction that recovers after each reversal too, on a record
-        whose excitation repeats its moves)."""
-        Xh, hist, _rej, cv_h = forward_select(s, X, y, HISTORY, self.hints, self.min_gain,
-                                              self.folds, BASE_NAMES)
+        """The data-driven effects, then the history effects (effects.history_library) on
+        top of them; but where the named effects with the history effects alone do within
+        half of min_gain as well held out as that, the named form is preferred (a map along
+        the travel draws a friction that recovers after each reversal too, on a record whose
+        excitation repeats its moves).  Tried only on a residual above the learner's floor:
+        their columns live at the starts of motion, where below it what is left is the
+        filter's own transient (a noise-free simulated record leaves 0.05 % of F_c there)."""
+        library = history_library([c[0].name for c in chosen])
+        floor = LEARNER_FLOOR_FRACTION * abs(self.base_["coulomb_friction_N"])
+        Xh, hist, _rej, cv_h = forward_select(s, X, y, library, self.hints, self.min_gain,
+                                              self.folds, BASE_NAMES, floor)
         X2, chosen2, cv2, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
-        if hist and cv_h <= cv2 * (1 + 0.5 * self.min_gain):
-            self.data_driven_["preferred"] = "history"
+        X2, later, _rej, cv2 = forward_select(s, X2, y, library, self.hints, self.min_gain,
+                                              self.folds, BASE_NAMES, floor)
+        maps = any(c[0].name in DATA_DRIVEN for c in chosen2)
+        if hist and maps and cv_h <= cv2 * (1 + 0.5 * self.min_gain):
+            self.data_driven_.update(preferred="history", heldout_rms_with_history=cv_h,
+                                     heldout_rms_with_map_and_history=cv2)
             return Xh, chosen + hist, cv_h
-        X2, later, _rej, cv2 = forward_select(s, X2, y, HISTORY, self.hints, self.min_gain,
-                                              self.folds, BASE_NAMES)
         return X2, chosen2 + later, cv2
 
     def _data_driven(self, s, Xb, y, X, chosen, cur_cv):

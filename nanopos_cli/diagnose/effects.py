@@ -264,6 +264,11 @@ class FrictionalMemory(Candidate):
     n_params = 2
     LAGS_S = (0.02, 0.05, 0.1, 0.2, 0.35, 0.6)
 
+    def __init__(self, present: bool = True):
+        # beside a chosen stribeck the present part is its column again: the lagged part alone
+        self.present = present
+        self.n_params = 2 if present else 1
+
     def shapes(self, s, residual, hints):
         speeds = Stribeck().shapes(s, residual, hints)[::4]
         dt = float(np.median(np.diff(s.t_full)))
@@ -276,19 +281,27 @@ class FrictionalMemory(Candidate):
         k = 1.0 - math.exp(-float(np.median(np.diff(s.t_full))) / lag)
         u = lfilter([k], [1.0, k - 1.0], speed, zi=[speed[0] * (1.0 - k)])[0]
         sg = s.sgn_full
-        return s.project(s.win(np.column_stack([sg * np.exp(-(speed / vs) ** 2),
-                                                sg * np.exp(-(u / vs) ** 2)])))
+        cols = [sg * np.exp(-(u / vs) ** 2)]
+        if self.present:
+            cols.insert(0, sg * np.exp(-(speed / vs) ** 2))
+        return s.project(s.win(np.column_stack(cols)))
 
     def params(self, coef, cov, shape, base):
         lag, vs = shape
-        return ({"present_N": float(coef[0]), "lagged_N": float(coef[1]), "lag_s": float(lag),
-                 "velocity_m_per_s": float(vs)},
-                {"present_N": math.sqrt(cov[0, 0]), "lagged_N": math.sqrt(cov[1, 1])})
+        k = 1 if self.present else 0
+        return ({"present_N": float(coef[0]) if k else 0.0, "lagged_N": float(coef[k]),
+                 "lag_s": float(lag), "velocity_m_per_s": float(vs)},
+                {"present_N": math.sqrt(cov[0, 0]) if k else 0.0,
+                 "lagged_N": math.sqrt(cov[k, k])})
 
 
 LIBRARY = (PositionPeriodic(), Cogging(), PositionLinear(), DirectionAsymmetry(), Stribeck(),
            VelocityNonlinear(), TimeDrift())
-# effects of the motion's history, tried last, on top of the named and data-driven ones: a
-# map or a drift describes the same record's position or time as well (the excitation repeats
-# its moves), and a history effect taken first would stand in for part of them
-HISTORY = (ReversalTransition(), FrictionalMemory())
+
+
+def history_library(chosen: list[str]) -> tuple:
+    """The effects of the motion's history, tried last, on top of the named and data-driven
+    ones (a map or a drift describes the same record's position or time as well, the
+    excitation repeating its moves: a history effect taken first would stand in for part of
+    them); the frictional memory without its present part beside a chosen ``stribeck``."""
+    return (ReversalTransition(), FrictionalMemory(present="stribeck" not in chosen))

@@ -30,6 +30,7 @@ from nanopos_cli.procedures.position_floor import (
     reading_uncertainty,
 )
 from nanopos_cli.procedures.pulse_rest import (
+    contact_after_p,
     final_estimate,
     pulse_end,
     pulse_to_rest,
@@ -60,8 +61,7 @@ class PositionPlan:
     confirm_windows: int = 0          # rest windows waited again before a stop is final
     sensor_step_m: float = 10e-9
     rest_rule: str = "predict"        # predict (control/rest.py) or window (settle windows)
-    # the controller's model of the rest (not part of the printed plan)
-    rest_model: RestModel | None = field(default=None, metadata={"internal": True})
+    rest_model: RestModel | None = field(default=None, metadata={"internal": True})  # not printed
     record_dt_s: float = 1e-3         # the predict rule's captures: the sensor's rate, 1 ms at most
     # the rest watch's guard (its fit's standard error is its own margin): the quantiser's
     # bias below the sensor's step, else guard_m
@@ -70,9 +70,8 @@ class PositionPlan:
     def fresh(self) -> "PositionPlan":
         """This plan for one more run: the adaptive law as planned (a run adapts it); the
         rest model is shared (its caches are the model's answers, the same for every run)."""
-        if self.adaptive is None:
-            return self
-        return dataclasses.replace(self, adaptive=self.adaptive.fresh())
+        return self if self.adaptive is None else dataclasses.replace(
+            self, adaptive=self.adaptive.fresh())
 
 
 ESCALATE_FACTOR = 1.1   # the amplitude after a longest pulse that did not break away
@@ -142,7 +141,7 @@ def plan_position(spec: PositionSpec, profile: StageProfile,
         after_reversal=q["after_reversal"],
         adapt=(ctrl == "adaptive")) if ctrl in ("adaptive", "fixed-pulse") else None
     step = derived.sensor_step_m(profile)
-    if adaptive is not None and tolerance < step and profile.presliding is not None:
+    if ctrl == "adaptive" and tolerance < step and profile.presliding is not None:
         adaptive.planner = NetMovePlanner.for_law(adaptive, rest_model, spec.target >= spec.start)
     q["pulse_widths"] = "net_move" if adaptive is not None and adaptive.planner else "power_law"
     pc = spec.p_control
@@ -272,6 +271,7 @@ def _run_steps(plan: PositionPlan, stage: Stage, sink: Sink, progress: Progress)
         record(sink, op, phase="p", pulse_index=-1, width_s=float("nan"),
                b_estimate=float("nan"))
         overshoot_track(op)
+        contact_after_p(plan, op)
         p_phase = {"used": True, "rested": op.rested,
                    "time_s": float(stage.now() - t_start)}
         if plan.controller != "p" and not rest_known_after_p(plan, stage):

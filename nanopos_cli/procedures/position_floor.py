@@ -11,8 +11,8 @@ Three terms, each from the profile (docs/validation/positioning-floor.md measure
   pulse left after one rest window; with the predict rule the part of that pulse's spring-back
   by which the model's histories disagree (its shape may be wrong by that much).
 
-On the paper stage: 1.39 + 0.64 + 0.21 = 2.2 nm (measured: held within 2.5 nm in 99 % of 200
-runs, 98 % at the stop).
+On the paper stage: 1.39 + 0.64 + 0.21 = 2.2 nm (measured at 2.3 nm on 200 runs: held within
+it in every run, within it at the stop in 97 % at 1 mm and 99 % at 10 um).
 """
 
 from __future__ import annotations

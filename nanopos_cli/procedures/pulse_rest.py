@@ -25,6 +25,16 @@ def rest_known_after_p(plan, stage: Stage) -> bool:
     return decide(est, plan.target_m, plan.tolerance_m, plan.guard_m) == "pulse"
 
 
+def contact_after_p(plan, op: OpResult) -> None:
+    """Below the step: the planner's twin starts from a contact strained the way the P phase
+    last pushed (the sign of its last force; none: a virgin contact)."""
+    planner = plan.adaptive.planner if plan.adaptive is not None else None
+    if planner is not None:
+        f = np.asarray(op.samples.get("force_N", ()), float)
+        pushed = f[np.flatnonzero(f)]
+        planner.restart(float(np.sign(pushed[-1])) if pushed.size else 0.0)
+
+
 def pulse_to_rest(plan, stage: Stage, cmd, b_used: float, sink: Sink, index: int,
                   watched: dict) -> tuple[float, list[OpResult], str | None,
                                           RestEstimate | None]:

@@ -26,6 +26,7 @@ Library code: no backend, no terminal.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -55,7 +56,7 @@ class NetMovePlanner:
         self.model, self.amplitude_N = model, amplitude_N
         self.bounds = (min(min_scale, SCALE_BOUNDS[0]), SCALE_BOUNDS[1])
         self.min_width_s, self.max_width_s = min_width_s, max_width_s
-        self.forgetting, self.direction = forgetting, direction
+        self.forgetting = forgetting
         self._start = model.preloaded(direction)
         self._amplitude0 = amplitude_N
         self.reset()
@@ -69,8 +70,7 @@ class NetMovePlanner:
                    1.0 if forward else -1.0, math.sqrt(law.b_floor / law.b0))
 
     def fresh(self) -> "NetMovePlanner":
-        twin = object.__new__(NetMovePlanner)
-        twin.__dict__.update(self.__dict__)
+        twin = copy.copy(self)
         twin.amplitude_N, twin._floor = self._amplitude0, self._floor0
         twin.reset()
         return twin

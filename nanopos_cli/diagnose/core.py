@@ -203,13 +203,16 @@ class Diagnosis:
         filter's own transient (a noise-free simulated record leaves 0.05 % of F_c there)."""
         library = history_library([c[0].name for c in chosen])
         floor = LEARNER_FLOOR_FRACTION * abs(self.base_["coulomb_friction_N"])
-        Xh, hist, _rej, cv_h = forward_select(s, X, y, library, self.hints, self.min_gain,
-                                              self.folds, BASE_NAMES, floor)
+
+        def on_top(X_):
+            return forward_select(s, X_, y, library, self.hints, self.min_gain, self.folds,
+                                  BASE_NAMES, floor)
         X2, chosen2, cv2, self.data_driven_ = self._data_driven(s, Xb, y, X, chosen, cur_cv)
-        X2, later, _rej, cv2 = forward_select(s, X2, y, library, self.hints, self.min_gain,
-                                              self.folds, BASE_NAMES, floor)
-        maps = any(c[0].name in DATA_DRIVEN for c in chosen2)
-        if hist and maps and cv_h <= cv2 * (1 + 0.5 * self.min_gain):
+        X2, later, _rej, cv2 = on_top(X2)
+        if not any(c[0].name in DATA_DRIVEN for c in chosen2):
+            return X2, chosen2 + later, cv2        # the named effects alone: nothing to prefer
+        Xh, hist, _rej, cv_h = on_top(X)
+        if hist and cv_h <= cv2 * (1 + 0.5 * self.min_gain):
             self.data_driven_.update(preferred="history", heldout_rms_with_history=cv_h,
                                      heldout_rms_with_map_and_history=cv2)
             return Xh, chosen + hist, cv_h

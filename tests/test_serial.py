@@ -263,13 +263,18 @@ def test_device_watchdog_stops_a_silent_host():
     with emulator(speed=1.0) as (address, device):
         port = serial.serial_for_url(address, timeout=0.5)
         for i, (cmd, args) in enumerate((("open", ("w4tch",)), ("watchdog", ("0.3",)),
-                                         ("pulse", ("342.5", "0.2", "1.0", "2e-09", "60.0")))):
+                                         ("pulse", ("342.5", "0.2", "20.0", "2e-09", "60.0")))):
             port.write(Request(i, cmd, args).encode())
             assert parse_reply(port.read_until(b"\r\n").rstrip()).ok
-        assert device.busy(time.monotonic())
-        time.sleep(1.0)                           # silence: no polls, no heartbeat
+        # silence: no polls, no heartbeat. The pulse asks for 20 s at rest, so it runs for
+        # 20 s at least; only the watchdog can end it within the wait (on a loaded machine the
+        # 0.3 s may pass before this thread looks, so its being busy is not asserted here)
+        deadline = time.monotonic() + 10.0
+        while device.busy(time.monotonic()) and time.monotonic() < deadline:
+            time.sleep(0.05)
         assert not device.busy(time.monotonic())
         assert device.op.result.reason == "aborted" and "FW" in device.flags
+        assert device.op.duration_s < 20.0
         assert device.force_N == 0.0
         port.write(Request(3, "status").encode())
         r = parse_reply(port.read_until(b"\r\n").rstrip())

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -76,6 +77,7 @@ class Device:
         self.op: _Op | None = None          # the operation running or last run
         self.samples: dict[str, np.ndarray] = {}
         self.rig = None
+        self._simulating = threading.RLock()   # a look from another thread waits for it
         self.reset_world(seed, start_m)
 
     # ---- the world ------------------------------------------------------------------
@@ -238,9 +240,12 @@ class Device:
 
     def advance(self) -> None:
         """Simulate the operation accepted last, if it has not been yet."""
-        op = self.op
-        if op is None or not op.pending:
-            return
+        with self._simulating:
+            op = self.op
+            if op is not None and op.pending:
+                self._simulate(op)
+
+    def _simulate(self, op: _Op) -> None:
         op.pending = False
         cmd, args = op.kind, op.args
         motion = cmd != "settle"

@@ -30,7 +30,7 @@ import numpy as np
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
 from nanopos_cli.diagnose.effects import LIBRARY, history_library
 from nanopos_cli.diagnose.final import final_fit, named_model
-from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq
+from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, one_blas_thread
 from nanopos_cli.diagnose.signals import (
     BASE_NAMES,
     Signals,
@@ -113,9 +113,14 @@ class Diagnosis:
     transfer_: dict = field(init=False, default_factory=dict)
 
     def fit(self, t, q, f):
-        """Fit the declared model, then select and attribute the effects it lacks.  Long by
-        design: the pipeline's steps in their order (declared fit, structure tests,
-        selection, attribution, error after), each one call; split, the order would
+        """Fit the declared model, then select and attribute the effects it lacks (BLAS on
+        one thread: selection.one_blas_thread)."""
+        with one_blas_thread():
+            return self._fit(t, q, f)
+
+    def _fit(self, t, q, f):
+        """Long by design: the pipeline's steps in their order (declared fit, structure
+        tests, selection, attribution, error after), each one call; split, the order would
         be scattered."""
         from nanopos_cli.diagnose.rest import diagnose_rest, rest_segments
         s = prepare(t, q, f, self.processing)

@@ -8,16 +8,58 @@ import math
 
 import numpy as np
 
+# below this reciprocal condition (LAPACK's estimate, of the unit-diagonal Gram matrix) the
+# normal equations are solved by SVD; above it Cholesky's solution agrees with the SVD's to
+# about 1e-7 relative or better, at a fifteenth of the cost (a 60-column solve: 0.06 against
+# 1 ms; a diagnosis makes a few thousand)
+CHOLESKY_RCOND = 1e-9
+
 
 def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
     """The least-squares coefficients from the normal equations G b = c (G = X^T X,
     c = X^T y), the columns scaled to unit norm first (so that columns in different units
-    weigh alike) and solved by SVD: a column without data gets 0, a direction the data
-    cannot tell apart the minimum-norm share (numpy's lstsq's rule)."""
+    weigh alike): by Cholesky where the scaled matrix is well conditioned, else by SVD.  A
+    column without data gets 0, a direction the data cannot tell apart the minimum-norm
+    share (numpy's lstsq's rule)."""
+    from scipy.linalg import lapack
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))    # a difference of Gram matrices may round
-    d[d == 0] = 1.0                                  # a column without data to -1e-18
-    b = np.linalg.lstsq(G / np.outer(d, d), c / d, rcond=None)[0]
+    live = d > 0                                     # a column without data to -1e-18
+    d[~live] = 1.0
+    A, rhs = G / np.outer(d, d), c / d
+    b = np.zeros_like(rhs)
+    if live.all():
+        b = _cholesky(A, rhs, lapack)
+    elif live.any():
+        sub = _cholesky(A[np.ix_(live, live)], rhs[live], lapack)
+        if sub is not None:
+            b[live] = sub
+        else:
+            b = None
+    if b is None:
+        b = np.linalg.lstsq(A, rhs, rcond=None)[0]
     return b / d
+
+
+def _cholesky(A, rhs, lapack):
+    """A^-1 rhs by Cholesky, or None where A is not clearly positive definite."""
+    L, info = lapack.dpotrf(A, lower=1, clean=0)
+    if info != 0:
+        return None
+    rcond, info = lapack.dpocon(L, float(np.abs(A).sum(axis=0).max()), uplo="L")
+    if info != 0 or not rcond > CHOLESKY_RCOND:
+        return None
+    x, info = lapack.dpotrs(L, rhs, lower=1)
+    return x if info == 0 else None
+
+
+def one_blas_thread():
+    """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes a few
+    thousand solves of 20 to 270 columns and products of 100 k rows by 50; OpenBLAS's
+    threads cost more than they give there (a 240-column Cholesky 0.5 ms on one thread,
+    2.9 ms on two; the EMPS record's diagnosis 31 to 38 s against 57 to 62 s with the
+    library's default, on a 2-core machine)."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def lstsq(X, y):

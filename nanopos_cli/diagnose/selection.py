@@ -8,11 +8,13 @@ import math
 
 import numpy as np
 
-# below this reciprocal condition (LAPACK's estimate, of the unit-diagonal Gram matrix) the
-# normal equations are solved by SVD; above it Cholesky's solution agrees with the SVD's to
-# about 1e-7 relative or better, at a fifteenth of the cost (a 60-column solve: 0.06 against
-# 1 ms; a diagnosis makes a few thousand)
-CHOLESKY_RCOND = 1e-9
+# below this reciprocal condition (LAPACK's 1-norm estimate, of the unit-diagonal Gram matrix)
+# the normal equations are solved by SVD with numpy's minimum-norm rule.  Above it Cholesky is
+# used: as backward stable as the SVD, it is a fifteenth of the cost (a 240-column solve
+# 0.5 against 11 ms; a diagnosis makes a few thousand), and the two differ by rounding in the
+# design's worst-determined direction (on the EMPS record, where maps over time and travel
+# leave reciprocal conditions of 1e-12, held-out RMS equal to 1e-8, map factors to 2e-6)
+CHOLESKY_RCOND = 1e-13
 
 
 def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -123,9 +125,23 @@ class Round:
     def _join(G, c, XZ, ZZ, Zy):
         return np.block([[G, XZ], [XZ.T, ZZ]]), np.concatenate([c, Zy])
 
+    def _products(self, Z):
+        """Z's cross products with X, itself and y, per fold (sums of its segments'), for
+        the last Z asked about: rss, beta and cv of one Z form them once."""
+        if getattr(self, "_last", (None,))[0] is not Z:
+            X, y = self.X, self.y
+            seg = [[(X[a:b].T @ Z[a:b], Z[a:b].T @ Z[a:b], Z[a:b].T @ y[a:b]) for a, b in f]
+                   for f in self.folds]
+            per_fold = [tuple(sum(t[j] for t in f) for j in range(3)) for f in seg]
+            self._last = (Z, per_fold, None)
+        return self._last[1]
+
     def beta(self, Z) -> np.ndarray:
-        X, y = self.X, self.y
-        return gram_solve(*self._join(self.G, self.c, X.T @ Z, Z.T @ Z, Z.T @ y))
+        per_fold = self._products(Z)
+        if self._last[2] is None:
+            xz, zz, zy = (sum(t[j] for t in per_fold) for j in range(3))
+            self._last = (Z, per_fold, gram_solve(*self._join(self.G, self.c, xz, zz, zy)))
+        return self._last[2]
 
     def rss(self, Z) -> float:
         b = self.beta(Z)
@@ -137,15 +153,11 @@ class Round:
         """cv_rms of [X, Z]."""
         X, y = self.X, self.y
         p = X.shape[1]
-        seg = [[(X[a:b].T @ Z[a:b], Z[a:b].T @ Z[a:b], Z[a:b].T @ y[a:b]) for a, b in f]
-               for f in self.folds]
-        xz = [sum(t[0] for t in f) for f in seg]
-        zz = [sum(t[1] for t in f) for f in seg]
-        zy = [sum(t[2] for t in f) for f in seg]
-        G, c = self._join(self.G, self.c, sum(xz), sum(zz), sum(zy))
+        per_fold = self._products(Z)
+        G, c = self._join(self.G, self.c, *(sum(t[j] for t in per_fold) for j in range(3)))
         sse = 0.0
         for i, f in enumerate(self.folds):
-            g_test, c_test = self._join(self.gf[i], self.cf[i], xz[i], zz[i], zy[i])
+            g_test, c_test = self._join(self.gf[i], self.cf[i], *per_fold[i])
             b = gram_solve(G - g_test, c - c_test)
             for a, e_ in f:
                 e = y[a:e_] - X[a:e_] @ b[:p] - Z[a:e_] @ b[p:]
@@ -190,10 +202,9 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             by_cv = getattr(cand, "shape_by_cv", False)    # a basis size: held out, not RSS
             for shape in cand.shapes(data, resid, hints):
                 Z = columns(cand, shape)
-                rss = rnd.rss(Z)
-                crit = rnd.cv(Z) if by_cv else rss
+                crit = rnd.cv(Z) if by_cv else rnd.rss(Z)
                 if best is None or crit < best[0]:
-                    best = (crit, shape, Z, rss)
+                    best = (crit, shape, Z)
             if best is None:
                 continue
             if by_cv:                          # a basis size: a finer grid beside the best
@@ -201,11 +212,13 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
                     Z = columns(cand, shape)
                     crit = rnd.cv(Z)
                     if crit < best[0]:
-                        best = (crit, shape, Z, rnd.rss(Z))
-            _crit, shape, Z, rss = best
+                        best = (crit, shape, Z)
+            crit, shape, Z = best
+            rss = rnd.rss(Z) if by_cv else crit
             if shape is not None and cand.refine_span > 1:
                 rss, shape, Z = _refine(cand, data, rnd, shape, rss, Z, cand.refine_span)
-            scored.append((rnd.cv(Z), bic(rss, len(y), X.shape[1] + Z.shape[1]), cand, shape,
+            held_out = crit if by_cv and Z is best[2] else rnd.cv(Z)
+            scored.append((held_out, bic(rss, len(y), X.shape[1] + Z.shape[1]), cand, shape,
                            Z))
         if not scored:
             break

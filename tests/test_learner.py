@@ -72,6 +72,26 @@ def test_a_viscous_map_is_found_and_runs_in_the_simulator():
     assert p.x > 0.1 and p.v == pytest.approx(0.025, rel=1e-3)
 
 
+def test_friction_of_position_and_speed_is_drawn_by_the_joint_map():
+    """Random smooth friction of position and speed: a time drift stands in for part of it
+    when the maps are tried one at a time (1.16 times the floor on this record); the joint map
+    (friction and viscous maps on shared knots) draws it, and its profile fragment is the two
+    maps the simulator uses."""
+    from nanopos_cli.config.loading import load_profile
+    from nanopos_cli.config.profile import StageProfile
+    from nanopos_cli.diagnose.augmented import augmented_profile
+    _d, r, fl = _diagnose("position_speed", 1, "heavy")
+    joint = [e for e in r["effects"] if e["name"] == "friction_speed_map"]
+    assert joint and r["data_driven"]["joint_map"]["heldout_rms_after"] == r["heldout_rms_after"]
+    assert r["heldout_rms_after"] <= 1.05 * fl
+    p = joint[0]["params"]
+    assert len(p["friction_factors"]) == len(p["viscous_factors"]) == len(p["positions_m"])
+    aug = StageProfile.model_validate(augmented_profile(load_profile("emps-like").model,
+                                                        r["profile_fragment"]))
+    fm, vm = aug.effects.friction_map, aug.effects.viscous_map
+    assert fm is not None and vm is not None and len(fm.positions) == len(vm.positions)
+
+
 def test_the_surrogate_has_the_residuals_spectrum():
     rng = np.random.default_rng(0)
     e = rng.standard_t(3, 20000)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
-from nanopos_cli.diagnose.effects import LIBRARY, history_library
+from nanopos_cli.diagnose.effects import EFFECT_VARIABLES, LIBRARY, history_library
 from nanopos_cli.diagnose.final import final_fit, named_model
 from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, one_blas_thread
 from nanopos_cli.diagnose.signals import (
@@ -45,7 +45,8 @@ BACKLASH_GUARD_SUPPORTS = 4   # beside a rest with backlash, 4 filter supports (
 LEARNER_FLOOR_FRACTION = 0.005   # the learner's structure is at least 0.5 % of F_c in RMS
 
 
-DATA_DRIVEN = ("friction_map", "friction_drift", "force_map", "viscous_map", "viscous_drift")
+DATA_DRIVEN = ("friction_map", "friction_drift", "force_map", "viscous_map", "viscous_drift",
+               "friction_speed_map")
 RIPPLES = ("position_periodic", "cogging")     # named ripples: maps beside them stay coarser
 
 POSITION_NAMED = ("position_periodic", "cogging", "position_linear")
@@ -71,17 +72,6 @@ def _may_go(name: str, chosen: set) -> bool:
     return False
 
 
-# what each effect is a function of (the attribution's variable names)
-EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
-                    "position_linear": ["position"], "friction_map": ["position", "direction"],
-                    "friction_drift": ["time", "direction"], "force_map": ["position"],
-                    "viscous_map": ["position", "speed", "direction"],
-                    "viscous_drift": ["time", "speed", "direction"],
-                    "direction_asymmetry": ["speed", "direction"],
-                    "stribeck": ["speed", "direction"],
-                    "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"],
-                    "reversal_transition": ["history", "direction"],
-                    "frictional_memory": ["speed", "history", "direction"]}
 
 
 @dataclass
@@ -229,6 +219,7 @@ class Diagnosis:
         position effects alone do within half of min_gain as well held out (a named form is
         preferred).  Returns the design, the chosen effects, the held-out RMS and the
         comparison for the report."""
+        from nanopos_cli.diagnose.joint_map import joint_map
         from nanopos_cli.diagnose.maps import (
             ForceMap,
             FrictionDrift,
@@ -236,6 +227,9 @@ class Diagnosis:
             ViscousDrift,
             ViscousMap,
         )
+
+        def stack(c):
+            return self._stack(s, Xb, c)
         ripples = [shape for cand, shape, *_r in chosen if cand.name in RIPPLES]
         hints = dict(self.hints, min_period_m=min(ripples)) if ripples else self.hints
         X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
@@ -245,7 +239,8 @@ class Diagnosis:
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
-            return X, chosen, cur_cv, note
+            chosen2, cv_j = joint_map(s, y, chosen, cur_cv, stack, hints, self, note)
+            return (X if chosen2 is chosen else stack(chosen2)), chosen2, cv_j, note
         note["named"] = named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
         # a named form of the same variable is preferred when it does as well held out
@@ -281,9 +276,8 @@ class Diagnosis:
             chosen, cv2 = chosen[:i] + chosen[i + 1:], cv_r
         # maps along the travel: finer where the residual asks for it and it pays held out
         from nanopos_cli.diagnose.refine import refine_maps
-        chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2,
-                                                   lambda c: self._stack(s, Xb, c),
-                                                   self.folds)
+        chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2, stack, self.folds)
+        chosen, cv2 = joint_map(s, y, chosen, cv2, stack, hints, self, note)
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
         return self._stack(s, Xb, chosen), chosen, cv2, note
@@ -319,10 +313,7 @@ class Diagnosis:
                    for e in self.effects_]
         und = {}
         for e in self.transfer_["effects"]:
-            key = e["candidate"].profile_key
-            frag = e["candidate"].fragment(e["params"]) if key else None
-            if frag:
-                und[key] = frag
+            und.update(e["candidate"].fragments(e["params"]))
         from nanopos_cli.diagnose.rest import drift_fragment
         rest_effects = self.rest_["effects"] if self.rest_ else []
         for e in rest_effects:

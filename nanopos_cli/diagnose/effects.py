@@ -14,6 +14,19 @@ import numpy as np
 
 from nanopos_cli.diagnose.signals import Signals
 
+# what each effect is a function of (the attribution's variable names)
+EFFECT_VARIABLES = {"position_periodic": ["position", "direction"], "cogging": ["position"],
+                    "position_linear": ["position"], "friction_map": ["position", "direction"],
+                    "friction_drift": ["time", "direction"], "force_map": ["position"],
+                    "viscous_map": ["position", "speed", "direction"],
+                    "viscous_drift": ["time", "speed", "direction"],
+                    "friction_speed_map": ["position", "speed", "direction"],
+                    "direction_asymmetry": ["speed", "direction"],
+                    "stribeck": ["speed", "direction"],
+                    "velocity_nonlinear": ["speed", "direction"], "time_drift": ["time"],
+                    "reversal_transition": ["history", "direction"],
+                    "frictional_memory": ["speed", "history", "direction"]}
+
 
 class Candidate:
     name = ""
@@ -37,6 +50,11 @@ class Candidate:
 
     def fragment(self, params: dict) -> dict | None:
         return None
+
+    def fragments(self, params: dict) -> dict:
+        """The stage-profile effects this candidate's parameters give, by profile key."""
+        frag = self.fragment(params) if self.profile_key else None
+        return {self.profile_key: frag} if frag else {}
 
 
 def periodogram_peaks(q, y, min_period, max_period, n=3000, top=3):

@@ -1,6 +1,7 @@
 """Data-driven effects: friction along the travel and against time, viscous friction along the
-travel and against time, and a conservative force along the travel, each a natural cubic spline
-through knots chosen by blocked cross-validation.  Tried after the named candidates (core.py)."""
+travel and against time, friction of position and speed together, and a conservative force
+along the travel, each a natural cubic spline through knots chosen by blocked
+cross-validation.  Tried after the named candidates (core.py)."""
 
 from __future__ import annotations
 
@@ -149,6 +150,53 @@ class ViscousMap(FrictionMap):
     def acting(s) -> np.ndarray:
         """What the factor multiplies: the velocity."""
         return s.v_full
+
+
+class FrictionSpeedMap(FrictionMap):
+    """Friction as a function of position and speed together, with no named form:
+    (F_c m(x) sign(v) + F_v n(x) v), the friction map's and the viscous map's splines through
+    the same k knots along the travel (k by blocked cross-validation).  At each position the
+    friction then changes linearly with the speed, by a slope that itself varies along the
+    travel: what a contact whose lubrication or preload changes along the screw gives, and
+    what neither map alone draws (forward selection takes one effect at a time, and each alone
+    explains too little of such a friction to pass).  Tried in place of the two maps once they
+    are chosen and refined (core.py: the maps, each at its own resolution, are preferred where
+    it does not do better).  Its parameters are the two maps', and so is its stage-profile
+    fragment (friction_map and viscous_map, which the simulator and the controller use)."""
+    name = "friction_speed_map"
+    profile_key = "friction_map"
+    KNOTS = (4, 6, 12, 24, 48)
+    FINER = (8, 16, 32)
+
+    def __init__(self):
+        super().__init__()
+        self._viscous = ViscousMap()
+
+    def columns(self, s, k):
+        return np.column_stack([super().columns(s, k), self._viscous.columns(s, k)])
+
+    def n_params_for(self, k) -> int:
+        return 2 * (_count(k) - 1)
+
+    def params(self, coef, cov, k, base):
+        m = _count(k) - 1
+        coef, cov = np.asarray(coef, float), np.asarray(cov, float)
+        pf, sf = super().params(coef[:m], cov[:m, :m], k, base)
+        pv, sv = self._viscous.params(coef[m:], cov[m:, m:], k, base)
+        return ({"knots": pf["knots"], "positions_m": pf["positions_m"],
+                 "friction_factors": pf["factors"], "viscous_factors": pv["factors"],
+                 "mean_level_N": pf["mean_level_N"],
+                 "mean_level_Ns_per_m": pv["mean_level_Ns_per_m"]},
+                {"friction_factors": sf["factors"], "viscous_factors": sv["factors"]})
+
+    def fragments(self, p):
+        out = {}
+        for key, factors in (("friction_map", p["friction_factors"]),
+                             ("viscous_map", p["viscous_factors"])):
+            frag = self.fragment({"positions_m": p["positions_m"], "factors": factors})
+            if frag:
+                out[key] = frag
+        return out
 
 
 class ViscousDrift(ViscousMap):

@@ -82,7 +82,8 @@ def test_friction_of_position_and_speed_is_drawn_by_the_joint_map():
     from nanopos_cli.diagnose.augmented import augmented_profile
     _d, r, fl = _diagnose("position_speed", 1, "heavy")
     joint = [e for e in r["effects"] if e["name"] == "friction_speed_map"]
-    assert joint and r["data_driven"]["joint_map"]["heldout_rms_after"] == r["heldout_rms_after"]
+    assert joint and r["data_driven"]["joint_map"]["heldout_rms_after"] <= \
+        r["data_driven"]["joint_map"]["heldout_rms_before"] * 0.975
     assert r["heldout_rms_after"] <= 1.05 * fl
     p = joint[0]["params"]
     assert len(p["friction_factors"]) == len(p["viscous_factors"]) == len(p["positions_m"])

@@ -107,10 +107,11 @@ class Device:
         return float(self.stage._force)
 
     def busy(self, wall_s: float) -> bool:
-        self.advance()
-        op = self.op
-        return op is not None and op.result is not None and \
-            wall_s < op.wall0 + op.duration_s / self.speed
+        with self._simulating:
+            self.advance()
+            op = self.op
+            return op is not None and op.result is not None and \
+                wall_s < op.wall0 + op.duration_s / self.speed
 
     # ---- one request ----------------------------------------------------------------
     def handle(self, line: bytes, wall_s: float) -> bytes | None:
@@ -286,6 +287,10 @@ class Device:
 
     def _abort(self, wall: float, flag: str) -> None:
         """Stop the running operation at the stage time it had reached at ``wall``."""
+        with self._simulating:          # a look from another thread sees it running or ended
+            self._cut(wall, flag)
+
+    def _cut(self, wall: float, flag: str) -> None:
         op = self.op
         t_abort = op.t0 + (wall - op.wall0) * self.speed
         self.stage = op.snapshot

@@ -239,8 +239,13 @@ class Diagnosis:
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
-            chosen2, cv_j = joint_map(s, y, chosen, cur_cv, stack, hints, self, note)
-            return (X if chosen2 is chosen else stack(chosen2)), chosen2, cv_j, note
+            chosen2, cv_j, note["joint_map"] = joint_map(s, y, chosen, cur_cv, stack, hints,
+                                                         self, DATA_DRIVEN)
+            if chosen2 is chosen:
+                return X, chosen, cur_cv, note
+            note.update(accepted=True, heldout_rms_with_map=cv_j,
+                        named=named_model(X, y, chosen, cur_cv))
+            return stack(chosen2), chosen2, cv_j, note
         note["named"] = named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
         # a named form of the same variable is preferred when it does as well held out
@@ -277,7 +282,10 @@ class Diagnosis:
         # maps along the travel: finer where the residual asks for it and it pays held out
         from nanopos_cli.diagnose.refine import refine_maps
         chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2, stack, self.folds)
-        chosen, cv2 = joint_map(s, y, chosen, cv2, stack, hints, self, note)
+        chosen, cv2, note["joint_map"] = joint_map(s, y, chosen, cv2, stack, hints, self,
+                                                   DATA_DRIVEN)
+        if note["joint_map"]:             # the maps refined and the effects dropped: superseded
+            note["heldout_rms_with_map"] = cv2
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
         return self._stack(s, Xb, chosen), chosen, cv2, note

@@ -159,9 +159,9 @@ class FrictionSpeedMap(FrictionMap):
     friction then changes linearly with the speed, by a slope that itself varies along the
     travel: what a contact whose lubrication or preload changes along the screw gives, and
     what neither map alone draws (forward selection takes one effect at a time, and each alone
-    explains too little of such a friction to pass).  Tried in place of the two maps once they
-    are chosen and refined (core.py: the maps, each at its own resolution, are preferred where
-    it does not do better).  Its parameters are the two maps', and so is its stage-profile
+    explains too little of such a friction to pass).  Tried after the data-driven selection, in
+    place of the data-driven effects it chose (joint_map.py: they, each map at its own
+    resolution, are kept where it does not do better).  Its parameters are the two maps', and so is its stage-profile
     fragment (friction_map and viscous_map, which the simulator and the controller use)."""
     name = "friction_speed_map"
     profile_key = "friction_map"
@@ -190,13 +190,12 @@ class FrictionSpeedMap(FrictionMap):
                 {"friction_factors": sf["factors"], "viscous_factors": sv["factors"]})
 
     def fragments(self, p):
-        out = {}
-        for key, factors in (("friction_map", p["friction_factors"]),
-                             ("viscous_map", p["viscous_factors"])):
-            frag = self.fragment({"positions_m": p["positions_m"], "factors": factors})
-            if frag:
-                out[key] = frag
-        return out
+        """Both maps, or neither (a factor <= 0 in either: the two were fitted together, and
+        one alone is another model)."""
+        out = {key: self.fragment({"positions_m": p["positions_m"], "factors": p[factors]})
+               for key, factors in (("friction_map", "friction_factors"),
+                                    ("viscous_map", "viscous_factors"))}
+        return out if all(out.values()) else {}
 
 
 class ViscousDrift(ViscousMap):

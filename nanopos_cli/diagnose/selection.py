@@ -10,19 +10,21 @@ import numpy as np
 
 # below this reciprocal condition (LAPACK's 1-norm estimate, of the unit-diagonal Gram matrix)
 # the normal equations are solved by SVD with numpy's minimum-norm rule.  Above it Cholesky is
-# used: as backward stable as the SVD, it is a fifteenth of the cost (a 240-column solve
-# 0.5 against 11 ms; a diagnosis makes a few thousand), and the two differ by rounding in the
+# used: as backward stable as the SVD, a fifteenth of its cost (a 240-column solve 0.5 against
+# 11 ms; a diagnosis of the EMPS record makes about 1 700).  The estimate may exceed the 2-norm
+# reciprocal condition by up to the column count, so near the threshold Cholesky may keep a
+# direction the SVD's cutoff (about n eps) would drop: the two then differ by rounding in the
 # design's worst-determined direction (on the EMPS record, where maps over time and travel
-# leave reciprocal conditions of 1e-12, held-out RMS equal to 1e-8, map factors to 2e-6)
+# leave reciprocal conditions of 1e-12: held-out RMS equal to 1e-8, map factors to 2e-6)
 CHOLESKY_RCOND = 1e-13
 
 
 def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
     """The least-squares coefficients from the normal equations G b = c (G = X^T X,
     c = X^T y), the columns scaled to unit norm first (so that columns in different units
-    weigh alike): by Cholesky where the scaled matrix is well conditioned, else by SVD.  A
-    column without data gets 0, a direction the data cannot tell apart the minimum-norm
-    share (numpy's lstsq's rule)."""
+    weigh alike): by Cholesky where the scaled matrix is conditioned well enough
+    (CHOLESKY_RCOND), else by SVD, where a direction the data cannot tell apart gets the
+    minimum-norm share (numpy's lstsq's rule).  A column without data gets 0."""
     from scipy.linalg import lapack
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))    # a difference of Gram matrices may round
     live = d > 0                                     # a column without data to -1e-18
@@ -55,11 +57,11 @@ def _cholesky(A, rhs, lapack):
 
 
 def one_blas_thread():
-    """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes a few
-    thousand solves of 20 to 270 columns and products of 100 k rows by 50; OpenBLAS's
-    threads cost more than they give there (a 240-column Cholesky 0.5 ms on one thread,
-    2.9 ms on two; the EMPS record's diagnosis 31 to 38 s against 57 to 62 s with the
-    library's default, on a 2-core machine)."""
+    """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes some 1 700
+    solves of 4 to 270 columns and products of 25 k to 100 k rows by 50 to 150; OpenBLAS's
+    threads cost more than they give there (a 240-column Cholesky 0.5 ms on one thread, 2.9 ms
+    on two with the other core busy; the EMPS record's diagnosis, Cholesky in both and back to
+    back with the other core busy, 33 to 34 s on one thread against 55 to 65 s on two)."""
     from threadpoolctl import threadpool_limits
     return threadpool_limits(limits=1, user_api="blas")
 
@@ -67,8 +69,9 @@ def one_blas_thread():
 def lstsq(X, y):
     """Least squares by the scaled normal equations (``gram_solve``): forming X^T X costs one
     pass over the rows, a tenth of an SVD of X on the diagnosis' 100 k x 50 designs.  Their
-    columns, scaled, are conditioned well enough (the coefficients agree with an SVD of X to
-    1e-9 on the shipped test worlds and EMPS); the residuals are computed from X itself."""
+    columns, scaled, are conditioned well enough (on the EMPS record the held-out RMS agrees
+    with an SVD of X's to 1e-8, the maps' factors, in their worst-determined directions, to
+    2e-6); the residuals are computed from X itself."""
     X = np.asarray(X, float)
     return gram_solve(X.T @ X, X.T @ y)
 

@@ -161,8 +161,9 @@ class FrictionSpeedMap(FrictionMap):
     what neither map alone draws (forward selection takes one effect at a time, and each alone
     explains too little of such a friction to pass).  Tried after the data-driven selection, in
     place of the data-driven effects it chose (joint_map.py: they, each map at its own
-    resolution, are kept where it does not do better).  Its parameters are the two maps', and so is its stage-profile
-    fragment (friction_map and viscous_map, which the simulator and the controller use)."""
+    resolution, are kept where it does not do better).  Its parameters are the two maps', and
+    so is its stage-profile fragment (friction_map and viscous_map, which the simulator and
+    the controller use)."""
     name = "friction_speed_map"
     profile_key = "friction_map"
     KNOTS = (4, 6, 12, 24, 48)

@@ -25,27 +25,22 @@ def gram_solve(G: np.ndarray, c: np.ndarray) -> np.ndarray:
     weigh alike): by Cholesky where the scaled matrix is conditioned well enough
     (CHOLESKY_RCOND), else by SVD, where a direction the data cannot tell apart gets the
     minimum-norm share (numpy's lstsq's rule).  A column without data gets 0."""
-    from scipy.linalg import lapack
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))    # a difference of Gram matrices may round
     live = d > 0                                     # a column without data to -1e-18
     d[~live] = 1.0
     A, rhs = G / np.outer(d, d), c / d
     b = np.zeros_like(rhs)
-    if live.all():
-        b = _cholesky(A, rhs, lapack)
-    elif live.any():
-        sub = _cholesky(A[np.ix_(live, live)], rhs[live], lapack)
-        if sub is not None:
-            b[live] = sub
-        else:
-            b = None
-    if b is None:
+    sub = _cholesky(A[np.ix_(live, live)], rhs[live]) if live.any() else b[live]
+    if sub is None:
         b = np.linalg.lstsq(A, rhs, rcond=None)[0]
+    else:
+        b[live] = sub
     return b / d
 
 
-def _cholesky(A, rhs, lapack):
+def _cholesky(A, rhs):
     """A^-1 rhs by Cholesky, or None where A is not clearly positive definite."""
+    from scipy.linalg import lapack
     L, info = lapack.dpotrf(A, lower=1, clean=0)
     if info != 0:
         return None
@@ -123,6 +118,7 @@ class Round:
         self.gf = [sum(g for g, _c in p) for p in parts]
         self.cf = [sum(c for _g, c in p) for p in parts]
         self.G, self.c = sum(self.gf), sum(self.cf)
+        self._last = (None, None, None)     # the last Z asked about: its products, its beta
 
     @staticmethod
     def _join(G, c, XZ, ZZ, Zy):
@@ -131,7 +127,7 @@ class Round:
     def _products(self, Z):
         """Z's cross products with X, itself and y, per fold (sums of its segments'), for
         the last Z asked about: rss, beta and cv of one Z form them once."""
-        if getattr(self, "_last", (None,))[0] is not Z:
+        if self._last[0] is not Z:
             X, y = self.X, self.y
             seg = [[(X[a:b].T @ Z[a:b], Z[a:b].T @ Z[a:b], Z[a:b].T @ y[a:b]) for a, b in f]
                    for f in self.folds]

@@ -30,7 +30,15 @@ import numpy as np
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
 from nanopos_cli.diagnose.effects import EFFECT_VARIABLES, LIBRARY, history_library
 from nanopos_cli.diagnose.final import final_fit, named_model
-from nanopos_cli.diagnose.selection import cv_rms, forward_select, lstsq, one_blas_thread
+from nanopos_cli.diagnose.selection import (
+    Round,
+    cv_rms,
+    forward_select,
+    gram_solve,
+    lstsq,
+    one_blas_thread,
+    param_count,
+)
 from nanopos_cli.diagnose.signals import (
     BASE_NAMES,
     Signals,
@@ -172,10 +180,11 @@ class Diagnosis:
             self.transfer_ = {"chosen": self._X_cols, "beta": beta, "params": self.final_base_,
                               "effects": self.effects_, "heldout_rms": cur_cv,
                               "rms": self.rms_after_}
-        # rms after each effect is added (cumulative)
-        for i, e in enumerate(self.effects_):
-            Xcum = self._stack(s, Xb, chosen[:i + 1])
-            rc = y - Xcum @ lstsq(Xcum, y)
+        # rms after each effect is added (cumulative: the leading columns of X)
+        G, c, col = X.T @ X, X.T @ y, Xb.shape[1]
+        for e, (cand, shape, *_r) in zip(self.effects_, chosen):
+            col += param_count(cand, shape)
+            rc = y - X[:, :col] @ gram_solve(G[:col, :col], c[:col])
             e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
         return self
 
@@ -248,14 +257,17 @@ class Diagnosis:
             return stack(chosen2), chosen2, cv_j, note
         note["named"] = named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
-        # a named form of the same variable is preferred when it does as well held out
+        # a named form of the same variable is preferred when it does as well held out;
+        # every design tried below is some of chosen's columns: scored from one round's Gram
+        # matrices (cv_of)
+        cv_of = self._subset_scores(s, Xb, y, chosen)
         families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
                     "force_map": ("cogging", "position_linear")}
         for data_driven, family in families.items():
             named = [c for c in chosen if c[0].name != data_driven]
             if len(named) == len(chosen) or not any(c[0].name in family for c in named):
                 continue
-            cv_named = cv_rms(self._stack(s, Xb, named), y, self.folds)
+            cv_named = cv_of(named)
             if cv_named <= cv2 * (1 + 0.5 * self.min_gain):
                 note["preferred"] = "named"
                 chosen, cv2 = named, cv_named
@@ -270,7 +282,7 @@ class Diagnosis:
         # stays in the report (data_driven.named)
         while any(c[0].name in DATA_DRIVEN for c in chosen) and len(chosen) > 1:
             names = {c[0].name for c in chosen}
-            trials = [(cv_rms(self._stack(s, Xb, chosen[:i] + chosen[i + 1:]), y, self.folds), i)
+            trials = [(cv_of(chosen[:i] + chosen[i + 1:]), i)
                       for i in range(len(chosen)) if _may_go(chosen[i][0].name, names)]
             if not trials:
                 break
@@ -304,6 +316,21 @@ class Diagnosis:
                 cache[key] = cand.columns(s, shape)
             parts.append(cache[key])
         return np.column_stack(parts)
+
+    def _subset_scores(self, s, Xb, y, chosen):
+        """cv_rms of the design of any sub-list of ``chosen`` (its entries themselves), from
+        one Round of chosen's whole design."""
+        rnd = Round(self._stack(s, Xb, chosen), y, self.folds)
+        spans, col = {}, Xb.shape[1]
+        for entry in chosen:
+            width = self._columns[(id(entry[0]), entry[1])].shape[1]
+            spans[id(entry)] = np.arange(col, col + width)
+            col += width
+
+        def cv_of(sub):
+            keep = np.concatenate([np.arange(Xb.shape[1])] + [spans[id(e)] for e in sub])
+            return rnd.cv_columns(keep)
+        return cv_of
 
     def design(self, s: Signals, cols: list | None = None) -> np.ndarray:
         """The design on signals ``s`` (another record's too): the base columns and those of

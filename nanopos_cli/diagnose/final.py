@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.diagnose.selection import lstsq, param_count
+from nanopos_cli.diagnose.selection import gram_solve, lstsq, param_count
 from nanopos_cli.diagnose.signals import BASE_NAMES
 
 
@@ -28,10 +28,11 @@ def named_model(X, y, chosen, heldout_rms) -> dict:
 def final_fit(X, y, chosen):
     """The fit of design X (base columns and ``chosen``'s): coefficients, the base
     parameters and each effect's parameters with their standard deviations."""
-    beta = lstsq(X, y)
+    G, c = X.T @ X, X.T @ y
+    beta = gram_solve(G, c)
     r = y - X @ beta
     dof = max(len(y) - X.shape[1], 1)
-    cov = float(r @ r / dof) * np.linalg.pinv(X.T @ X)
+    cov = float(r @ r / dof) * np.linalg.pinv(G)
     base = dict(zip(BASE_NAMES, map(float, beta[:4])))
     col, effects = 4, []
     for cand, shape, cv_a, cv_b, bic_a, bic_b in chosen:
@@ -39,8 +40,8 @@ def final_fit(X, y, chosen):
         params, sd = cand.params(beta[col:col + k], cov[col:col + k, col:col + k], shape,
                                  base)
         # the error this effect alone removes from the final model
-        Xminus = np.delete(X, range(col, col + k), axis=1)
-        rm = y - Xminus @ lstsq(Xminus, y)
+        keep = np.delete(np.arange(X.shape[1]), range(col, col + k))
+        rm = y - X[:, keep] @ gram_solve(G[np.ix_(keep, keep)], c[keep])
         effects.append({
             "name": cand.name, "params": params, "sd": sd,
             "rms_without_m": float(np.sqrt(np.mean(rm ** 2))),

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.diagnose.selection import bic, cv_rms, param_count
+from nanopos_cli.diagnose.selection import Round, bic, param_count
 
 POSITION_MAPS = ("friction_map", "viscous_map", "force_map")
 ROUNDS = 4
@@ -66,12 +66,13 @@ def refine_maps(s, y, chosen: list, cv: float, stack, folds: int):
         cand = entry[0]
         if cand.name not in POSITION_MAPS:
             continue
-        best = _refine_one(s, y, chosen, i, cv, stack, folds)
+        # the rest of the design's Gram matrices, formed once for both starts
+        rnd = Round(stack(chosen[:i] + chosen[i + 1:]), y, folds)
+        best = _refine_one(s, y, chosen, i, cv, rnd)
         coarse = min(cand.KNOTS)
         if not isinstance(entry[1], tuple) and entry[1] != coarse:
             start = chosen[:i] + [(cand, coarse, *entry[2:])] + chosen[i + 1:]
-            from_coarse = _refine_one(s, y, start, i, cv_rms(stack(start), y, folds), stack,
-                                      folds)
+            from_coarse = _refine_one(s, y, start, i, rnd.cv(cand.columns(s, coarse)), rnd)
             if from_coarse[1] < best[1] * (1 - REFINE_GAIN) and from_coarse[2]:
                 best = from_coarse
         chosen, cv = best[0], best[1]
@@ -79,15 +80,13 @@ def refine_maps(s, y, chosen: list, cv: float, stack, folds: int):
     return chosen, cv, added
 
 
-def _refine_one(s, y, chosen, i, cv, stack, folds):
-    """Refinement rounds of the map ``chosen[i]``: the rest of the design's Gram matrices are
-    formed once (selection.Round), each trial map's columns are scored against them."""
-    from nanopos_cli.diagnose.selection import Round
+def _refine_one(s, y, chosen, i, cv, rnd):
+    """Refinement rounds of the map ``chosen[i]``, each trial map's columns scored against
+    ``rnd``: the Gram matrices of the rest of the design (selection.Round)."""
     entry = chosen[i]
     cand, shape = entry[0], entry[1]
     added = []
-    rest = stack(chosen[:i] + chosen[i + 1:])
-    rnd = Round(rest, y, folds)
+    rest = rnd.X
     Z = cand.columns(s, shape)
     cur_bic = bic(rnd.rss(Z), len(y), rest.shape[1] + Z.shape[1])
     b = rnd.beta(Z)
@@ -97,17 +96,17 @@ def _refine_one(s, y, chosen, i, cv, stack, folds):
     for _ in range(ROUNDS):
         knots = cand.knots(s, shape)
         width = (knots[-1] - knots[0]) / BINS * 2
-        best = None
+        trials = []
         for c in _where(u, r * w8, knots, width / 2):
             new = np.clip(c + width * np.arange(-3.0, 4.0), knots[0], knots[-1])
             old = knots[np.min(np.abs(knots[:, None] - new[None, :]), axis=1) > width / 2]
             trial_shape = tuple(float(k) for k in np.unique(np.concatenate([old, new])))
-            Z2 = cand.columns(s, trial_shape)
-            cv2 = rnd.cv(Z2)
-            if best is None or cv2 < best[0]:
-                best = (cv2, c, trial_shape, Z2)
-        if best is None:
+            trials.append((c, trial_shape, cand.columns(s, trial_shape)))
+        if not trials:
             break
+        cvs = rnd.cv_many([t[2] for t in trials])     # the trials scored together
+        k = int(np.argmin(cvs))                          # the first of the best, as in order
+        best = (cvs[k], *trials[k])
         cv2, c, trial_shape, Z2 = best
         bic2 = bic(rnd.rss(Z2), len(y), rest.shape[1] + Z2.shape[1])
         if not (cv2 < cv * (1 - REFINE_GAIN) and bic2 < cur_bic):

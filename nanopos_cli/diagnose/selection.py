@@ -106,62 +106,165 @@ def _refine(cand, s, rnd, shape, rss, Z, span):
 
 
 class Round:
-    """The design of one selection round, X, with its Gram matrix per fold segment formed once:
-    a candidate's columns Z are then scored from the cross products X^T Z and Z^T Z alone
-    (``rss`` and ``cv`` equal lstsq and cv_rms of [X, Z] to rounding), so the round's 50 or
-    so columns are neither copied nor multiplied again for each of some 250 trial shapes."""
+    """The design of one selection round, X, with its Gram matrix per fold formed once: the
+    columns Z of candidates are then scored from the cross products X^T Z and Z^T Z alone
+    (``rss`` and ``cv`` equal lstsq and cv_rms of [X, Z] to rounding), so the round's 50 to 250
+    columns are neither copied nor multiplied again for each of some 250 trial shapes.  The
+    rows are kept fold after fold (each fold's segments side by side: a fold's products are
+    one product each), and the shapes of one candidate are scored together (``rss_many``,
+    ``cv_many``): X is read once for all of them, where reading it is most of the cost (a
+    product with a few columns is bound by memory, not arithmetic).  ``extended`` gives the
+    next round (X and a chosen Z) from the products already formed."""
 
     def __init__(self, X, y, k):
-        self.X, self.y = X, y
+        X = np.asarray(X, float)
+        self._X, self.y, self.p = X, y, X.shape[1]
         self.folds = _segments(len(y), k)
-        parts = [[(X[a:b].T @ X[a:b], X[a:b].T @ y[a:b]) for a, b in f] for f in self.folds]
-        self.gf = [sum(g for g, _c in p) for p in parts]
-        self.cf = [sum(c for _g, c in p) for p in parts]
-        self.G, self.c = sum(self.gf), sum(self.cf)
-        self._last = (None, None, None)     # the last Z asked about: its products, its beta
+        self._order = np.concatenate([np.arange(a, b) for f in self.folds for a, b in f])
+        sizes = [sum(b - a for a, b in f) for f in self.folds]
+        self._bounds = list(zip(np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)))
+        self._Xo, self._yo = X[self._order], y[self._order]
+        self.gf = [self._Xo[a:b].T @ self._Xo[a:b] for a, b in self._bounds]
+        self.cf = [self._Xo[a:b].T @ self._yo[a:b] for a, b in self._bounds]
+        self._sums()
 
-    @staticmethod
-    def _join(G, c, XZ, ZZ, Zy):
+    def _sums(self):
+        self.G, self.c = sum(self.gf), sum(self.cf)
+        self._last = None       # the last batch of Z asked about, with its products
+
+    @property
+    def X(self) -> np.ndarray:
+        """The design in the record's order (an extended round's built when first asked)."""
+        if self._X is None:
+            self._X = np.empty_like(self._Xo)
+            self._X[self._order] = self._Xo
+        return self._X
+
+    def coef(self) -> np.ndarray:
+        """lstsq(X, y)."""
+        return gram_solve(self.G, self.c)
+
+    def residual(self) -> np.ndarray:
+        """y - X lstsq(X, y), in the record's order."""
+        r = np.empty_like(self.y)
+        r[self._order] = self._yo - self._Xo @ self.coef()
+        return r
+
+    def _batch(self, Zs) -> dict:
+        """The cross products of the columns Zs with X, y and themselves, per fold, formed in
+        one pass over X (kept for the last batch: rss, cv and beta of one Z form them once)."""
+        last = self._last
+        if last is None or len(last["given"]) != len(Zs) or \
+                any(a is not b for a, b in zip(last["given"], Zs)):
+            given, Zs = list(Zs), [np.asarray(Z, float) for Z in Zs]
+            edges = np.cumsum([0] + [Z.shape[1] for Z in Zs])
+            Zo = (np.column_stack(Zs) if Zs else np.empty((len(self.y), 0)))[self._order]
+            spans = list(zip(edges[:-1], edges[1:]))
+            folds = [(self._Xo[a:b].T @ Zo[a:b], Zo[a:b].T @ self._yo[a:b],
+                      [Zo[a:b, e0:e1].T @ Zo[a:b, e0:e1] for e0, e1 in spans])
+                     for a, b in self._bounds]
+            self._last = {"given": given, "Zs": Zs, "Zo": Zo, "spans": spans,
+                          "folds": folds, "beta": {}}
+        return self._last
+
+    def _find(self, Z) -> tuple[dict, int]:
+        """The batch holding Z (the last one, else a batch of Z alone) and Z's index in it."""
+        last = self._last
+        if last is not None:
+            for j, z in enumerate(last["given"]):
+                if z is Z:
+                    return last, j
+        return self._batch([Z]), 0
+
+    def _system(self, bt, j, fold=None):
+        """The normal equations of [X, Z_j]: of all rows, or of all but one fold's."""
+        e0, e1 = bt["spans"][j]
+        parts = [(self.gf[i], self.cf[i], f[0][:, e0:e1], f[2][j], f[1][e0:e1])
+                 for i, f in enumerate(bt["folds"])]
+        tot = [sum(t[k] for t in parts) for k in range(5)]
+        if fold is not None:
+            tot = [a - b for a, b in zip(tot, parts[fold])]
+        G, c, XZ, ZZ, Zy = tot
         return np.block([[G, XZ], [XZ.T, ZZ]]), np.concatenate([c, Zy])
 
-    def _products(self, Z):
-        """Z's cross products with X, itself and y, per fold (sums of its segments'), for
-        the last Z asked about: rss, beta and cv of one Z form them once."""
-        if self._last[0] is not Z:
-            X, y = self.X, self.y
-            seg = [[(X[a:b].T @ Z[a:b], Z[a:b].T @ Z[a:b], Z[a:b].T @ y[a:b]) for a, b in f]
-                   for f in self.folds]
-            per_fold = [tuple(sum(t[j] for t in f) for j in range(3)) for f in seg]
-            self._last = (Z, per_fold, None)
-        return self._last[1]
+    def _beta(self, bt, j):
+        if j not in bt["beta"]:
+            bt["beta"][j] = gram_solve(*self._system(bt, j))
+        return bt["beta"][j]
 
     def beta(self, Z) -> np.ndarray:
-        per_fold = self._products(Z)
-        if self._last[2] is None:
-            xz, zz, zy = (sum(t[j] for t in per_fold) for j in range(3))
-            self._last = (Z, per_fold, gram_solve(*self._join(self.G, self.c, xz, zz, zy)))
-        return self._last[2]
+        return self._beta(*self._find(Z))
+
+    def rss_many(self, Zs) -> list[float]:
+        """The training RSS of [X, Z] for each Z in Zs."""
+        bt = self._batch(Zs)
+        return self._rss(bt, range(len(Zs)))
+
+    def _rss(self, bt, js) -> list[float]:
+        if not js:
+            return []
+        p = self.p
+        betas = [self._beta(bt, j) for j in js]
+        R = self._yo[:, None] - self._Xo @ np.column_stack([b[:p] for b in betas])
+        for k, (j, b) in enumerate(zip(js, betas)):
+            e0, e1 = bt["spans"][j]
+            R[:, k] -= bt["Zo"][:, e0:e1] @ b[p:]
+        return [float(v) for v in np.einsum("ij,ij->j", R, R)]
 
     def rss(self, Z) -> float:
-        b = self.beta(Z)
-        p = self.X.shape[1]
-        r = self.y - self.X @ b[:p] - Z @ b[p:]
-        return float(r @ r)
+        bt, j = self._find(Z)
+        return self._rss(bt, [j])[0]
+
+    def cv_many(self, Zs) -> list[float]:
+        """cv_rms of [X, Z] for each Z in Zs."""
+        bt = self._batch(Zs)
+        return self._cv(bt, range(len(Zs)))
+
+    def _cv(self, bt, js) -> list[float]:
+        if not js:
+            return []
+        p = self.p
+        sse = np.zeros(len(js))
+        for i, (a, b) in enumerate(self._bounds):
+            betas = [gram_solve(*self._system(bt, j, fold=i)) for j in js]
+            E = self._yo[a:b, None] - self._Xo[a:b] @ np.column_stack([v[:p] for v in betas])
+            for k, (j, v) in enumerate(zip(js, betas)):
+                e0, e1 = bt["spans"][j]
+                E[:, k] -= bt["Zo"][a:b, e0:e1] @ v[p:]
+            sse += np.einsum("ij,ij->j", E, E)
+        return [math.sqrt(float(v) / len(self.y)) for v in sse]
 
     def cv(self, Z) -> float:
         """cv_rms of [X, Z]."""
-        X, y = self.X, self.y
-        p = X.shape[1]
-        per_fold = self._products(Z)
-        G, c = self._join(self.G, self.c, *(sum(t[j] for t in per_fold) for j in range(3)))
+        bt, j = self._find(Z)
+        return self._cv(bt, [j])[0]
+
+    def cv_columns(self, keep) -> float:
+        """cv_rms of X's columns ``keep`` alone (indices), from the Gram matrices' parts."""
+        keep = np.asarray(keep, int)
+        ix = np.ix_(keep, keep)
+        G, c = self.G[ix], self.c[keep]
         sse = 0.0
-        for i, f in enumerate(self.folds):
-            g_test, c_test = self._join(self.gf[i], self.cf[i], *per_fold[i])
-            b = gram_solve(G - g_test, c - c_test)
-            for a, e_ in f:
-                e = y[a:e_] - X[a:e_] @ b[:p] - Z[a:e_] @ b[p:]
-                sse += float(e @ e)
-        return math.sqrt(sse / len(y))
+        for i, (a, b) in enumerate(self._bounds):
+            v = np.zeros(self.p)
+            v[keep] = gram_solve(G - self.gf[i][ix], c - self.cf[i][keep])
+            e = self._yo[a:b] - self._Xo[a:b] @ v
+            sse += float(e @ e)
+        return math.sqrt(sse / len(self.y))
+
+    def extended(self, Z) -> "Round":
+        """The round of [X, Z]."""
+        bt, j = self._find(Z)
+        e0, e1 = bt["spans"][j]
+        new = object.__new__(Round)
+        new._X, new.y, new.folds, new.p = None, self.y, self.folds, self.p + e1 - e0
+        new._order, new._bounds, new._yo = self._order, self._bounds, self._yo
+        new._Xo = np.column_stack([self._Xo, bt["Zo"][:, e0:e1]])
+        new.gf = [np.block([[g, f[0][:, e0:e1]], [f[0][:, e0:e1].T, f[2][j]]])
+                  for g, f in zip(self.gf, bt["folds"])]
+        new.cf = [np.concatenate([c, f[1][e0:e1]]) for c, f in zip(self.cf, bt["folds"])]
+        new._sums()
+        return new
 
 
 def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
@@ -175,9 +278,10 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     Long by design: the stepwise loop with its held-out and BIC tests in one place, so
     the acceptance rule reads as it is applied."""
     chosen: list[tuple] = []
-    X = X0
-    r0 = y - X0 @ lstsq(X0, y)
-    cur_cv, cur_bic = cv_rms(X0, y, folds), bic(float(r0 @ r0), len(y), X0.shape[1])
+    rnd = Round(X0, y, folds)
+    r0 = rnd.residual()
+    cur_cv = rnd.cv(np.empty((len(y), 0)))
+    cur_bic = bic(float(r0 @ r0), len(y), X0.shape[1])
     resid, rejected = r0, None
     remaining = list(library)
     # a basis-size candidate's columns depend on the data and the size only: built and
@@ -195,21 +299,21 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
         # each candidate's shape by the training fit (RSS), then all scored held out
         scored = []
-        rnd = Round(X, y, folds)
         for cand in remaining:
             best = None
             by_cv = getattr(cand, "shape_by_cv", False)    # a basis size: held out, not RSS
-            for shape in cand.shapes(data, resid, hints):
-                Z = columns(cand, shape)
-                crit = rnd.cv(Z) if by_cv else rnd.rss(Z)
+            shapes = list(cand.shapes(data, resid, hints))
+            Zs = [columns(cand, shape) for shape in shapes]
+            for crit, shape, Z in zip(rnd.cv_many(Zs) if by_cv else rnd.rss_many(Zs), shapes,
+                                      Zs):
                 if best is None or crit < best[0]:
                     best = (crit, shape, Z)
             if best is None:
                 continue
             if by_cv:                          # a basis size: a finer grid beside the best
-                for shape in cand.neighbours(data, hints, best[1]):
-                    Z = columns(cand, shape)
-                    crit = rnd.cv(Z)
+                shapes = list(cand.neighbours(data, hints, best[1]))
+                Zs = [columns(cand, shape) for shape in shapes]
+                for crit, shape, Z in zip(rnd.cv_many(Zs), shapes, Zs):
                     if crit < best[0]:
                         best = (crit, shape, Z)
             crit, shape, Z = best
@@ -217,8 +321,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             if shape is not None and cand.refine_span > 1:
                 rss, shape, Z = _refine(cand, data, rnd, shape, rss, Z, cand.refine_span)
             held_out = crit if by_cv and Z is best[2] else rnd.cv(Z)
-            scored.append((held_out, bic(rss, len(y), X.shape[1] + Z.shape[1]), cand, shape,
-                           Z))
+            scored.append((held_out, bic(rss, len(y), rnd.p + Z.shape[1]), cand, shape, Z))
         if not scored:
             break
         scored.sort(key=lambda x: x[0])
@@ -227,16 +330,17 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             # the best of the rest, for the report: what fell below the bar, and by how much
             beta = rnd.beta(Z)
             rejected = {"name": cand.name,
-                        "params": cand.params(beta[X.shape[1]:], np.eye(param_count(cand, shape)),
+                        "params": cand.params(beta[rnd.p:], np.eye(param_count(cand, shape)),
                                               shape,
                                               dict(zip(base_names, map(float, beta))))[0],
                         "heldout_gain": 1 - cv_new / cur_cv, "bic_change": bic_new - cur_bic}
             break
         chosen.append((cand, shape, cur_cv, cv_new, cur_bic, bic_new))
-        X, cur_cv, cur_bic = np.column_stack([X, Z]), cv_new, bic_new
-        resid = y - X @ lstsq(X, y)
+        rnd = rnd.extended(Z)
+        cur_cv, cur_bic = cv_new, bic_new
+        resid = rnd.residual()
         remaining = [c for c in remaining if c is not cand]
-    return X, chosen, rejected, cur_cv
+    return rnd.X, chosen, rejected, cur_cv
 
 
 def _segments(n, k=5, per_fold=5) -> list[list[tuple[int, int]]]:
@@ -249,9 +353,8 @@ def _segments(n, k=5, per_fold=5) -> list[list[tuple[int, int]]]:
 
 def cv_rms(X, y, k=5) -> float:
     """Held-out RMS over the interleaved blocked folds: each fold's coefficients from the
-    normal equations of the other folds (the Gram matrix less the fold's own, from row
-    ranges: no copies of X), its error from its own rows (``Round.cv`` with no columns
-    added)."""
+    normal equations of the other folds (the Gram matrix less the fold's own), its error from
+    its own rows (``Round.cv`` with no columns added)."""
     X = np.asarray(X, float)
     return Round(X, y, k).cv(np.empty((len(y), 0)))
 

@@ -76,7 +76,9 @@ class Signals:
         if filtered and self.ba is not None:
             b, a = self.ba
             moving = np.abs(self.sgn_full[lo:hi])
-            c = filter_columns(b, a, c * moving[:, None], tail_samples(a))
+            masked = np.empty(c.shape, order="F")       # the filter's layout, in one pass
+            np.multiply(c, moving[:, None], out=masked)
+            c = filter_columns(b, a, masked, tail_samples(a))
         return np.ascontiguousarray(c[self.idx - lo])
 
 

@@ -85,11 +85,11 @@ def splines(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
     j = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
     h = knots[j + 1] - knots[j]
     t = (x - knots[j]) / h
-    C = np.zeros_like(H)
-    rows = np.arange(len(x))
-    C[rows, j] = h * h / 6 * ((1 - t) ** 3 - (1 - t))
-    C[rows, j + 1] = h * h / 6 * (t ** 3 - t)
-    return H + C @ _second_derivative_map(tuple(float(v) for v in knots))
+    # each row's two curvature terms times the rows of S (M = S y) at its interval's ends
+    S = _second_derivative_map(tuple(float(v) for v in knots))
+    H += (h * h / 6 * ((1 - t) ** 3 - (1 - t)))[:, None] * S[j]
+    H += (h * h / 6 * (t ** 3 - t))[:, None] * S[j + 1]
+    return H
 
 
 class Spline:

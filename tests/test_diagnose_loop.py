@@ -133,6 +133,24 @@ def test_least_squares_by_the_scaled_normal_equations_match_an_svd():
         assert rnd.rss(X[:, split:]) == pytest.approx(rss, rel=1e-9)
         assert rnd.cv(X[:, split:]) == pytest.approx(cv_svd(X, y), rel=1e-9)
         assert np.allclose(X @ rnd.beta(X[:, split:]), X @ ref, rtol=0, atol=1e-9)
+    # several candidates scored in one batch are each scored as if alone; a subset of the
+    # round's columns, the extended round and its residual are those of the designs stacked
+    rnd = Round(X[:, :2], y, 5)
+    Zs = [X[:, 2:3], X[:, 2:4], X[:, 3:6], np.empty((n, 0))]
+    for Z, r_b, cv_b in zip(Zs, rnd.rss_many(Zs), rnd.cv_many(Zs)):
+        D = np.column_stack([X[:, :2], Z])
+        e = y - D @ np.linalg.lstsq(D, y, rcond=None)[0]
+        assert r_b == pytest.approx(float(e @ e), rel=1e-9)
+        assert cv_b == pytest.approx(cv_svd(D, y), rel=1e-9)
+    wide = Round(X, y, 5)
+    for keep in ([0, 2, 3], [1, 3], [0, 1, 2, 3, 4]):
+        assert wide.cv_columns(keep) == pytest.approx(cv_svd(X[:, keep], y), rel=1e-9)
+    grown = rnd.extended(Zs[2])
+    assert np.array_equal(grown.X, X[:, [0, 1, 3, 4, 5]])
+    assert grown.cv(np.empty((n, 0))) == pytest.approx(cv_svd(grown.X, y), rel=1e-9)
+    D = grown.X
+    assert np.allclose(grown.residual(), y - D @ np.linalg.lstsq(D, y, rcond=None)[0],
+                       rtol=0, atol=1e-9)
 
 
 def test_local_model_uses_declared_effects_only():

@@ -28,16 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nanopos_cli.diagnose.attribution import FLOOR_FRACTION, structured
+from nanopos_cli.diagnose.designs import ColumnStore
 from nanopos_cli.diagnose.effects import EFFECT_VARIABLES, LIBRARY, history_library
-from nanopos_cli.diagnose.final import final_fit, named_model
+from nanopos_cli.diagnose.final import cumulative_rms, final_fit, named_model
 from nanopos_cli.diagnose.selection import (
-    Round,
     cv_rms,
     forward_select,
-    gram_solve,
     lstsq,
     one_blas_thread,
-    param_count,
 )
 from nanopos_cli.diagnose.signals import (
     BASE_NAMES,
@@ -109,6 +107,8 @@ class Diagnosis:
     attribution_after_: list = field(init=False, default_factory=list)
     learner_: list = field(init=False, default_factory=list)
     transfer_: dict = field(init=False, default_factory=dict)
+    maps_: dict = field(init=False, default_factory=dict)
+    store_: ColumnStore | None = field(init=False, default=None)
 
     def fit(self, t, q, f):
         """Fit the declared model, then select and attribute the effects it lacks (BLAS on
@@ -147,8 +147,10 @@ class Diagnosis:
         self.rms_before_ = float(np.sqrt(np.mean(r0 ** 2)))
         self.cv_before_ = cv_rms(Xb, y, self.folds)
         self.structure_before_ = residual_structure(s, r0)
+        self.store_ = ColumnStore(s, Xb)
         X, chosen, self.rejected_, cur_cv = forward_select(
-            s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES)
+            s, Xb, y, LIBRARY, self.hints, self.min_gain, self.folds, BASE_NAMES,
+            made=self.store_.made)
         X, chosen, cur_cv = self._history(s, Xb, y, X, chosen, cur_cv)
         # final fit, parameters with uncertainties
         beta, self.final_base_, self.effects_ = final_fit(X, y, chosen)
@@ -169,7 +171,7 @@ class Diagnosis:
         # the transferable model: the stage's effects refitted without the record's drift
         stage = [c for c in chosen if c[0].name not in RECORD_BOUND]
         if len(stage) < len(chosen):
-            Xt = self._stack(s, Xb, stage)
+            Xt = self.store_.stack(stage)
             bt, base_t, eff_t = final_fit(Xt, y, stage)
             self.transfer_ = {"chosen": [(c[0], _placed(c[0], s, c[1])) for c in stage],
                               "beta": bt,
@@ -180,12 +182,8 @@ class Diagnosis:
             self.transfer_ = {"chosen": self._X_cols, "beta": beta, "params": self.final_base_,
                               "effects": self.effects_, "heldout_rms": cur_cv,
                               "rms": self.rms_after_}
-        # rms after each effect is added (cumulative: the leading columns of X)
-        G, c, col = X.T @ X, X.T @ y, Xb.shape[1]
-        for e, (cand, shape, *_r) in zip(self.effects_, chosen):
-            col += param_count(cand, shape)
-            rc = y - X[:, :col] @ gram_solve(G[:col, :col], c[:col])
-            e["rms_after"] = float(np.sqrt(np.mean(rc ** 2)))
+        for e, rms in zip(self.effects_, cumulative_rms(X, y, chosen, Xb.shape[1])):
+            e["rms_after"] = rms
         return self
 
     def _learn(self, s, Xb, X, y):
@@ -238,13 +236,15 @@ class Diagnosis:
         )
 
         def stack(c):
-            return self._stack(s, Xb, c)
+            return self.store_.stack(c)
         ripples = [shape for cand, shape, *_r in chosen if cand.name in RIPPLES]
         hints = dict(self.hints, min_period_m=min(ripples)) if ripples else self.hints
-        X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
-                                                        ForceMap(), ViscousMap(),
-                                                        ViscousDrift()],
-                                              hints, self.min_gain, self.folds, BASE_NAMES)
+        # one instance of each map for every selection of this fit: their columns are shared
+        self.maps_ = {m.name: m for m in (FrictionMap(), FrictionDrift(), ForceMap(),
+                                          ViscousMap(), ViscousDrift())}
+        X2, extra, _rej, cv2 = forward_select(s, X, y, list(self.maps_.values()), hints,
+                                              self.min_gain, self.folds, BASE_NAMES,
+                                              made=self.store_.made)
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
@@ -260,7 +260,7 @@ class Diagnosis:
         # a named form of the same variable is preferred when it does as well held out;
         # every design tried below is some of chosen's columns: scored from one round's Gram
         # matrices (cv_of)
-        cv_of = self._subset_scores(s, Xb, y, chosen)
+        cv_of = self.store_.subset_scores(y, chosen, self.folds)
         families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
                     "force_map": ("cogging", "position_linear")}
         for data_driven, family in families.items():
@@ -300,37 +300,9 @@ class Diagnosis:
             note["heldout_rms_with_map"] = cv2
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
-        return self._stack(s, Xb, chosen), chosen, cv2, note
-
-    def _stack(self, s, Xb, chosen):
-        """The design of the base columns and ``chosen``'s, each effect's columns built (and
-        filtered) once per fit."""
-        cache = self.__dict__.setdefault("_columns", {})
-        if cache.get("signals") is not s:
-            cache.clear()
-            cache["signals"] = s
-        parts = [Xb]
-        for cand, shape, *_r in chosen:
-            key = (id(cand), shape)
-            if key not in cache:
-                cache[key] = cand.columns(s, shape)
-            parts.append(cache[key])
-        return np.column_stack(parts)
-
-    def _subset_scores(self, s, Xb, y, chosen):
-        """cv_rms of the design of any sub-list of ``chosen`` (its entries themselves), from
-        one Round of chosen's whole design."""
-        rnd = Round(self._stack(s, Xb, chosen), y, self.folds)
-        spans, col = {}, Xb.shape[1]
-        for entry in chosen:
-            width = self._columns[(id(entry[0]), entry[1])].shape[1]
-            spans[id(entry)] = np.arange(col, col + width)
-            col += width
-
-        def cv_of(sub):
-            keep = np.concatenate([np.arange(Xb.shape[1])] + [spans[id(e)] for e in sub])
-            return rnd.cv_columns(keep)
-        return cv_of
+        X2 = self.store_.stack(chosen)
+        self.store_.keep(chosen)
+        return X2, chosen, cv2, note
 
     def design(self, s: Signals, cols: list | None = None) -> np.ndarray:
         """The design on signals ``s`` (another record's too): the base columns and those of

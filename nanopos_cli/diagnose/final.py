@@ -49,3 +49,14 @@ def final_fit(X, y, chosen):
             "bic_change": bic_b - bic_a, "candidate": cand})
         col += k
     return beta, base, effects
+
+
+def cumulative_rms(X, y, chosen, p0: int) -> list[float]:
+    """The RMS after each effect of ``chosen`` is added to the first ``p0`` columns of X (the
+    base), in order: the leading columns of X, from one Gram matrix."""
+    G, c, col, out = X.T @ X, X.T @ y, p0, []
+    for cand, shape, *_r in chosen:
+        col += param_count(cand, shape)
+        rc = y - X[:, :col] @ gram_solve(G[:col, :col], c[:col])
+        out.append(float(np.sqrt(np.mean(rc ** 2))))
+    return out

@@ -268,12 +268,14 @@ class Round:
 
 
 def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
-                   floor=0.0):
+                   floor=0.0, made: dict | None = None):
     """Forward stepwise selection (the rule in the module docstring).  ``data`` is what the
     candidates read (their ``shapes(data, residual, hints)`` and ``columns(data, shape)``).
     Returns the final design, the chosen [(candidate, shape, cv_before, cv_after, bic_before,
     bic_after)], the best rejected candidate (or None) and the final held-out RMS.  A residual
-    already at ``floor`` (the numbers' own precision) has nothing left to explain.
+    already at ``floor`` (the numbers' own precision) has nothing left to explain.  ``made``:
+    a store of basis-size candidates' columns to share with other selections on ``data``
+    ((id(candidate), shape) -> (candidate, columns)).
 
     Long by design: the stepwise loop with its held-out and BIC tests in one place, so
     the acceptance rule reads as it is applied."""
@@ -286,15 +288,15 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     remaining = list(library)
     # a basis-size candidate's columns depend on the data and the size only: built and
     # filtered once, not again in every round (they are the costly ones: up to 48 columns)
-    made: dict = {}
+    made = {} if made is None else made
 
     def columns(cand, shape):
         if not getattr(cand, "shape_by_cv", False):
             return cand.columns(data, shape)
         key = (id(cand), shape)
-        if key not in made:
-            made[key] = cand.columns(data, shape)
-        return made[key]
+        if key not in made or made[key][0] is not cand:
+            made[key] = (cand, cand.columns(data, shape))
+        return made[key][1]
 
     while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
         # each candidate's shape by the training fit (RSS), then all scored held out

@@ -1,0 +1,50 @@
+"""The columns a diagnosis builds on one record, built (and filtered) once per fit: a store
+the selections share (forward_select's ``made``) and the designs of chosen lists are stacked
+from, with the held-out scores of any part of one such design."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nanopos_cli.diagnose.selection import Round
+
+
+class ColumnStore:
+    """The columns built on signals ``s``: (id(candidate), shape) -> (candidate, columns)
+    (``made``; the candidate is kept with them, so an id is never taken for another's)."""
+
+    def __init__(self, s, Xb: np.ndarray):
+        self.s, self.Xb = s, Xb
+        self.made: dict = {}
+
+    def columns(self, cand, shape) -> np.ndarray:
+        key = (id(cand), shape)
+        if key not in self.made or self.made[key][0] is not cand:
+            self.made[key] = (cand, cand.columns(self.s, shape))
+        return self.made[key][1]
+
+    def stack(self, chosen) -> np.ndarray:
+        """The design of the base columns and ``chosen``'s."""
+        return np.column_stack([self.Xb] + [self.columns(cand, shape)
+                                            for cand, shape, *_r in chosen])
+
+    def keep(self, chosen):
+        """The stored columns of ``chosen`` alone (the maps' trial sizes take some 100 MB)."""
+        keep = {(id(c[0]), c[1]) for c in chosen}
+        for key in [k for k in self.made if k not in keep]:
+            del self.made[key]
+
+    def subset_scores(self, y, chosen, folds):
+        """cv_rms of the design of any sub-list of ``chosen`` (its entries themselves), from
+        one Round of chosen's whole design."""
+        rnd = Round(self.stack(chosen), y, folds)
+        p0 = self.Xb.shape[1]
+        spans, col = {}, p0
+        for entry in chosen:
+            width = self.columns(entry[0], entry[1]).shape[1]
+            spans[id(entry)] = np.arange(col, col + width)
+            col += width
+
+        def cv_of(sub):
+            return rnd.cv_columns(np.concatenate([np.arange(p0)] + [spans[id(e)] for e in sub]))
+        return cv_of

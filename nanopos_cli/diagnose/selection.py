@@ -11,7 +11,7 @@ import numpy as np
 # below this reciprocal condition (LAPACK's 1-norm estimate, of the unit-diagonal Gram matrix)
 # the normal equations are solved by SVD with numpy's minimum-norm rule.  Above it Cholesky is
 # used: as backward stable as the SVD, a fifteenth of its cost (a 240-column solve 0.5 against
-# 11 ms; a diagnosis of the EMPS record makes about 1 700).  The estimate may exceed the 2-norm
+# 11 ms; a diagnosis of the EMPS record makes about 1 900).  The estimate may exceed the 2-norm
 # reciprocal condition by up to the column count, so near the threshold Cholesky may keep a
 # direction the SVD's cutoff (about n eps) would drop: the two then differ by rounding in the
 # design's worst-determined direction (on the EMPS record, where maps over time and travel
@@ -52,7 +52,7 @@ def _cholesky(A, rhs):
 
 
 def one_blas_thread():
-    """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes some 1 700
+    """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes some 1 900
     solves of 4 to 270 columns and products of 25 k to 100 k rows by 50 to 150; OpenBLAS's
     threads cost more than they give there (a 240-column Cholesky 0.5 ms on one thread, 2.9 ms
     on two with the other core busy; the EMPS record's diagnosis, Cholesky in both and back to

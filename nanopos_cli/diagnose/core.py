@@ -107,7 +107,6 @@ class Diagnosis:
     attribution_after_: list = field(init=False, default_factory=list)
     learner_: list = field(init=False, default_factory=list)
     transfer_: dict = field(init=False, default_factory=dict)
-    maps_: dict = field(init=False, default_factory=dict)
     store_: ColumnStore | None = field(init=False, default=None)
 
     def fit(self, t, q, f):
@@ -239,12 +238,12 @@ class Diagnosis:
             return self.store_.stack(c)
         ripples = [shape for cand, shape, *_r in chosen if cand.name in RIPPLES]
         hints = dict(self.hints, min_period_m=min(ripples)) if ripples else self.hints
-        # one instance of each map for every selection of this fit: their columns are shared
-        self.maps_ = {m.name: m for m in (FrictionMap(), FrictionDrift(), ForceMap(),
-                                          ViscousMap(), ViscousDrift())}
-        X2, extra, _rej, cv2 = forward_select(s, X, y, list(self.maps_.values()), hints,
-                                              self.min_gain, self.folds, BASE_NAMES,
+        X2, extra, _rej, cv2 = forward_select(s, X, y, [FrictionMap(), FrictionDrift(),
+                                                        ForceMap(), ViscousMap(),
+                                                        ViscousDrift()],
+                                              hints, self.min_gain, self.folds, BASE_NAMES,
                                               made=self.store_.made)
+        self.store_.keep(chosen + extra)       # the maps' other trial sizes: some 100 MB
         note = {"tried": list(DATA_DRIVEN), "accepted": bool(extra),
                 "heldout_rms_named": cur_cv, "heldout_rms_with_map": cv2 if extra else None}
         if not extra:
@@ -258,8 +257,8 @@ class Diagnosis:
         note["named"] = named_model(X, y, chosen, cur_cv)
         chosen = chosen + extra
         # a named form of the same variable is preferred when it does as well held out;
-        # every design tried below is some of chosen's columns: scored from one round's Gram
-        # matrices (cv_of)
+        # these designs and the backward elimination's are some of chosen's columns: scored
+        # from one round's Gram matrices (cv_of)
         cv_of = self.store_.subset_scores(y, chosen, self.folds)
         families = {"friction_map": POSITION_NAMED, "friction_drift": ("time_drift",),
                     "force_map": ("cogging", "position_linear")}
@@ -291,6 +290,7 @@ class Diagnosis:
                 break
             note.setdefault("dropped_beside_data_driven", []).append(chosen[i][0].name)
             chosen, cv2 = chosen[:i] + chosen[i + 1:], cv_r
+        del cv_of                          # its round: two copies of the whole design
         # maps along the travel: finer where the residual asks for it and it pays held out
         from nanopos_cli.diagnose.refine import refine_maps
         chosen, cv2, note["refined"] = refine_maps(s, y, chosen, cv2, stack, self.folds)
@@ -300,9 +300,7 @@ class Diagnosis:
             note["heldout_rms_with_map"] = cv2
         # the chosen tuples keep their own before/after figures; the map's "before" is the
         # named model it was tested against
-        X2 = self.store_.stack(chosen)
-        self.store_.keep(chosen)
-        return X2, chosen, cv2, note
+        return self.store_.stack(chosen), chosen, cv2, note
 
     def design(self, s: Signals, cols: list | None = None) -> np.ndarray:
         """The design on signals ``s`` (another record's too): the base columns and those of

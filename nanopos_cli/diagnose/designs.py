@@ -1,5 +1,5 @@
 """The columns a diagnosis builds on one record, built (and filtered) once per fit: a store
-the selections share (forward_select's ``made``) and the designs of chosen lists are stacked
+the selections fill (forward_select's ``made``) and the designs of chosen lists are stacked
 from, with the held-out scores of any part of one such design."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class ColumnStore:
                                             for cand, shape, *_r in chosen])
 
     def keep(self, chosen):
-        """The stored columns of ``chosen`` alone (the maps' trial sizes take some 100 MB)."""
+        """Only the columns of ``chosen`` kept (a selection's other trial shapes go)."""
         keep = {(id(c[0]), c[1]) for c in chosen}
         for key in [k for k in self.made if k not in keep]:
             del self.made[key]
@@ -39,12 +39,15 @@ class ColumnStore:
         one Round of chosen's whole design."""
         rnd = Round(self.stack(chosen), y, folds)
         p0 = self.Xb.shape[1]
-        spans, col = {}, p0
+        spans, col = [], p0
         for entry in chosen:
             width = self.columns(entry[0], entry[1]).shape[1]
-            spans[id(entry)] = np.arange(col, col + width)
+            spans.append((entry, np.arange(col, col + width)))
             col += width
 
+        def span(e):
+            return next(cols for entry, cols in spans if entry is e)
+
         def cv_of(sub):
-            return rnd.cv_columns(np.concatenate([np.arange(p0)] + [spans[id(e)] for e in sub]))
+            return rnd.cv_columns(np.concatenate([np.arange(p0)] + [span(e) for e in sub]))
         return cv_of

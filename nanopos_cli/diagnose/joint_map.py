@@ -17,17 +17,15 @@ def joint_map(s, y, chosen: list, cv: float, stack, hints: dict, diagnosis, data
     candidate must and the whole does better held out by half of min_gain.  ``stack`` builds a
     design from a chosen list.  Returns the chosen list, its held-out RMS and, where the joint
     map is kept, what it replaced (else None)."""
-    from nanopos_cli.diagnose.maps import FrictionSpeedMap
-    gain, folds, made = diagnosis.min_gain, diagnosis.folds, diagnosis.store_.made
+    from nanopos_cli.diagnose.maps import ForceMap, FrictionDrift, FrictionSpeedMap, ViscousDrift
+    gain, folds = diagnosis.min_gain, diagnosis.folds
     rest = [c for c in chosen if c[0].name not in data_driven]
     Xj, joint, _rej, _cv = forward_select(s, stack(rest), y, [FrictionSpeedMap()], hints, gain,
-                                          folds, BASE_NAMES, made=made)
+                                          folds, BASE_NAMES)
     if not joint:
         return chosen, cv, None
-    # the fit's own drifts and force map (diagnosis.maps_): their columns are built already
-    on_top = [diagnosis.maps_[k] for k in ("friction_drift", "viscous_drift", "force_map")]
-    _X, more, _rej, cv_j = forward_select(s, Xj, y, on_top, hints, gain, folds, BASE_NAMES,
-                                          made=made)
+    _X, more, _rej, cv_j = forward_select(s, Xj, y, [FrictionDrift(), ViscousDrift(), ForceMap()],
+                                          hints, gain, folds, BASE_NAMES)
     if cv_j < cv * (1 - 0.5 * gain):
         replaced = [c[0].name for c in chosen if c[0].name in data_driven]
         return rest + joint + more, cv_j, {"heldout_rms_before": cv, "heldout_rms_after": cv_j,

@@ -53,7 +53,7 @@ def _cholesky(A, rhs):
 
 def one_blas_thread():
     """A context in which BLAS and LAPACK run on one thread.  A diagnosis makes some 1 900
-    solves of 4 to 270 columns and products of 25 k to 100 k rows by 50 to 150; OpenBLAS's
+    solves of 4 to 270 columns and products of 25 k to 100 k rows by 50 to 250; OpenBLAS's
     threads cost more than they give there (a 240-column Cholesky 0.5 ms on one thread, 2.9 ms
     on two with the other core busy; the EMPS record's diagnosis, Cholesky in both and back to
     back with the other core busy, 33 to 34 s on one thread against 55 to 65 s on two)."""
@@ -109,15 +109,16 @@ class Round:
     """The design of one selection round, X, with its Gram matrix per fold formed once: the
     columns Z of candidates are then scored from the cross products X^T Z and Z^T Z alone
     (``rss`` and ``cv`` equal lstsq and cv_rms of [X, Z] to rounding), so the round's 50 to 250
-    columns are neither copied nor multiplied again for each of some 250 trial shapes.  The
-    rows are kept fold after fold (each fold's segments side by side: a fold's products are
-    one product each), and the shapes of one candidate are scored together (``rss_many``,
+    columns are not multiplied again for each of some 250 trial shapes.  X is copied once,
+    its rows fold after fold (each fold's segments side by side: a fold's products are one
+    product each), and the shapes of one candidate are scored together (``rss_many``,
     ``cv_many``): X is read once for all of them, where reading it is most of the cost (a
     product with a few columns is bound by memory, not arithmetic).  ``extended`` gives the
-    next round (X and a chosen Z) from the products already formed."""
+    next round (X and a chosen Z) from Z's products (formed again where Z is not in the last
+    batch) and the round's own Gram matrices."""
 
     def __init__(self, X, y, k):
-        X = np.asarray(X, float)
+        X, y = np.asarray(X, float), np.asarray(y, float)
         self._X, self.y, self.p = X, y, X.shape[1]
         self.folds = _segments(len(y), k)
         self._order = np.concatenate([np.arange(a, b) for f in self.folds for a, b in f])
@@ -146,7 +147,7 @@ class Round:
 
     def residual(self) -> np.ndarray:
         """y - X lstsq(X, y), in the record's order."""
-        r = np.empty_like(self.y)
+        r = np.empty(len(self.y))
         r[self._order] = self._yo - self._Xo @ self.coef()
         return r
 
@@ -158,13 +159,15 @@ class Round:
                 any(a is not b for a, b in zip(last["given"], Zs)):
             given, Zs = list(Zs), [np.asarray(Z, float) for Z in Zs]
             edges = np.cumsum([0] + [Z.shape[1] for Z in Zs])
-            Zo = (np.column_stack(Zs) if Zs else np.empty((len(self.y), 0)))[self._order]
             spans = list(zip(edges[:-1], edges[1:]))
+            Zo = np.empty((len(self.y), int(edges[-1])))    # in fold order, filled block by
+            for Z, (e0, e1) in zip(Zs, spans):                # block (no stacked copy first)
+                Zo[:, e0:e1] = Z[self._order]
             folds = [(self._Xo[a:b].T @ Zo[a:b], Zo[a:b].T @ self._yo[a:b],
                       [Zo[a:b, e0:e1].T @ Zo[a:b, e0:e1] for e0, e1 in spans])
                      for a, b in self._bounds]
-            self._last = {"given": given, "Zs": Zs, "Zo": Zo, "spans": spans,
-                          "folds": folds, "beta": {}}
+            self._last = {"given": given, "Zo": Zo, "spans": spans, "folds": folds,
+                          "beta": {}}
         return self._last
 
     def _find(self, Z) -> tuple[dict, int]:
@@ -315,7 +318,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
             if by_cv:                          # a basis size: a finer grid beside the best
                 shapes = list(cand.neighbours(data, hints, best[1]))
                 Zs = [columns(cand, shape) for shape in shapes]
-                for crit, shape, Z in zip(rnd.cv_many(Zs), shapes, Zs):
+                for crit, shape, Z in zip(rnd.cv_many(Zs) if Zs else [], shapes, Zs):
                     if crit < best[0]:
                         best = (crit, shape, Z)
             crit, shape, Z = best

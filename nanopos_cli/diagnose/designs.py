@@ -6,22 +6,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos_cli.diagnose.selection import Round
+from nanopos_cli.diagnose.selection import Round, stored_columns
 
 
 class ColumnStore:
-    """The columns built on signals ``s``: (id(candidate), shape) -> (candidate, columns)
-    (``made``; the candidate is kept with them, so an id is never taken for another's)."""
+    """The columns built on signals ``s`` (``made``, as selection.stored_columns keeps
+    them)."""
 
     def __init__(self, s, Xb: np.ndarray):
         self.s, self.Xb = s, Xb
         self.made: dict = {}
 
     def columns(self, cand, shape) -> np.ndarray:
-        key = (id(cand), shape)
-        if key not in self.made or self.made[key][0] is not cand:
-            self.made[key] = (cand, cand.columns(self.s, shape))
-        return self.made[key][1]
+        return stored_columns(self.made, cand, self.s, shape)
 
     def stack(self, chosen) -> np.ndarray:
         """The design of the base columns and ``chosen``'s."""

@@ -179,20 +179,26 @@ class Round:
                     return last, j
         return self._batch([Z]), 0
 
-    def _system(self, bt, j, fold=None):
-        """The normal equations of [X, Z_j]: of all rows, or of all but one fold's."""
+    @staticmethod
+    def _z_parts(bt, j) -> tuple[list, list]:
+        """Z_j's cross products (X^T Z, Z^T Z, Z^T y) per fold, and their sums."""
         e0, e1 = bt["spans"][j]
-        parts = [(self.gf[i], self.cf[i], f[0][:, e0:e1], f[2][j], f[1][e0:e1])
-                 for i, f in enumerate(bt["folds"])]
-        tot = [sum(t[k] for t in parts) for k in range(5)]
+        parts = [(f[0][:, e0:e1], f[2][j], f[1][e0:e1]) for f in bt["folds"]]
+        return parts, [sum(t[k] for t in parts) for k in range(3)]
+
+    def _system(self, z_parts, fold=None):
+        """The normal equations of [X, Z] from ``_z_parts``: of all rows, or of all but one
+        fold's."""
+        parts, (XZ, ZZ, Zy) = z_parts
+        G, c = self.G, self.c
         if fold is not None:
-            tot = [a - b for a, b in zip(tot, parts[fold])]
-        G, c, XZ, ZZ, Zy = tot
+            G, c = G - self.gf[fold], c - self.cf[fold]
+            XZ, ZZ, Zy = (a - b for a, b in zip((XZ, ZZ, Zy), parts[fold]))
         return np.block([[G, XZ], [XZ.T, ZZ]]), np.concatenate([c, Zy])
 
     def _beta(self, bt, j):
         if j not in bt["beta"]:
-            bt["beta"][j] = gram_solve(*self._system(bt, j))
+            bt["beta"][j] = gram_solve(*self._system(self._z_parts(bt, j)))
         return bt["beta"][j]
 
     def beta(self, Z) -> np.ndarray:
@@ -228,8 +234,9 @@ class Round:
             return []
         p = self.p
         sse = np.zeros(len(js))
+        z_parts = [self._z_parts(bt, j) for j in js]
         for i, (a, b) in enumerate(self._bounds):
-            betas = [gram_solve(*self._system(bt, j, fold=i)) for j in js]
+            betas = [gram_solve(*self._system(zp, fold=i)) for zp in z_parts]
             E = self._yo[a:b, None] - self._Xo[a:b] @ np.column_stack([v[:p] for v in betas])
             for k, (j, v) in enumerate(zip(js, betas)):
                 e0, e1 = bt["spans"][j]
@@ -270,6 +277,16 @@ class Round:
         return new
 
 
+def stored_columns(made: dict, cand, data, shape) -> np.ndarray:
+    """``cand.columns(data, shape)``, built once into ``made`` ((id(candidate), shape) ->
+    (candidate, columns); the candidate kept with them, so an id is never taken for
+    another's)."""
+    key = (id(cand), shape)
+    if key not in made or made[key][0] is not cand:
+        made[key] = (cand, cand.columns(data, shape))
+    return made[key][1]
+
+
 def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_names=(),
                    floor=0.0, made: dict | None = None):
     """Forward stepwise selection (the rule in the module docstring).  ``data`` is what the
@@ -296,10 +313,7 @@ def forward_select(data, X0, y, library, hints, min_gain=0.05, folds=5, base_nam
     def columns(cand, shape):
         if not getattr(cand, "shape_by_cv", False):
             return cand.columns(data, shape)
-        key = (id(cand), shape)
-        if key not in made or made[key][0] is not cand:
-            made[key] = (cand, cand.columns(data, shape))
-        return made[key][1]
+        return stored_columns(made, cand, data, shape)
 
     while remaining and math.sqrt(float(resid @ resid) / len(y)) > floor:
         # each candidate's shape by the training fit (RSS), then all scored held out
